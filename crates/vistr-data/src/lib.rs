@@ -1,1 +1,3 @@
-//! placeholder
+//! placeholder lib: filled in below
+mod mask;
+pub use mask::Mask;
