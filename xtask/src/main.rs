@@ -48,10 +48,7 @@ fn main() -> ExitCode {
 
 /// The workspace root: xtask lives in `<root>/xtask`.
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("xtask sits one level below the workspace root")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask sits one level below the workspace root").to_path_buf()
 }
 
 fn bench(package: Option<&str>, criterion_args: &[String]) -> Result<(), String> {
@@ -65,9 +62,5 @@ fn bench(package: Option<&str>, criterion_args: &[String]) -> Result<(), String>
     // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
     command.env("RAYON_NUM_THREADS", "2");
     let status = command.status().map_err(|e| format!("cannot run cargo bench: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("cargo bench failed ({status})"))
-    }
+    if status.success() { Ok(()) } else { Err(format!("cargo bench failed ({status})")) }
 }

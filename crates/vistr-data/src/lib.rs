@@ -1,3 +1,30 @@
-//! placeholder lib: filled in below
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+mod angles;
+mod cache;
+mod dataset;
+mod error;
+mod info;
+mod layout;
+mod manifest;
 mod mask;
+mod matrix;
+pub mod model_file;
+mod png_io;
+mod stream;
+mod writer;
+
+pub use angles::{AngleStream, Angles, parse_angle_csv, read_angle_csv};
+pub use cache::{CacheLocation, CacheState};
+pub use dataset::{Dataset, OpenOptions, Run};
+pub use error::{DataError, Result};
+pub use info::{AngleUnit, Attack, AttackKind, DatasetInfo, RunInfo, RunKind, Split};
+pub use layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE};
+pub use manifest::{FORMAT_NAME, FORMAT_VERSION, Manifest, manifest_json, parse_manifest};
 pub use mask::Mask;
+pub use matrix::StoredMatrix;
+pub use png_io::{decode_mask_png, encode_mask_png, read_mask_png};
+pub use stream::MaskStream;
+pub use writer::{DatasetWriter, Frame, RunWriter};

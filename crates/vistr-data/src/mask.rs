@@ -45,7 +45,12 @@ impl Mask {
     /// If `pixels.len() != height * width`.
     #[track_caller]
     pub fn from_pixels<T: Copy + Default + PartialEq>(height: usize, width: usize, pixels: &[T]) -> Self {
-        assert_eq!(pixels.len(), height * width, "pixel buffer of {} values for a {height} x {width} mask", pixels.len());
+        assert_eq!(
+            pixels.len(),
+            height * width,
+            "pixel buffer of {} values for a {height} x {width} mask",
+            pixels.len()
+        );
         let zero = T::default();
         Self::from_fn(height, width, |row, col| pixels[row * width + col] != zero)
     }

@@ -1,0 +1,307 @@
+//! Parsing and writing `dataset.json`, with errors that name the field.
+
+use std::collections::HashSet;
+use std::path::Path;
+
+use serde_json::{Map, Value, json};
+
+use crate::error::{DataError, Result};
+use crate::info::{AngleUnit, Attack, AttackKind, DatasetInfo, RunInfo, RunKind, Split};
+
+/// The `format` value of every manifest.
+pub const FORMAT_NAME: &str = "vistr-dataset";
+/// The format version this crate reads and writes.
+pub const FORMAT_VERSION: u64 = 1;
+
+/// A parsed manifest: the dataset facts and the runs, in manifest order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manifest {
+    /// Dataset-wide facts.
+    pub info: DatasetInfo,
+    /// The runs, in the order the manifest lists them.
+    pub runs: Vec<RunInfo>,
+}
+
+/// Collects field errors so that one pass reports all of them.
+struct FieldReader<'a> {
+    path: &'a Path,
+    errors: Vec<DataError>,
+}
+
+impl FieldReader<'_> {
+    fn fail(&mut self, field: &str, message: impl Into<String>) {
+        self.errors.push(DataError::ManifestField {
+            path: self.path.to_path_buf(),
+            field: field.to_string(),
+            message: message.into(),
+        });
+    }
+
+    fn required<'v>(&mut self, object: &'v Map<String, Value>, prefix: &str, key: &str) -> Option<&'v Value> {
+        let value = object.get(key);
+        if value.is_none() {
+            self.fail(&join(prefix, key), "required key is missing");
+        }
+        value
+    }
+
+    fn string(&mut self, object: &Map<String, Value>, prefix: &str, key: &str) -> Option<String> {
+        match self.required(object, prefix, key)? {
+            Value::String(s) => Some(s.clone()),
+            other => {
+                self.fail(&join(prefix, key), format!("expected a string, found {other}"));
+                None
+            }
+        }
+    }
+
+    fn count(&mut self, object: &Map<String, Value>, prefix: &str, key: &str, min: u64) -> Option<usize> {
+        let value = self.required(object, prefix, key)?;
+        match value.as_u64() {
+            Some(n) if n >= min => Some(n as usize),
+            _ => {
+                self.fail(&join(prefix, key), format!("expected an integer of at least {min}, found {value}"));
+                None
+            }
+        }
+    }
+
+    fn positive_number(&mut self, object: &Map<String, Value>, prefix: &str, key: &str) -> Option<f64> {
+        let value = self.required(object, prefix, key)?;
+        match value.as_f64() {
+            Some(x) if x.is_finite() && x > 0.0 => Some(x),
+            _ => {
+                self.fail(&join(prefix, key), format!("expected a positive number, found {value}"));
+                None
+            }
+        }
+    }
+}
+
+fn join(prefix: &str, key: &str) -> String {
+    if prefix.is_empty() { key.to_string() } else { format!("{prefix}.{key}") }
+}
+
+/// Parses the manifest text; `path` is only used in error messages.
+///
+/// # Errors
+/// Every problem found, in manifest order: invalid JSON, a wrong `format`, an
+/// unknown `version`, missing keys, values of the wrong type, duplicate run ids.
+pub fn parse_manifest(path: &Path, text: &str) -> Result<Manifest, Vec<DataError>> {
+    let root: Value = serde_json::from_str(text).map_err(|e| {
+        vec![DataError::ManifestSyntax {
+            path: path.to_path_buf(),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        }]
+    })?;
+    let mut reader = FieldReader { path, errors: Vec::new() };
+    let Some(root) = root.as_object() else {
+        reader.fail("(root)", "expected a JSON object");
+        return Err(reader.errors);
+    };
+
+    if let Some(format) = reader.string(root, "", "format")
+        && format != FORMAT_NAME
+    {
+        reader.fail("format", format!("expected \"{FORMAT_NAME}\", found \"{format}\""));
+    }
+    if let Some(version) = reader.required(root, "", "version")
+        && version.as_u64() != Some(FORMAT_VERSION)
+    {
+        reader.fail("version", format!("unknown version {version}: this reader knows version {FORMAT_VERSION}"));
+    }
+    let robot = reader.string(root, "", "robot");
+    let joints = match reader.required(root, "", "joints") {
+        Some(Value::Array(items)) if !items.is_empty() => {
+            let names: Option<Vec<String>> = items.iter().map(|v| v.as_str().map(str::to_string)).collect();
+            match names {
+                Some(names) => {
+                    let unique: HashSet<&String> = names.iter().collect();
+                    if unique.len() != names.len() {
+                        reader.fail("joints", "joint names must be distinct");
+                    }
+                    Some(names)
+                }
+                None => {
+                    reader.fail("joints", "expected an array of strings");
+                    None
+                }
+            }
+        }
+        Some(other) => {
+            reader.fail("joints", format!("expected a non-empty array of joint names, found {other}"));
+            None
+        }
+        None => None,
+    };
+    let angle_unit = match reader.string(root, "", "angle_unit").as_deref() {
+        Some("deg") => Some(AngleUnit::Deg),
+        Some("rad") => Some(AngleUnit::Rad),
+        Some(other) => {
+            reader.fail("angle_unit", format!("expected \"deg\" or \"rad\", found \"{other}\""));
+            None
+        }
+        None => None,
+    };
+    let fps = reader.positive_number(root, "", "fps");
+    let height = reader.count(root, "", "height", 1);
+    let width = reader.count(root, "", "width", 1);
+    let cycle_length = reader.count(root, "", "cycle_length", 1);
+
+    let mut runs = Vec::new();
+    match reader.required(root, "", "runs") {
+        Some(Value::Array(items)) => {
+            let mut seen = HashSet::new();
+            for (index, item) in items.iter().enumerate() {
+                let prefix = format!("runs[{index}]");
+                if let Some(run) = parse_run(&mut reader, &prefix, item) {
+                    if !seen.insert(run.id.clone()) {
+                        reader.fail(&format!("{prefix}.id"), format!("duplicate run id \"{}\"", run.id));
+                    }
+                    runs.push(run);
+                }
+            }
+        }
+        Some(other) => reader.fail("runs", format!("expected an array, found {other}")),
+        None => {}
+    }
+
+    match (robot, joints, angle_unit, fps, height, width, cycle_length) {
+        (Some(robot), Some(joints), Some(angle_unit), Some(fps), Some(height), Some(width), Some(cycle_length))
+            if reader.errors.is_empty() =>
+        {
+            Ok(Manifest { info: DatasetInfo { robot, joints, angle_unit, fps, height, width, cycle_length }, runs })
+        }
+        _ => Err(reader.errors),
+    }
+}
+
+fn parse_run(reader: &mut FieldReader<'_>, prefix: &str, item: &Value) -> Option<RunInfo> {
+    let Some(object) = item.as_object() else {
+        reader.fail(prefix, format!("expected an object, found {item}"));
+        return None;
+    };
+    let id = reader.string(object, prefix, "id");
+    if let Some(id) = &id
+        && !is_valid_run_id(id)
+    {
+        reader.fail(
+            &join(prefix, "id"),
+            format!("\"{id}\" is not a usable folder name (letters, digits, '.', '-', '_')"),
+        );
+    }
+    let cycles = reader.count(object, prefix, "cycles", 1);
+    let kind = match reader.string(object, prefix, "kind").as_deref() {
+        Some("nominal") => {
+            let split = match object.get("split") {
+                None => Some(Split::Fit),
+                Some(Value::String(s)) if s == "fit" => Some(Split::Fit),
+                Some(Value::String(s)) if s == "holdout" => Some(Split::Holdout),
+                Some(other) => {
+                    reader.fail(&join(prefix, "split"), format!("expected \"fit\" or \"holdout\", found {other}"));
+                    None
+                }
+            };
+            split.map(|split| RunKind::Nominal { split })
+        }
+        Some("attack") => parse_attack(reader, &join(prefix, "attack"), object.get("attack")).map(RunKind::Attack),
+        Some(other) => {
+            reader.fail(&join(prefix, "kind"), format!("expected \"nominal\" or \"attack\", found \"{other}\""));
+            None
+        }
+        None => None,
+    };
+    Some(RunInfo { id: id?, kind: kind?, cycles: cycles? })
+}
+
+fn parse_attack(reader: &mut FieldReader<'_>, prefix: &str, value: Option<&Value>) -> Option<Attack> {
+    let Some(value) = value else {
+        reader.fail(prefix, "required key is missing for an attack run");
+        return None;
+    };
+    let Some(object) = value.as_object() else {
+        reader.fail(prefix, format!("expected an object, found {value}"));
+        return None;
+    };
+    let kind = reader.string(object, prefix, "type").map(|t| match t.as_str() {
+        "replay" => AttackKind::Replay,
+        "injection" => AttackKind::Injection,
+        _ => AttackKind::Other(t),
+    });
+    let onset_frame = reader.count(object, prefix, "onset_frame", 0);
+    let severity_cm = match object.get("severity_cm") {
+        None | Some(Value::Null) => Some(None),
+        Some(v) => match v.as_f64() {
+            Some(x) if x.is_finite() && x >= 0.0 => Some(Some(x)),
+            _ => {
+                reader.fail(&join(prefix, "severity_cm"), format!("expected a non-negative number, found {v}"));
+                None
+            }
+        },
+    };
+    let extra: Map<String, Value> = object
+        .iter()
+        .filter(|(k, _)| !matches!(k.as_str(), "type" | "onset_frame" | "severity_cm"))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    Some(Attack { kind: kind?, severity_cm: severity_cm?, onset_frame: onset_frame?, extra })
+}
+
+/// Run ids become folder names: keep them to a portable character set.
+pub(crate) fn is_valid_run_id(id: &str) -> bool {
+    !id.is_empty()
+        && id != "."
+        && id != ".."
+        && id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+}
+
+/// The manifest as pretty-printed JSON.
+pub fn manifest_json(manifest: &Manifest) -> String {
+    let info = &manifest.info;
+    let runs: Vec<Value> = manifest
+        .runs
+        .iter()
+        .map(|run| {
+            let mut entry = Map::new();
+            entry.insert("id".into(), json!(run.id));
+            match &run.kind {
+                RunKind::Nominal { split } => {
+                    entry.insert("kind".into(), json!("nominal"));
+                    entry.insert("split".into(), json!(split.as_str()));
+                }
+                RunKind::Attack(attack) => {
+                    entry.insert("kind".into(), json!("attack"));
+                    let mut object = Map::new();
+                    object.insert("type".into(), json!(attack.kind.as_str()));
+                    if let Some(severity) = attack.severity_cm {
+                        object.insert("severity_cm".into(), json!(severity));
+                    }
+                    object.insert("onset_frame".into(), json!(attack.onset_frame));
+                    for (k, v) in &attack.extra {
+                        object.insert(k.clone(), v.clone());
+                    }
+                    entry.insert("attack".into(), Value::Object(object));
+                }
+            }
+            entry.insert("cycles".into(), json!(run.cycles));
+            Value::Object(entry)
+        })
+        .collect();
+    let root = json!({
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "robot": info.robot,
+        "joints": info.joints,
+        "angle_unit": info.angle_unit.as_str(),
+        "fps": info.fps,
+        "height": info.height,
+        "width": info.width,
+        "cycle_length": info.cycle_length,
+        "runs": runs,
+    });
+    let mut text = serde_json::to_string_pretty(&root).expect("a JSON value always serializes");
+    text.push('\n');
+    text
+}

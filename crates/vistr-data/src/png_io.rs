@@ -1,0 +1,207 @@
+//! Mask PNG decoding (every colour type the format allows) and 1-bit encoding.
+
+use std::io::{BufReader, Cursor};
+use std::path::Path;
+
+use png::{BitDepth, ColorType, Transformations};
+
+use crate::error::{DataError, Result};
+use crate::mask::Mask;
+
+/// Decodes a mask PNG file, checking it is `height` x `width`.
+///
+/// Any non-zero sample is foreground: a non-zero gray level, a non-black
+/// colour (alpha is ignored), a non-zero palette index (the raw index, not
+/// its colour: SAM-Track's palettes map object ids to colours).
+pub fn read_mask_png(path: &Path, height: usize, width: usize) -> Result<Mask> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    decode_mask_png(path, &bytes, height, width)
+}
+
+/// Decodes mask PNG bytes; `path` names them in errors.
+pub fn decode_mask_png(path: &Path, bytes: &[u8], height: usize, width: usize) -> Result<Mask> {
+    let png_error = |e: png::DecodingError| DataError::Png { path: path.to_path_buf(), message: e.to_string() };
+    let mut decoder = png::Decoder::new(BufReader::new(Cursor::new(bytes)));
+    // Raw samples: palette indices stay indices, sub-byte depths stay packed.
+    decoder.set_transformations(Transformations::IDENTITY);
+    let mut reader = decoder.read_info().map_err(png_error)?;
+    let info = reader.info();
+    let (found_width, found_height) = (info.width as usize, info.height as usize);
+    if (found_height, found_width) != (height, width) {
+        return Err(DataError::Mask {
+            path: path.to_path_buf(),
+            message: format!(
+                "mask is {found_height} x {found_width} (height x width), the manifest says {height} x {width}"
+            ),
+        });
+    }
+    let (color_type, bit_depth) = (info.color_type, info.bit_depth);
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| DataError::Png { path: path.to_path_buf(), message: "image too large".into() })?;
+    let mut buffer = vec![0; size];
+    let output = reader.next_frame(&mut buffer).map_err(png_error)?;
+    let line_size = output.line_size;
+
+    let mut mask = Mask::new(height, width);
+    for row in 0..height {
+        let line = &buffer[row * line_size..(row + 1) * line_size];
+        pack_row(line, color_type, bit_depth, width, mask.row_words_mut(row));
+    }
+    Ok(mask)
+}
+
+/// Packs one raw PNG row into mask words (LSB-first columns).
+fn pack_row(line: &[u8], color_type: ColorType, bit_depth: BitDepth, width: usize, words: &mut [u64]) {
+    match (color_type, bit_depth) {
+        // 1-bit rows are already bit-packed, most significant bit first.
+        (ColorType::Grayscale | ColorType::Indexed, BitDepth::One) => {
+            for (index, &byte) in line.iter().enumerate() {
+                words[index / 8] |= u64::from(byte.reverse_bits()) << ((index % 8) * 8);
+            }
+            // The PNG row's padding bits past `width` are unspecified: clear them.
+            if !width.is_multiple_of(64) {
+                let last = words.len() - 1;
+                words[last] &= (1u64 << (width % 64)) - 1;
+            }
+        }
+        (ColorType::Grayscale | ColorType::Indexed, BitDepth::Two | BitDepth::Four) => {
+            let bits = if bit_depth == BitDepth::Two { 2 } else { 4 };
+            let per_byte = 8 / bits;
+            let sample_mask = (1u8 << bits) - 1;
+            for col in 0..width {
+                let byte = line[col / per_byte];
+                let shift = 8 - bits * (col % per_byte + 1);
+                if (byte >> shift) & sample_mask != 0 {
+                    words[col / 64] |= 1 << (col % 64);
+                }
+            }
+        }
+        _ => {
+            // Byte-aligned samples: a pixel is foreground when any byte of its
+            // colour channels is non-zero; alpha bytes are skipped.
+            let bytes_per_sample = if bit_depth == BitDepth::Sixteen { 2 } else { 1 };
+            let (channels, colour_channels) = match color_type {
+                ColorType::Grayscale | ColorType::Indexed => (1, 1),
+                ColorType::GrayscaleAlpha => (2, 1),
+                ColorType::Rgb => (3, 3),
+                ColorType::Rgba => (4, 3),
+            };
+            let pixel_bytes = channels * bytes_per_sample;
+            let colour_bytes = colour_channels * bytes_per_sample;
+            for (col, pixel) in line.chunks_exact(pixel_bytes).take(width).enumerate() {
+                if pixel[..colour_bytes].iter().any(|&b| b != 0) {
+                    words[col / 64] |= 1 << (col % 64);
+                }
+            }
+        }
+    }
+}
+
+/// Encodes a mask as a 1-bit grayscale PNG (0 background, 1 foreground).
+pub fn encode_mask_png(mask: &Mask) -> Vec<u8> {
+    let (height, width) = (mask.height(), mask.width());
+    let line_size = width.div_ceil(8);
+    let mut raw = vec![0u8; height * line_size];
+    for row in 0..height {
+        let line = &mut raw[row * line_size..(row + 1) * line_size];
+        for (index, byte) in line.iter_mut().enumerate() {
+            let word = mask.row_words(row)[index / 8];
+            *byte = ((word >> ((index % 8) * 8)) as u8).reverse_bits();
+        }
+    }
+    let mut out = Vec::with_capacity(raw.len() / 8 + 128);
+    {
+        let mut encoder = png::Encoder::new(&mut out, width as u32, height as u32);
+        encoder.set_color(ColorType::Grayscale);
+        encoder.set_depth(BitDepth::One);
+        encoder.set_compression(png::Compression::Fast);
+        let mut writer = encoder.write_header().expect("writing a PNG header to memory cannot fail");
+        writer.write_image_data(&raw).expect("the row buffer matches the header");
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(height: usize, width: usize) -> Mask {
+        Mask::from_fn(height, width, |r, c| (r * 31 + c * 17) % 7 < 3)
+    }
+
+    fn encode_raw(
+        width: u32,
+        height: u32,
+        color: ColorType,
+        depth: BitDepth,
+        raw: &[u8],
+        palette: Option<Vec<u8>>,
+    ) -> Vec<u8> {
+        let mut out = Vec::new();
+        let mut encoder = png::Encoder::new(&mut out, width, height);
+        encoder.set_color(color);
+        encoder.set_depth(depth);
+        if let Some(palette) = palette {
+            encoder.set_palette(palette);
+        }
+        let mut writer = encoder.write_header().unwrap();
+        writer.write_image_data(raw).unwrap();
+        drop(writer);
+        out
+    }
+
+    #[test]
+    fn one_bit_round_trip_at_awkward_widths() {
+        for (h, w) in [(1, 1), (3, 7), (5, 64), (4, 65), (9, 130)] {
+            let mask = sample(h, w);
+            let decoded = decode_mask_png(Path::new("m.png"), &encode_mask_png(&mask), h, w).unwrap();
+            assert_eq!(decoded, mask, "{h} x {w}");
+        }
+    }
+
+    #[test]
+    fn every_colour_type_reads_non_zero_as_foreground() {
+        let (h, w) = (3, 5);
+        let mask = sample(h, w);
+        let pixels: Vec<bool> = (0..h * w).map(|i| mask.get(i / w, i % w)).collect();
+        let gray8: Vec<u8> = pixels.iter().map(|&p| if p { 200 } else { 0 }).collect();
+        let gray16: Vec<u8> = pixels.iter().flat_map(|&p| if p { [0u8, 1] } else { [0, 0] }).collect();
+        // Foreground is a dark non-black colour; the background has full alpha.
+        let rgba: Vec<u8> = pixels.iter().flat_map(|&p| if p { [0u8, 0, 3, 255] } else { [0, 0, 0, 255] }).collect();
+        let rgb: Vec<u8> = pixels.iter().flat_map(|&p| if p { [1u8, 0, 0] } else { [0, 0, 0] }).collect();
+        // Palette index 2 is black in colour but a non-zero index: foreground.
+        let indexed: Vec<u8> = pixels.iter().map(|&p| if p { 2 } else { 0 }).collect();
+        let palette = vec![0, 0, 0, 255, 255, 255, 0, 0, 0];
+        let cases = [
+            encode_raw(w as u32, h as u32, ColorType::Grayscale, BitDepth::Eight, &gray8, None),
+            encode_raw(w as u32, h as u32, ColorType::Grayscale, BitDepth::Sixteen, &gray16, None),
+            encode_raw(w as u32, h as u32, ColorType::Rgba, BitDepth::Eight, &rgba, None),
+            encode_raw(w as u32, h as u32, ColorType::Rgb, BitDepth::Eight, &rgb, None),
+            encode_raw(w as u32, h as u32, ColorType::Indexed, BitDepth::Eight, &indexed, Some(palette)),
+        ];
+        for (index, bytes) in cases.iter().enumerate() {
+            assert_eq!(decode_mask_png(Path::new("m.png"), bytes, h, w).unwrap(), mask, "case {index}");
+        }
+    }
+
+    #[test]
+    fn wrong_size_names_the_file() {
+        let bytes = encode_mask_png(&sample(4, 6));
+        let error = decode_mask_png(Path::new("runs/a/masks/000003.png"), &bytes, 4, 7).unwrap_err();
+        assert_eq!(
+            error.to_string(),
+            "runs/a/masks/000003.png: mask is 4 x 6 (height x width), the manifest says 4 x 7"
+        );
+    }
+
+    #[test]
+    fn corrupt_png_names_the_file() {
+        let mut bytes = encode_mask_png(&sample(4, 6));
+        bytes.truncate(bytes.len() / 2);
+        let error = decode_mask_png(Path::new("runs/a/masks/000001.png"), &bytes, 4, 6).unwrap_err();
+        assert!(error.to_string().starts_with("runs/a/masks/000001.png: not a readable PNG"), "{error}");
+        let error = decode_mask_png(Path::new("x.png"), b"not a png at all", 4, 6).unwrap_err();
+        assert!(error.to_string().starts_with("x.png: not a readable PNG"), "{error}");
+    }
+}
