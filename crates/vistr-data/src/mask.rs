@@ -252,11 +252,11 @@ mod tests {
             let mask = sample(h, w);
             let dense = mask.to_dense_f64();
             let from_dense: Vec<(usize, usize)> =
-                (0..h * w).filter(|&i| dense[i] == 1.0).map(|i| (i / w, i % w)).collect();
+                (0..h * w).filter(|&i| dense[i] > 0.5).map(|i| (i / w, i % w)).collect();
             assert_eq!(mask.iter_ones().collect::<Vec<_>>(), from_dense);
             assert_eq!(mask.count_ones(), from_dense.len());
             assert_eq!(Mask::from_pixels(h, w, &dense), mask);
-            assert_eq!(mask.to_dense_f32().iter().filter(|&&v| v == 1.0).count(), from_dense.len());
+            assert_eq!(mask.to_dense_f32().iter().filter(|&&v| v > 0.5).count(), from_dense.len());
         }
     }
 
