@@ -37,14 +37,9 @@ pub struct MaskFile {
 /// number of encoder rows, when known, to report missing and extra masks.
 pub fn list_masks(masks_dir: &Path, rows: Option<usize>) -> Result<Vec<MaskFile>, Vec<DataError>> {
     let entries = std::fs::read_dir(masks_dir).map_err(|e| vec![DataError::io(masks_dir, e)])?;
-    let mut errors = Vec::new();
-    let mut numbered: Vec<(u64, MaskFile)> = Vec::new();
-    let mut width: Option<(usize, PathBuf)> = None;
+    let mut candidates: Vec<(usize, u64, PathBuf)> = Vec::new();
     for entry in entries {
-        let entry = match entry {
-            Ok(entry) => entry,
-            Err(e) => return Err(vec![DataError::io(masks_dir, e)]),
-        };
+        let entry = entry.map_err(|e| vec![DataError::io(masks_dir, e)])?;
         let name = entry.file_name();
         let Some(name) = name.to_str() else { continue };
         let Some(digits) = name.strip_suffix(".png") else { continue };
@@ -52,40 +47,43 @@ pub fn list_masks(masks_dir: &Path, rows: Option<usize>) -> Result<Vec<MaskFile>
         if digits.len() < 5 || !digits.bytes().all(|b| b.is_ascii_digit()) {
             continue;
         }
-        let path = entry.path();
-        match &width {
-            None => width = Some((digits.len(), path.clone())),
-            Some((expected, first)) if *expected != digits.len() => {
-                errors.push(DataError::Mask {
-                    path: path.clone(),
-                    message: format!(
-                        "name has {} digits but {} has {expected}: a run's masks share one zero-padded width",
-                        digits.len(),
-                        first.file_name().unwrap_or_default().to_string_lossy()
-                    ),
-                });
-                continue;
-            }
-            Some(_) => {}
-        }
-        let metadata = entry.metadata().map_err(|e| vec![DataError::io(&path, e)])?;
-        let modified_ns =
-            metadata.modified().ok().and_then(|t| t.duration_since(UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos() as i64);
-        let number: u64 = match digits.parse() {
-            Ok(n) => n,
-            Err(_) => {
-                errors.push(DataError::Mask { path, message: "frame number too large".into() });
-                continue;
-            }
+        let Ok(number) = digits.parse::<u64>() else {
+            return Err(vec![DataError::Mask { path: entry.path(), message: "frame number too large".into() }]);
         };
-        numbered.push((number, MaskFile { path, len: metadata.len(), modified_ns }));
+        candidates.push((digits.len(), number, entry.path()));
     }
+    candidates.sort();
+
+    // The width most files use is the run's; name every file that differs.
+    let mut widths: Vec<(usize, usize)> = Vec::new();
+    for (digits, _, _) in &candidates {
+        match widths.iter_mut().find(|(d, _)| d == digits) {
+            Some((_, count)) => *count += 1,
+            None => widths.push((*digits, 1)),
+        }
+    }
+    let digits = widths.iter().max_by_key(|(d, count)| (*count, *d)).map_or(WRITTEN_MASK_DIGITS, |(d, _)| *d);
+    let mut errors: Vec<DataError> = candidates
+        .iter()
+        .filter(|(d, _, _)| *d != digits)
+        .map(|(d, _, path)| DataError::Mask {
+            path: path.clone(),
+            message: format!(
+                "name has {d} digits but the run's other masks have {digits}: a run's masks share one zero-padded width"
+            ),
+        })
+        .collect();
     if !errors.is_empty() {
         return Err(errors);
     }
-    numbered.sort_by_key(|(n, _)| *n);
+    let mut numbered = Vec::with_capacity(candidates.len());
+    for (_, number, path) in candidates {
+        let metadata = std::fs::metadata(&path).map_err(|e| vec![DataError::io(&path, e)])?;
+        let modified_ns =
+            metadata.modified().ok().and_then(|t| t.duration_since(UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos() as i64);
+        numbered.push((number, MaskFile { path, len: metadata.len(), modified_ns }));
+    }
     let contiguous = numbered.iter().enumerate().all(|(k, (n, _))| *n == k as u64);
-    let digits = width.as_ref().map_or(WRITTEN_MASK_DIGITS, |(d, _)| *d);
     let name_of = |frame: usize| masks_dir.join(format!("{frame:0digits$}.png"));
 
     if contiguous {
