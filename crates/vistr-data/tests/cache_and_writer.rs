@@ -25,7 +25,7 @@ fn frame(k: usize, truth: bool) -> Frame {
         time_s: k as f64 / 30.0,
         truth: truth.then(|| reported.iter().map(|a| a + 0.001).collect()),
         reported,
-        mask: Mask::from_fn(9, 70, |r, c| (r + c + k) % 4 == 0 || c == 69),
+        mask: Mask::from_fn(9, 70, |r, c| (r + c + k).is_multiple_of(4) || c == 69),
     }
 }
 
