@@ -1,0 +1,62 @@
+//! `vistr`: the command line of the ViSTR-GP cyberattack detector.
+//!
+//! Every command prints what it did on standard output, problems on standard
+//! error, and exits non-zero on any problem.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use vistr_data::CacheLocation;
+
+mod check;
+
+#[derive(Parser)]
+#[command(name = "vistr", version, about = "Vision-based cyberattack detection for robot arms (ViSTR-GP)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Read a whole dataset, print its summary, and report every problem found.
+    Check(CheckArgs),
+}
+
+/// Where the packed mask cache goes.
+#[derive(Args, Debug, Clone)]
+struct CacheArgs {
+    /// Keep the mask cache here instead of `<dataset>/.vistr-cache` (for read-only datasets).
+    #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
+    cache_dir: Option<PathBuf>,
+    /// Do not read or write the mask cache.
+    #[arg(long)]
+    no_cache: bool,
+}
+
+impl CacheArgs {
+    fn location(&self) -> CacheLocation {
+        match (&self.cache_dir, self.no_cache) {
+            (_, true) => CacheLocation::Off,
+            (Some(dir), false) => CacheLocation::Folder(dir.clone()),
+            (None, false) => CacheLocation::BesideDataset,
+        }
+    }
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    /// The dataset folder (holding `dataset.json`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    #[command(flatten)]
+    cache: CacheArgs,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check(args) => check::run(&args.data, args.cache.location()),
+    }
+}
