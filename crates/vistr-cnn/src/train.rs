@@ -1,0 +1,183 @@
+//! Training settings and the training loop: 80/20 split, mini-batches, Adam,
+//! MSE on standardised targets, early stopping on the validation loss.
+
+use candle_core::{Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use vistr_data::Mask;
+
+use crate::error::{CnnError, Result};
+use crate::input::{downsample, input_size};
+use crate::model::{CnnModel, Standardizer};
+use crate::network::Network;
+
+/// How to train the CNN. `Default` is the paper's recipe (batches of 64,
+/// Adam at 1e-3, 80/20 split, early stopping) with the input shrunk 8x and
+/// every 4th frame used, which is what 2 CPU cores can train in about a minute
+/// at paper scale (see `docs/cnn.md`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CnnSettings {
+    /// Input downsampling factor (block average); 1 keeps full resolution.
+    pub downsample: usize,
+    /// Use every `frame_stride`-th training frame.
+    pub frame_stride: usize,
+    /// Mini-batch size.
+    pub batch_size: usize,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Share of the frames held out for early stopping.
+    pub validation_share: f64,
+    /// Upper bound on the number of epochs.
+    pub max_epochs: usize,
+    /// Stop after this many epochs without a better validation loss.
+    pub patience: usize,
+    /// Seed of the initialisation, the split and the batch order.
+    pub seed: u64,
+}
+
+impl Default for CnnSettings {
+    fn default() -> Self {
+        Self {
+            downsample: 8,
+            frame_stride: 4,
+            batch_size: 64,
+            learning_rate: 1e-3,
+            validation_share: 0.2,
+            max_epochs: 60,
+            patience: 6,
+            seed: 0,
+        }
+    }
+}
+
+/// One epoch's losses (mean squared error on standardised angles).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochReport {
+    /// The epoch, from 0.
+    pub epoch: usize,
+    /// Mean training loss over the epoch's batches.
+    pub train_loss: f32,
+    /// Loss on the validation frames after the epoch.
+    pub validation_loss: f32,
+}
+
+impl CnnSettings {
+    fn validate(&self) -> Result<()> {
+        let invalid = |name, message: String| Err(CnnError::InvalidSetting { name, message });
+        if self.downsample == 0 {
+            return invalid("downsample", "must be at least 1".into());
+        }
+        if self.frame_stride == 0 {
+            return invalid("frame_stride", "must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return invalid("batch_size", "must be at least 1".into());
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return invalid("learning_rate", format!("must be positive, got {}", self.learning_rate));
+        }
+        if !(self.validation_share > 0.0 && self.validation_share < 1.0) {
+            return invalid("validation_share", format!("must be in (0, 1), got {}", self.validation_share));
+        }
+        if self.max_epochs == 0 {
+            return invalid("max_epochs", "must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// Trains on `(mask, angles)` frames (angles in any unit, `joints` each),
+    /// calling `on_epoch` after every epoch. The returned model holds the
+    /// weights of the epoch with the lowest validation loss.
+    ///
+    /// # Errors
+    /// Invalid settings, masks of different sizes, angle rows of the wrong
+    /// length or non-finite, too few frames for a split, or a diverging loss.
+    pub fn fit<I>(&self, frames: I, joints: usize, mut on_epoch: impl FnMut(&EpochReport)) -> Result<CnnModel>
+    where
+        I: IntoIterator<Item = (Mask, Vec<f64>)>,
+    {
+        self.validate()?;
+        let mut size = None;
+        let mut inputs: Vec<f32> = Vec::new();
+        let mut targets: Vec<f64> = Vec::new();
+        let mut cell = Vec::new();
+        for (index, (mask, angles)) in frames.into_iter().enumerate().step_by(self.frame_stride) {
+            let shape = (mask.height(), mask.width());
+            if *size.get_or_insert(shape) != shape {
+                return Err(CnnError::InvalidData(format!("frame {index} is {shape:?}, earlier frames {size:?}")));
+            }
+            if angles.len() != joints || angles.iter().any(|a| !a.is_finite()) {
+                return Err(CnnError::InvalidData(format!(
+                    "frame {index}: expected {joints} finite angles, got {angles:?}"
+                )));
+            }
+            downsample(&mask, self.downsample, &mut cell);
+            inputs.extend_from_slice(&cell);
+            targets.extend_from_slice(&angles);
+        }
+        let Some((height, width)) = size else {
+            return Err(CnnError::InvalidData("no training frames".into()));
+        };
+        let frames = targets.len() / joints;
+        let validation = ((frames as f64) * self.validation_share).round() as usize;
+        if validation == 0 || validation == frames {
+            return Err(CnnError::InvalidData(format!("{frames} frames are too few for a training/validation split")));
+        }
+        let standardizer = Standardizer::fit(&targets, joints);
+        let scaled: Vec<f32> = standardizer.apply(&targets).into_iter().map(|x| x as f32).collect();
+
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let mut order: Vec<usize> = (0..frames).collect();
+        order.shuffle(&mut rng);
+        let (validation_rows, train_rows) = order.split_at(validation);
+        let (in_h, in_w) = input_size(height, width, self.downsample);
+        let cells = in_h * in_w;
+        let batch = |rows: &[usize]| -> Result<(Tensor, Tensor)> {
+            let x: Vec<f32> = rows.iter().flat_map(|&r| inputs[r * cells..(r + 1) * cells].iter().copied()).collect();
+            let y: Vec<f32> = rows.iter().flat_map(|&r| scaled[r * joints..(r + 1) * joints].iter().copied()).collect();
+            Ok((
+                Tensor::from_vec(x, (rows.len(), 1, in_h, in_w), &Device::Cpu)?,
+                Tensor::from_vec(y, (rows.len(), joints), &Device::Cpu)?,
+            ))
+        };
+
+        let network = Network::init(joints, &mut rng)?;
+        let params = ParamsAdamW { lr: self.learning_rate, weight_decay: 0.0, ..Default::default() };
+        let mut optimizer = AdamW::new(network.vars(), params)?;
+        let mut train_rows = train_rows.to_vec();
+        let mut best = (f32::INFINITY, network.to_stored()?, 0usize);
+        let mut history = Vec::new();
+        for epoch in 0..self.max_epochs {
+            train_rows.shuffle(&mut rng);
+            let mut total = 0.0f32;
+            for rows in train_rows.chunks(self.batch_size) {
+                let (x, y) = batch(rows)?;
+                let loss = candle_nn::loss::mse(&network.forward(&x)?, &y)?;
+                optimizer.backward_step(&loss)?;
+                total += loss.to_scalar::<f32>()? * rows.len() as f32;
+            }
+            let train_loss = total / train_rows.len() as f32;
+            let mut validation_total = 0.0f32;
+            for rows in validation_rows.chunks(256) {
+                let (x, y) = batch(rows)?;
+                validation_total +=
+                    candle_nn::loss::mse(&network.forward(&x)?, &y)?.to_scalar::<f32>()? * rows.len() as f32;
+            }
+            let validation_loss = validation_total / validation_rows.len() as f32;
+            if !train_loss.is_finite() || !validation_loss.is_finite() {
+                return Err(CnnError::Diverged { epoch, loss: train_loss });
+            }
+            let report = EpochReport { epoch, train_loss, validation_loss };
+            on_epoch(&report);
+            history.push(report);
+            if validation_loss < best.0 {
+                best = (validation_loss, network.to_stored()?, epoch);
+            } else if epoch - best.2 >= self.patience {
+                break;
+            }
+        }
+        CnnModel::new(&best.1, joints, (height, width), self.downsample, standardizer, history, best.2)
+    }
+}

@@ -1,0 +1,93 @@
+//! The CNN learns a mask-to-angle map it can learn, deterministically, and
+//! survives a save and a load.
+
+use vistr_cnn::{CnnError, CnnModel, CnnSettings};
+use vistr_data::Mask;
+
+use std::sync::OnceLock;
+
+/// A bar whose length is the "angle"; a second joint is its mirror. (The
+/// paper's network ends in a global average pool, so it sees a shape's size
+/// far better than its position.)
+fn frame(x: usize) -> (Mask, Vec<f64>) {
+    (Mask::from_fn(8, 40, |r, c| (2..x + 6).contains(&c) && (1..7).contains(&r)), vec![x as f64, 40.0 - x as f64])
+}
+
+fn settings() -> CnnSettings {
+    CnnSettings {
+        downsample: 1,
+        frame_stride: 1,
+        max_epochs: 25,
+        patience: 25,
+        batch_size: 16,
+        learning_rate: 1e-2,
+        ..Default::default()
+    }
+}
+
+/// Even positions train; odd positions are never seen.
+fn training_frames() -> impl Iterator<Item = (Mask, Vec<f64>)> {
+    (0..32).step_by(2).cycle().take(80).map(frame)
+}
+
+/// Candle's CPU convolutions are slow to train: train once per test binary.
+fn train() -> &'static CnnModel {
+    static MODEL: OnceLock<CnnModel> = OnceLock::new();
+    MODEL.get_or_init(|| settings().fit(training_frames(), 2, |_| {}).unwrap())
+}
+
+#[test]
+fn learns_a_learnable_map_and_generalises_to_unseen_positions() {
+    let model = train();
+    let history = model.history();
+    assert!(history[model.best_epoch()].validation_loss < 0.2 * history[0].validation_loss, "{history:?}");
+    let unseen: Vec<usize> = (1..31).step_by(2).collect();
+    let masks: Vec<Mask> = unseen.iter().map(|&x| frame(x).0).collect();
+    let predictions = model.predict_batch(&masks).unwrap();
+    let rmse = (unseen.iter().zip(&predictions).map(|(&x, p)| (p[0] - x as f64).powi(2)).sum::<f64>()
+        / unseen.len() as f64)
+        .sqrt();
+    // The positions span 0..30: a constant guess has an RMSE of about 9.
+    assert!(rmse < 3.0, "out-of-sample RMSE {rmse}");
+}
+
+#[test]
+fn same_seed_same_model() {
+    let short = CnnSettings { max_epochs: 2, ..settings() };
+    let a = short.fit(training_frames(), 2, |_| {}).unwrap();
+    let b = short.fit(training_frames(), 2, |_| {}).unwrap();
+    let mask = frame(7).0;
+    assert_eq!(a.predict(&mask).unwrap(), b.predict(&mask).unwrap());
+    let other = CnnSettings { seed: 1, ..short }.fit(training_frames(), 2, |_| {}).unwrap();
+    assert_ne!(a.predict(&mask).unwrap(), other.predict(&mask).unwrap());
+}
+
+#[test]
+fn save_and_load_give_the_same_predictions() {
+    let model = train();
+    let folder = tempfile::tempdir().unwrap();
+    let path = folder.path().join("cnn.model");
+    model.save(&path).unwrap();
+    let loaded = CnnModel::load(&path).unwrap();
+    let mask = frame(11).0;
+    assert_eq!(model.predict(&mask).unwrap(), loaded.predict(&mask).unwrap());
+    assert_eq!(loaded.history(), model.history());
+
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+    let error = CnnModel::load(&path).unwrap_err().to_string();
+    assert!(error.contains("truncated"), "{error}");
+}
+
+#[test]
+fn bad_input_is_refused_with_a_reason() {
+    let error = CnnSettings { downsample: 0, ..settings() }.fit((0..8).map(frame), 2, |_| {}).unwrap_err();
+    assert!(matches!(error, CnnError::InvalidSetting { name: "downsample", .. }), "{error}");
+    let error = settings().fit((0..8).map(frame), 3, |_| {}).unwrap_err();
+    assert!(error.to_string().contains("expected 3 finite angles"), "{error}");
+    let error = settings().fit(std::iter::empty(), 2, |_| {}).unwrap_err();
+    assert!(error.to_string().contains("no training frames"), "{error}");
+    let model = train();
+    let error = model.predict(&Mask::new(8, 41)).unwrap_err();
+    assert!(matches!(error, CnnError::MaskSize { found_width: 41, .. }), "{error}");
+}
