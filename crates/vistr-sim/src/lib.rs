@@ -1,0 +1,34 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+mod attack;
+mod body;
+mod camera;
+mod config;
+mod error;
+mod ik;
+mod job;
+mod mask_noise;
+mod noise;
+mod preview;
+mod render;
+mod robot;
+mod seed;
+mod shapes;
+mod sim;
+
+pub use attack::{AttackSpec, InjectionProfile};
+pub use body::{ArmBody, GripperConfig};
+pub use camera::{Camera, CameraConfig, Intrinsics};
+pub use config::{PAPER_SEVERITIES_CM, Preset, RunKindSpec, RunSpec, SimConfig, Split};
+pub use error::{Result, SimError};
+pub use ik::{IkSettings, solve_ik};
+pub use job::{CyclePlan, JobConfig, JobTiming, KeyPoses, Motion, Phase, Segment, min_jerk};
+pub use mask_noise::{MaskNoiseConfig, boundary};
+pub use noise::NoiseConfig;
+pub use preview::{PREVIEW_PHASES, PreviewColumn, write_preview};
+pub use render::{render, render_brute_force};
+pub use robot::{JOINTS, JointSpec, Joints, LinkFrames, Robot};
+pub use shapes::{Ray, Shape};
+pub use sim::{RunTrace, Simulator};

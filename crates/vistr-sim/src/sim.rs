@@ -1,0 +1,279 @@
+//! The built simulator: kinematic traces of runs (what the arm did and what the controller
+//! reported) and their camera masks.
+
+use nalgebra::Isometry3;
+use vistr_data::Mask;
+
+use crate::attack::{AttackSpec, InjectionProfile};
+use crate::body::ArmBody;
+use crate::camera::Camera;
+use crate::config::{RunKindSpec, SimConfig};
+use crate::error::{Result, SimError};
+use crate::job::{CyclePlan, KeyPoses};
+use crate::render::render;
+use crate::robot::Joints;
+use crate::seed::{Stream, rng_for};
+
+/// A checked configuration with its robot, camera and solved key poses.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    config: SimConfig,
+    body: ArmBody,
+    camera: Camera,
+    world_from_base: Isometry3<f64>,
+    nominal_keys: KeyPoses,
+}
+
+/// The joint streams of one run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunTrace {
+    /// Run id.
+    pub id: String,
+    /// Frame timestamps (s from the run start).
+    pub times_s: Vec<f64>,
+    /// Angles the controller reports (rad), one per frame.
+    pub reported: Vec<Joints>,
+    /// Angles the arm executed at the camera's exposure (rad).
+    pub truth: Vec<Joints>,
+    /// Gripper opening (0 closed, 1 open) per frame.
+    pub grip: Vec<f64>,
+    /// First frame of every cycle.
+    pub cycle_start_frames: Vec<usize>,
+    /// First attacked frame, for attack runs.
+    pub onset_frame: Option<usize>,
+    /// For replay attacks: the frame of the clean cycle whose reported angles frame `k` replays.
+    pub replayed_from: Vec<Option<usize>>,
+}
+
+impl RunTrace {
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.times_s.len()
+    }
+
+    /// Whether the run has no frames.
+    pub fn is_empty(&self) -> bool {
+        self.times_s.is_empty()
+    }
+}
+
+impl Simulator {
+    /// Checks the configuration and solves the taught key poses.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidConfig`] for bad settings, IK errors for unreachable key poses.
+    pub fn new(config: SimConfig) -> Result<Self> {
+        config.check()?;
+        let body = ArmBody::gp8(config.gripper.clone());
+        let camera = config.camera.build()?;
+        let nominal_keys = config.job.key_poses(body.robot(), 0.0, 0.0)?;
+        Ok(Self {
+            config,
+            body,
+            camera,
+            world_from_base: Isometry3::identity(),
+            nominal_keys,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The robot and its body.
+    pub fn body(&self) -> &ArmBody {
+        &self.body
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// The taught key poses.
+    pub fn key_poses(&self) -> &KeyPoses {
+        &self.nominal_keys
+    }
+
+    fn attack(&self, run: usize) -> Option<&AttackSpec> {
+        match &self.config.runs[run].kind {
+            RunKindSpec::Attack(a) => Some(a),
+            RunKindSpec::Nominal { .. } => None,
+        }
+    }
+
+    /// The cycle plans of run `run` (physical, including any attack displacement).
+    fn plans(&self, run: usize, seed: u64) -> Result<Vec<CyclePlan>> {
+        let spec = &self.config.runs[run];
+        let timing = &self.config.job.timing;
+        let holds = [timing.home_hold_s, timing.dwell_s, timing.dwell_s];
+        (0..spec.cycles)
+            .map(|c| {
+                let (dp, dq) = self
+                    .attack(run)
+                    .map_or((0.0, 0.0), |a| a.drops_m(c, spec.cycles));
+                let keys = if dp == 0.0 && dq == 0.0 {
+                    self.nominal_keys.clone()
+                } else {
+                    self.config.job.key_poses(self.body.robot(), dp, dq)?
+                };
+                let jitter = self
+                    .config
+                    .noise
+                    .hold_jitter(seed, run, c, self.config.fps, holds);
+                Ok(CyclePlan::new(&keys, timing, &jitter))
+            })
+            .collect()
+    }
+
+    /// The joint streams of run `run` (index into the configuration's runs) for `seed`.
+    ///
+    /// # Errors
+    /// IK failures on the attacked key poses or along a linear move.
+    ///
+    /// # Panics
+    /// If `run` is not an index of the configuration's runs.
+    #[track_caller]
+    pub fn trace(&self, run: usize, seed: u64) -> Result<RunTrace> {
+        assert!(
+            run < self.config.runs.len(),
+            "run index {run} out of range ({} runs)",
+            self.config.runs.len()
+        );
+        let fps = self.config.fps;
+        let robot = self.body.robot();
+        let plans = self.plans(run, seed)?;
+        let mut starts = Vec::with_capacity(plans.len() + 1);
+        let mut acc = 0.0;
+        for p in &plans {
+            starts.push(acc);
+            acc += p.duration_s();
+        }
+        starts.push(acc);
+        let total = acc;
+        let motion = self.config.noise.motion_noise(seed, run);
+        let cycle_at = |t: f64| {
+            starts
+                .partition_point(|&s| s <= t)
+                .saturating_sub(1)
+                .min(plans.len() - 1)
+        };
+        let executed = |t: f64| -> Result<(Joints, f64)> {
+            let t = t.clamp(0.0, total);
+            let c = cycle_at(t);
+            let (q, grip) = plans[c].eval(robot, t - starts[c])?;
+            let n = motion.at(t);
+            Ok((std::array::from_fn(|j| q[j] + n[j]), grip))
+        };
+        let frames = (total * fps).ceil() as usize;
+        let times_s: Vec<f64> = (0..frames).map(|k| k as f64 / fps).collect();
+        let mut truth = Vec::with_capacity(frames);
+        let mut grip = Vec::with_capacity(frames);
+        let mut reported = Vec::with_capacity(frames);
+        for (k, &t) in times_s.iter().enumerate() {
+            let (q, g) = executed(t)?;
+            truth.push(q);
+            grip.push(g);
+            let (dt, eps) = self.config.noise.encoder_noise(seed, run, k);
+            let (qr, _) = executed(t + dt)?;
+            reported.push(std::array::from_fn(|j| qr[j] + eps[j]));
+        }
+        let cycle_start_frames: Vec<usize> = starts[..plans.len()]
+            .iter()
+            .map(|&s| (s * fps).ceil() as usize)
+            .collect();
+        let mut onset_frame = None;
+        let mut replayed_from = vec![None; frames];
+        if let Some(attack) = self.attack(run) {
+            let onset_cycle = attack.onset_cycle();
+            let onset = cycle_start_frames[onset_cycle];
+            onset_frame = Some(onset);
+            match attack {
+                AttackSpec::Replay { .. } => {
+                    // The attacker replays the last clean cycle, aligned by the phase of the job.
+                    let rec = onset_cycle - 1;
+                    let (first, last) = (cycle_start_frames[rec], cycle_start_frames[rec + 1] - 1);
+                    let clean = reported.clone();
+                    for k in onset..frames {
+                        let t = times_s[k];
+                        let c = cycle_at(t);
+                        let (seg, tau) = plans[c].locate(t - starts[c]);
+                        let t_rec = starts[rec] + plans[rec].time_of(seg, tau);
+                        let src = ((t_rec * fps).round() as usize).clamp(first, last);
+                        reported[k] = clean[src];
+                        replayed_from[k] = Some(src);
+                    }
+                }
+                AttackSpec::Injection {
+                    joints,
+                    magnitude_deg,
+                    profile,
+                    ..
+                } => {
+                    let m = magnitude_deg.to_radians();
+                    let span = (frames - onset).max(1) as f64;
+                    for (k, rep) in reported.iter_mut().enumerate().skip(onset) {
+                        let d = match profile {
+                            InjectionProfile::Step => m,
+                            InjectionProfile::Ramp => m * (k - onset + 1) as f64 / span,
+                        };
+                        for &j in joints {
+                            rep[j] += d;
+                        }
+                    }
+                }
+            }
+        }
+        Ok(RunTrace {
+            id: self.config.runs[run].id.clone(),
+            times_s,
+            reported,
+            truth,
+            grip,
+            cycle_start_frames,
+            onset_frame,
+            replayed_from,
+        })
+    }
+
+    /// The exact silhouette of the arm at joints `q` with gripper opening `grip`.
+    pub fn render_clean(&self, q: &Joints, grip: f64) -> Mask {
+        render(
+            &self.body.shapes(q, grip, &self.world_from_base),
+            &self.camera,
+        )
+    }
+
+    /// The camera mask of frame `frame` of a trace: the exact silhouette with tracker noise.
+    ///
+    /// # Errors
+    /// [`SimError::OutOfView`] if the silhouette touches the image border.
+    pub fn frame_mask(
+        &self,
+        trace: &RunTrace,
+        run: usize,
+        frame: usize,
+        seed: u64,
+    ) -> Result<Mask> {
+        let mut mask = self.render_clean(&trace.truth[frame], trace.grip[frame]);
+        if touches_border(&mask) {
+            return Err(SimError::OutOfView {
+                run: trace.id.clone(),
+                frame,
+            });
+        }
+        let mut rng = rng_for(seed, run, Stream::Mask, frame as u64);
+        self.config.noise.mask.apply(&mut mask, &mut rng);
+        Ok(mask)
+    }
+}
+
+/// Whether any foreground pixel lies in the first or last row or column.
+pub(crate) fn touches_border(mask: &Mask) -> bool {
+    let (h, w) = (mask.height(), mask.width());
+    if mask.row_count_ones(0) > 0 || mask.row_count_ones(h - 1) > 0 {
+        return true;
+    }
+    (0..h).any(|r| mask.get(r, 0) || mask.get(r, w - 1))
+}
