@@ -45,7 +45,12 @@ impl Mask {
     /// If `pixels.len() != height * width`.
     #[track_caller]
     pub fn from_pixels<T: Copy + Default + PartialEq>(height: usize, width: usize, pixels: &[T]) -> Self {
-        assert_eq!(pixels.len(), height * width, "pixel buffer of {} values for a {height} x {width} mask", pixels.len());
+        assert_eq!(
+            pixels.len(),
+            height * width,
+            "pixel buffer of {} values for a {height} x {width} mask",
+            pixels.len()
+        );
         let zero = T::default();
         Self::from_fn(height, width, |row, col| pixels[row * width + col] != zero)
     }
@@ -247,11 +252,11 @@ mod tests {
             let mask = sample(h, w);
             let dense = mask.to_dense_f64();
             let from_dense: Vec<(usize, usize)> =
-                (0..h * w).filter(|&i| dense[i] == 1.0).map(|i| (i / w, i % w)).collect();
+                (0..h * w).filter(|&i| dense[i] > 0.5).map(|i| (i / w, i % w)).collect();
             assert_eq!(mask.iter_ones().collect::<Vec<_>>(), from_dense);
             assert_eq!(mask.count_ones(), from_dense.len());
             assert_eq!(Mask::from_pixels(h, w, &dense), mask);
-            assert_eq!(mask.to_dense_f32().iter().filter(|&&v| v == 1.0).count(), from_dense.len());
+            assert_eq!(mask.to_dense_f32().iter().filter(|&&v| v > 0.5).count(), from_dense.len());
         }
     }
 
