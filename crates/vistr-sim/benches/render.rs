@@ -13,11 +13,9 @@ fn render_frame(c: &mut Criterion) {
         // A representative pose: halfway down to the pick, arm stretched out.
         let q = sim.key_poses().pick.1;
         group.throughput(Throughput::Elements((k.width * k.height) as u64));
-        group.bench_with_input(
-            BenchmarkId::new("exact", format!("{}x{}", k.height, k.width)),
-            &q,
-            |b, q| b.iter(|| black_box(sim.render_clean(black_box(q), 0.5))),
-        );
+        group.bench_with_input(BenchmarkId::new("exact", format!("{}x{}", k.height, k.width)), &q, |b, q| {
+            b.iter(|| black_box(sim.render_clean(black_box(q), 0.5)))
+        });
     }
     group.finish();
 }

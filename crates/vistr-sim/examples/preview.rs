@@ -8,10 +8,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = args.next().unwrap_or_else(|| "preview.png".into());
     let sim = Simulator::new(SimConfig::preset(preset))?;
     for col in write_preview(&sim, 5.0, std::path::Path::new(&out))? {
-        println!(
-            "{:?}: {} px, {} differ at 5 cm",
-            col.phase, col.nominal_pixels, col.differing_pixels
-        );
+        println!("{:?}: {} px, {} differ at 5 cm", col.phase, col.nominal_pixels, col.differing_pixels);
     }
     // Where the arm goes in the image over one noise-free cycle.
     let trace = sim.trace(0, 0)?;

@@ -49,9 +49,7 @@ impl AttackSpec {
     /// First attacked cycle.
     pub fn onset_cycle(&self) -> usize {
         match self {
-            AttackSpec::Replay { onset_cycle, .. } | AttackSpec::Injection { onset_cycle, .. } => {
-                *onset_cycle
-            }
+            AttackSpec::Replay { onset_cycle, .. } | AttackSpec::Injection { onset_cycle, .. } => *onset_cycle,
         }
     }
 
@@ -61,12 +59,7 @@ impl AttackSpec {
     /// [`SimError::InvalidConfig`] naming `field` for an onset outside the run, a negative
     /// severity, an unknown joint or a non-finite magnitude.
     pub fn check(&self, field: &str, cycles: usize) -> Result<()> {
-        let bad = |reason: String| {
-            Err(SimError::InvalidConfig {
-                field: field.to_string(),
-                reason,
-            })
-        };
+        let bad = |reason: String| Err(SimError::InvalidConfig { field: field.to_string(), reason });
         let onset = self.onset_cycle();
         if onset == 0 || onset >= cycles {
             return bad(format!(
@@ -75,22 +68,12 @@ impl AttackSpec {
             ));
         }
         match self {
-            AttackSpec::Replay { severity_cm, .. }
-                if !(*severity_cm >= 0.0 && severity_cm.is_finite()) =>
-            {
-                bad(format!(
-                    "severity_cm must be finite and >= 0, got {severity_cm}"
-                ))
+            AttackSpec::Replay { severity_cm, .. } if !(*severity_cm >= 0.0 && severity_cm.is_finite()) => {
+                bad(format!("severity_cm must be finite and >= 0, got {severity_cm}"))
             }
-            AttackSpec::Injection {
-                joints,
-                magnitude_deg,
-                ..
-            } => {
+            AttackSpec::Injection { joints, magnitude_deg, .. } => {
                 if joints.is_empty() || joints.iter().any(|&j| j >= JOINTS) {
-                    return bad(format!(
-                        "joints must be a non-empty list of indices below {JOINTS}, got {joints:?}"
-                    ));
+                    return bad(format!("joints must be a non-empty list of indices below {JOINTS}, got {joints:?}"));
                 }
                 if !magnitude_deg.is_finite() {
                     return bad(format!("magnitude_deg must be finite, got {magnitude_deg}"));
@@ -104,11 +87,7 @@ impl AttackSpec {
     /// Downward displacement (m) of (pick, place) in cycle `cycle` of a run of `cycles`.
     pub fn drops_m(&self, cycle: usize, cycles: usize) -> (f64, f64) {
         match self {
-            AttackSpec::Replay {
-                severity_cm,
-                ramp,
-                onset_cycle,
-            } if cycle >= *onset_cycle => {
+            AttackSpec::Replay { severity_cm, ramp, onset_cycle } if cycle >= *onset_cycle => {
                 let s = severity_cm * 1e-2;
                 if *ramp {
                     // Two displaced poses per cycle; the k-th of n gets k/n of the severity.
@@ -128,30 +107,11 @@ impl AttackSpec {
         let mut m = serde_json::Map::new();
         match self {
             AttackSpec::Replay { ramp, .. } => {
-                m.insert(
-                    "profile".into(),
-                    (if *ramp { "ramp" } else { "constant" }).into(),
-                );
-                m.insert(
-                    "physical".into(),
-                    "pick and place moved down, re-solved by IK".into(),
-                );
+                m.insert("profile".into(), (if *ramp { "ramp" } else { "constant" }).into());
+                m.insert("physical".into(), "pick and place moved down, re-solved by IK".into());
             }
-            AttackSpec::Injection {
-                joints,
-                magnitude_deg,
-                profile,
-                ..
-            } => {
-                m.insert(
-                    "profile".into(),
-                    (if *profile == InjectionProfile::Step {
-                        "step"
-                    } else {
-                        "ramp"
-                    })
-                    .into(),
-                );
+            AttackSpec::Injection { joints, magnitude_deg, profile, .. } => {
+                m.insert("profile".into(), (if *profile == InjectionProfile::Step { "step" } else { "ramp" }).into());
                 m.insert(
                     "joints".into(),
                     serde_json::Value::from(joints.iter().map(|&j| j as u64).collect::<Vec<_>>()),

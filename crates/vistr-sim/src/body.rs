@@ -59,11 +59,7 @@ pub struct ArmBody {
 }
 
 fn cap(a: [f64; 3], b: [f64; 3], radius: f64) -> Shape {
-    Shape::Capsule {
-        a: Point3::from(a),
-        b: Point3::from(b),
-        radius,
-    }
+    Shape::Capsule { a: Point3::from(a), b: Point3::from(b), radius }
 }
 
 impl ArmBody {
@@ -94,11 +90,7 @@ impl ArmBody {
             // T axis and flange.
             (6, cap([0.0, 0.0, 0.0], [0.08, 0.0, 0.0], 0.032)),
         ];
-        Self {
-            robot,
-            gripper,
-            link_shapes,
-        }
+        Self { robot, gripper, link_shapes }
     }
 
     /// The kinematic model.
@@ -115,11 +107,8 @@ impl ArmBody {
     /// (0 closed on the part, 1 fully open); `world_from_base` places the robot in the cell.
     pub fn shapes(&self, q: &Joints, open: f64, world_from_base: &Isometry3<f64>) -> Vec<Shape> {
         let frames: LinkFrames = self.robot.link_frames(q);
-        let mut out: Vec<Shape> = self
-            .link_shapes
-            .iter()
-            .map(|(link, s)| s.transformed(&(world_from_base * frames.links[*link])))
-            .collect();
+        let mut out: Vec<Shape> =
+            self.link_shapes.iter().map(|(link, s)| s.transformed(&(world_from_base * frames.links[*link]))).collect();
         let g = &self.gripper;
         let tool = world_from_base * frames.tool0;
         out.push(Shape::Cuboid {
@@ -131,11 +120,7 @@ impl ArmBody {
             let x = side * (gap / 2.0 + g.finger_thickness / 2.0);
             out.push(Shape::Cuboid {
                 pose: tool * Isometry3::translation(x, 0.0, g.body_length + g.finger_length / 2.0),
-                half: Vector3::new(
-                    g.finger_thickness / 2.0,
-                    g.finger_width / 2.0,
-                    g.finger_length / 2.0,
-                ),
+                half: Vector3::new(g.finger_thickness / 2.0, g.finger_width / 2.0, g.finger_length / 2.0),
             });
         }
         out

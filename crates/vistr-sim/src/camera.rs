@@ -47,14 +47,7 @@ impl CameraConfig {
             eye: [-0.45, 0.0, 2.1],
             target: [0.25, 0.0, 0.15],
             up: [1.0, 0.0, 0.0],
-            intrinsics: Intrinsics {
-                width,
-                height,
-                fx: f,
-                fy: f,
-                cx: width as f64 / 2.0,
-                cy: height as f64 / 2.0,
-            },
+            intrinsics: Intrinsics { width, height, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0 },
         }
     }
 
@@ -64,25 +57,13 @@ impl CameraConfig {
     /// [`SimError::InvalidConfig`] for an empty image, non-positive focal lengths, a target at
     /// the eye or an `up` parallel to the optical axis.
     pub fn build(&self) -> Result<Camera> {
-        let bad = |field: &str, reason: String| SimError::InvalidConfig {
-            field: format!("camera.{field}"),
-            reason,
-        };
+        let bad = |field: &str, reason: String| SimError::InvalidConfig { field: format!("camera.{field}"), reason };
         let k = &self.intrinsics;
         if k.width == 0 || k.height == 0 {
-            return Err(bad(
-                "intrinsics",
-                format!("image size {}x{} is empty", k.width, k.height),
-            ));
+            return Err(bad("intrinsics", format!("image size {}x{} is empty", k.width, k.height)));
         }
         if !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite()) {
-            return Err(bad(
-                "intrinsics",
-                format!(
-                    "focal lengths must be positive, got fx={} fy={}",
-                    k.fx, k.fy
-                ),
-            ));
+            return Err(bad("intrinsics", format!("focal lengths must be positive, got fx={} fy={}", k.fx, k.fy)));
         }
         let eye = Point3::from(self.eye);
         let fwd = Point3::from(self.target) - eye;
@@ -93,23 +74,14 @@ impl CameraConfig {
         let up = Vector3::from(self.up);
         let down = -(up - z * up.dot(&z));
         if down.norm().is_nan() || down.norm() <= 1e-9 * up.norm().max(1.0) {
-            return Err(bad(
-                "up",
-                format!("{:?} is parallel to the optical axis", self.up),
-            ));
+            return Err(bad("up", format!("{:?} is parallel to the optical axis", self.up)));
         }
         let y = down.normalize();
         let x = y.cross(&z);
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-        let world_from_cam = Isometry3::from_parts(
-            Translation3::from(eye.coords),
-            UnitQuaternion::from_rotation_matrix(&rot),
-        );
-        Ok(Camera {
-            intrinsics: k.clone(),
-            world_from_cam,
-            cam_from_world: world_from_cam.inverse(),
-        })
+        let world_from_cam =
+            Isometry3::from_parts(Translation3::from(eye.coords), UnitQuaternion::from_rotation_matrix(&rot));
+        Ok(Camera { intrinsics: k.clone(), world_from_cam, cam_from_world: world_from_cam.inverse() })
     }
 }
 
@@ -146,10 +118,7 @@ impl Camera {
     pub fn ray_at(&self, u: f64, v: f64) -> Ray {
         let k = &self.intrinsics;
         let d = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-        Ray {
-            origin: Point3::from(self.world_from_cam.translation.vector),
-            dir: self.world_from_cam.rotation * d,
-        }
+        Ray { origin: Point3::from(self.world_from_cam.translation.vector), dir: self.world_from_cam.rotation * d }
     }
 
     /// Projects a camera-frame point to (u, v) pixels; `None` behind the camera.

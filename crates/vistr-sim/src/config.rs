@@ -104,9 +104,7 @@ fn standard_runs() -> Vec<RunSpec> {
         runs.push(RunSpec {
             id: format!("holdout-{i}"),
             cycles: 4,
-            kind: RunKindSpec::Nominal {
-                split: Split::Holdout,
-            },
+            kind: RunKindSpec::Nominal { split: Split::Holdout },
         });
     }
     for sev in PAPER_SEVERITIES_CM {
@@ -114,18 +112,13 @@ fn standard_runs() -> Vec<RunSpec> {
             runs.push(RunSpec {
                 id: format!("replay-{sev}cm-r{r}"),
                 cycles: 4,
-                kind: RunKindSpec::Attack(AttackSpec::Replay {
-                    severity_cm: sev,
-                    ramp: false,
-                    onset_cycle: 1,
-                }),
+                kind: RunKindSpec::Attack(AttackSpec::Replay { severity_cm: sev, ramp: false, onset_cycle: 1 }),
             });
         }
     }
-    for (profile, name, joints, magnitude_deg) in [
-        (InjectionProfile::Step, "step", vec![1], 0.5),
-        (InjectionProfile::Ramp, "ramp", vec![0], 1.0),
-    ] {
+    for (profile, name, joints, magnitude_deg) in
+        [(InjectionProfile::Step, "step", vec![1], 0.5), (InjectionProfile::Ramp, "ramp", vec![0], 1.0)]
+    {
         for r in 1..=2 {
             runs.push(RunSpec {
                 id: format!("injection-{name}-r{r}"),
@@ -143,11 +136,7 @@ fn standard_runs() -> Vec<RunSpec> {
         runs.push(RunSpec {
             id: format!("stealthy-1cm-r{r}"),
             cycles: 4,
-            kind: RunKindSpec::Attack(AttackSpec::Replay {
-                severity_cm: 1.0,
-                ramp: true,
-                onset_cycle: 1,
-            }),
+            kind: RunKindSpec::Attack(AttackSpec::Replay { severity_cm: 1.0, ramp: true, onset_cycle: 1 }),
         });
     }
     runs
@@ -164,10 +153,7 @@ impl SimConfig {
             fps: 30.0,
             camera: CameraConfig::overhead(width, height),
             gripper: GripperConfig::default(),
-            job: JobConfig {
-                timing,
-                ..JobConfig::default()
-            },
+            job: JobConfig { timing, ..JobConfig::default() },
             noise: NoiseConfig::default(),
             runs: standard_runs(),
         }
@@ -193,10 +179,7 @@ impl SimConfig {
         self.job.check()?;
         self.noise.check()?;
         if self.runs.is_empty() {
-            return Err(SimError::InvalidConfig {
-                field: "runs".into(),
-                reason: "no runs to record".into(),
-            });
+            return Err(SimError::InvalidConfig { field: "runs".into(), reason: "no runs to record".into() });
         }
         let mut ids = std::collections::HashSet::new();
         for (i, run) in self.runs.iter().enumerate() {

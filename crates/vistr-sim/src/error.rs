@@ -26,9 +26,7 @@ pub enum SimError {
         iterations: usize,
     },
     /// A joint angle lies outside the robot's limits.
-    #[error(
-        "joint {joint} = {value_deg:.3} deg is outside its limits [{lower_deg:.1}, {upper_deg:.1}] deg"
-    )]
+    #[error("joint {joint} = {value_deg:.3} deg is outside its limits [{lower_deg:.1}, {upper_deg:.1}] deg")]
     JointLimit {
         /// Joint name.
         joint: &'static str,
@@ -55,6 +53,9 @@ pub enum SimError {
         /// Frame index within the run.
         frame: usize,
     },
+    /// Writing the dataset failed.
+    #[error(transparent)]
+    Data(#[from] vistr_data::DataError),
     /// Writing the preview image failed.
     #[error("cannot write preview image {path}: {source}")]
     Image {

@@ -20,12 +20,7 @@ pub struct IkSettings {
 
 impl Default for IkSettings {
     fn default() -> Self {
-        Self {
-            max_iterations: 200,
-            position_tolerance_m: 1e-9,
-            rotation_tolerance_rad: 1e-9,
-            initial_damping: 1e-2,
-        }
+        Self { max_iterations: 200, position_tolerance_m: 1e-9, rotation_tolerance_rad: 1e-9, initial_damping: 1e-2 }
     }
 }
 
@@ -48,12 +43,7 @@ fn split_norms(e: &Vector6<f64>) -> (f64, f64) {
 /// # Errors
 /// [`SimError::IkNotConverged`] if the tolerance is not reached (unreachable pose or a seed on
 /// another branch), [`SimError::JointLimit`] if the solution violates a joint limit.
-pub fn solve_ik(
-    robot: &Robot,
-    target: &Isometry3<f64>,
-    seed: &Joints,
-    settings: &IkSettings,
-) -> Result<Joints> {
+pub fn solve_ik(robot: &Robot, target: &Isometry3<f64>, seed: &Joints, settings: &IkSettings) -> Result<Joints> {
     let mut q = *seed;
     let mut err = pose_error(target, &robot.tcp(&q));
     let mut cost = err.norm_squared();
@@ -105,12 +95,5 @@ pub fn solve_ik(
         return Ok(q);
     }
     let p = target.translation.vector;
-    Err(SimError::IkNotConverged {
-        x: p.x,
-        y: p.y,
-        z: p.z,
-        pos_err_m: pe,
-        rot_err_rad: re,
-        iterations,
-    })
+    Err(SimError::IkNotConverged { x: p.x, y: p.y, z: p.z, pos_err_m: pe, rot_err_rad: re, iterations })
 }

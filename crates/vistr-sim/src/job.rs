@@ -174,18 +174,14 @@ pub struct KeyPoses {
     pub place: (Isometry3<f64>, Joints),
 }
 
-/// Gripper pointing straight down, its fingers' travel across the radial direction.
-fn downward_pose(p: [f64; 3]) -> Isometry3<f64> {
+/// Gripper pointing straight down at `p`, oriented as the wrist would be with the arm turned
+/// towards `p` and R = T = 0 (its orientation at S = L = U = R = T = 0, B = -90°, rotated about
+/// the vertical): the wrist then reaches the pose without rolling.
+fn downward_pose(robot: &Robot, p: [f64; 3]) -> Isometry3<f64> {
     let yaw = p[1].atan2(p[0]);
-    let z = Vector3::new(0.0, 0.0, -1.0);
-    let x = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
-    let y = z.cross(&x);
-    let rot =
-        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[x, y, z]));
-    Isometry3::from_parts(
-        Translation3::from(Vector3::from(p)),
-        UnitQuaternion::from_rotation_matrix(&rot),
-    )
+    let canonical = robot.tcp(&[0.0, 0.0, 0.0, 0.0, -std::f64::consts::FRAC_PI_2, 0.0]).rotation;
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * canonical;
+    Isometry3::from_parts(Translation3::from(Vector3::from(p)), rot)
 }
 
 impl JobConfig {
@@ -226,19 +222,14 @@ impl JobConfig {
     ///
     /// # Errors
     /// IK failures ([`SimError::IkNotConverged`], [`SimError::JointLimit`]).
-    pub fn key_poses(
-        &self,
-        robot: &Robot,
-        pick_drop_m: f64,
-        place_drop_m: f64,
-    ) -> Result<KeyPoses> {
+    pub fn key_poses(&self, robot: &Robot, pick_drop_m: f64, place_drop_m: f64) -> Result<KeyPoses> {
         let ik = IkSettings::default();
         let home: Joints = self.home_deg.map(f64::to_radians);
         robot.check_limits(&home)?;
         let above = |p: [f64; 3]| [p[0], p[1], p[2] + self.approach_height_m];
         let lowered = |p: [f64; 3], d: f64| [p[0], p[1], p[2] - d];
         let solve_near = |p: [f64; 3], seed: &Joints| -> Result<(Isometry3<f64>, Joints)> {
-            let pose = downward_pose(p);
+            let pose = downward_pose(robot, p);
             // Turn the seed's S axis towards the target, so the solver stays on the taught branch.
             let mut s = *seed;
             s[0] = p[1].atan2(p[0]);
@@ -248,13 +239,7 @@ impl JobConfig {
         let pick = solve_near(lowered(self.pick_m, pick_drop_m), &approach_pick.1)?;
         let approach_place = solve_near(above(self.place_m), &approach_pick.1)?;
         let place = solve_near(lowered(self.place_m, place_drop_m), &approach_place.1)?;
-        Ok(KeyPoses {
-            home,
-            approach_pick,
-            pick,
-            approach_place,
-            place,
-        })
+        Ok(KeyPoses { home, approach_pick, pick, approach_place, place })
     }
 }
 
@@ -288,10 +273,7 @@ impl CyclePlan {
             Segment {
                 phase: Phase::ToPick,
                 duration_s: t.to_pick_s,
-                motion: Motion::Joint {
-                    from: keys.home,
-                    to: keys.approach_pick.1,
-                },
+                motion: Motion::Joint { from: keys.home, to: keys.approach_pick.1 },
                 grip: (1.0, 1.0),
             },
             Segment {
@@ -315,10 +297,7 @@ impl CyclePlan {
             Segment {
                 phase: Phase::Transfer,
                 duration_s: t.transfer_s,
-                motion: Motion::Joint {
-                    from: keys.approach_pick.1,
-                    to: keys.approach_place.1,
-                },
+                motion: Motion::Joint { from: keys.approach_pick.1, to: keys.approach_place.1 },
                 grip: (0.0, 0.0),
             },
             Segment {
@@ -342,10 +321,7 @@ impl CyclePlan {
             Segment {
                 phase: Phase::Return,
                 duration_s: t.return_s,
-                motion: Motion::Joint {
-                    from: keys.approach_place.1,
-                    to: keys.home,
-                },
+                motion: Motion::Joint { from: keys.approach_place.1, to: keys.home },
                 grip: (1.0, 1.0),
             },
         ];
@@ -355,11 +331,7 @@ impl CyclePlan {
             starts.push(acc);
             acc += s.duration_s;
         }
-        Self {
-            segments,
-            starts,
-            duration_s: acc,
-        }
+        Self { segments, starts, duration_s: acc }
     }
 
     /// Duration of the cycle (s).
@@ -401,9 +373,7 @@ impl CyclePlan {
         let s = min_jerk(tau);
         let grip = match seg.phase {
             // The gripper needs about half the dwell to close or open.
-            Phase::DwellPick | Phase::DwellPlace => {
-                seg.grip.0 + (seg.grip.1 - seg.grip.0) * min_jerk(2.0 * tau)
-            }
+            Phase::DwellPick | Phase::DwellPlace => seg.grip.0 + (seg.grip.1 - seg.grip.0) * min_jerk(2.0 * tau),
             _ => seg.grip.0 + (seg.grip.1 - seg.grip.0) * s,
         };
         let q = match &seg.motion {

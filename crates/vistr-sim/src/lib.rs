@@ -17,6 +17,7 @@ mod robot;
 mod seed;
 mod shapes;
 mod sim;
+mod simulate;
 
 pub use attack::{AttackSpec, InjectionProfile};
 pub use body::{ArmBody, GripperConfig};
@@ -32,3 +33,4 @@ pub use render::{render, render_brute_force};
 pub use robot::{JOINTS, JointSpec, Joints, LinkFrames, Robot};
 pub use shapes::{Ray, Shape};
 pub use sim::{RunTrace, Simulator};
+pub use simulate::{Progress, SimSummary, dataset_info, simulate};

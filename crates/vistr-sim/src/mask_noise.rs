@@ -136,21 +136,13 @@ fn paint_disk(mask: &mut Mask, r: f64, c: f64, radius: f64, value: bool) {
 pub fn boundary(mask: &Mask) -> Mask {
     let (h, w) = (mask.height(), mask.width());
     let wpr = mask.words_per_row();
-    let pad = if w % 64 == 0 {
-        u64::MAX
-    } else {
-        (1u64 << (w % 64)) - 1
-    };
+    let pad = if w % 64 == 0 { u64::MAX } else { (1u64 << (w % 64)) - 1 };
     let zero = vec![0u64; wpr];
     let mut out = Vec::with_capacity(h * wpr);
     for r in 0..h {
         let cur = mask.row_words(r);
         let up = if r > 0 { mask.row_words(r - 1) } else { &zero };
-        let down = if r + 1 < h {
-            mask.row_words(r + 1)
-        } else {
-            &zero
-        };
+        let down = if r + 1 < h { mask.row_words(r + 1) } else { &zero };
         for i in 0..wpr {
             let left = (cur[i] << 1) | if i > 0 { cur[i - 1] >> 63 } else { 0 };
             let right = (cur[i] >> 1) | if i + 1 < wpr { cur[i + 1] << 63 } else { 0 };

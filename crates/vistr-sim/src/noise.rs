@@ -81,14 +81,7 @@ impl NoiseConfig {
     }
 
     /// Hold jitter (s) of cycle `cycle` of run `run`; each hold keeps at least half its length.
-    pub(crate) fn hold_jitter(
-        &self,
-        seed: u64,
-        run: usize,
-        cycle: usize,
-        fps: f64,
-        holds_s: [f64; 3],
-    ) -> HoldJitter {
+    pub(crate) fn hold_jitter(&self, seed: u64, run: usize, cycle: usize, fps: f64, holds_s: [f64; 3]) -> HoldJitter {
         let mut rng = rng_for(seed, run, Stream::Timing, cycle as u64);
         let sd = self.hold_jitter_frames / fps;
         std::array::from_fn(|i| {
@@ -108,10 +101,7 @@ impl NoiseConfig {
                 (freq, phase)
             })
         });
-        MotionNoise {
-            amplitude: sd * (2.0 / MOTION_TERMS as f64).sqrt(),
-            terms,
-        }
+        MotionNoise { amplitude: sd * (2.0 / MOTION_TERMS as f64).sqrt(), terms }
     }
 
     /// Encoder noise of frame `frame` of run `run`: (time offset in s, angle noise in rad).
@@ -138,11 +128,7 @@ impl MotionNoise {
     /// The joint offsets at time `t` (s from the run start).
     pub(crate) fn at(&self, t: f64) -> Joints {
         std::array::from_fn(|j| {
-            self.terms[j]
-                .iter()
-                .map(|(f, p)| (std::f64::consts::TAU * f * t + p).sin())
-                .sum::<f64>()
-                * self.amplitude
+            self.terms[j].iter().map(|(f, p)| (std::f64::consts::TAU * f * t + p).sin()).sum::<f64>() * self.amplitude
         })
     }
 }

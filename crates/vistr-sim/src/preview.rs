@@ -50,25 +50,16 @@ const GAP: u32 = 4;
 pub fn write_preview(sim: &Simulator, severity_cm: f64, path: &Path) -> Result<Vec<PreviewColumn>> {
     let cfg = sim.config();
     let robot = sim.body().robot();
-    let attacked = cfg
-        .job
-        .key_poses(robot, severity_cm * 1e-2, severity_cm * 1e-2)?;
+    let attacked = cfg.job.key_poses(robot, severity_cm * 1e-2, severity_cm * 1e-2)?;
     let none = [0.0; 3];
     let nominal_plan = CyclePlan::new(sim.key_poses(), &cfg.job.timing, &none);
     let attack_plan = CyclePlan::new(&attacked, &cfg.job.timing, &none);
-    let (w, h) = (
-        cfg.camera.intrinsics.width as u32,
-        cfg.camera.intrinsics.height as u32,
-    );
+    let (w, h) = (cfg.camera.intrinsics.width as u32, cfg.camera.intrinsics.height as u32);
     let cols = PREVIEW_PHASES.len() as u32;
     let mut img = RgbImage::from_pixel(cols * w + (cols + 1) * GAP, 2 * h + 3 * GAP, SEPARATOR);
     let mut out = Vec::new();
     for (i, &(phase, tau)) in PREVIEW_PHASES.iter().enumerate() {
-        let seg = nominal_plan
-            .segments()
-            .iter()
-            .position(|s| s.phase == phase)
-            .expect("every phase is in the cycle");
+        let seg = nominal_plan.segments().iter().position(|s| s.phase == phase).expect("every phase is in the cycle");
         let t = nominal_plan.time_of(seg, tau);
         let (qn, gn) = nominal_plan.eval(robot, t)?;
         let (qa, ga) = attack_plan.eval(robot, t)?;
@@ -76,10 +67,7 @@ pub fn write_preview(sim: &Simulator, severity_cm: f64, path: &Path) -> Result<V
         let x0 = GAP + i as u32 * (w + GAP);
         for r in 0..h {
             for c in 0..w {
-                let (n, a) = (
-                    mn.get(r as usize, c as usize),
-                    ma.get(r as usize, c as usize),
-                );
+                let (n, a) = (mn.get(r as usize, c as usize), ma.get(r as usize, c as usize));
                 img.put_pixel(x0 + c, GAP + r, if n { BOTH } else { BACKGROUND });
                 let colour = match (n, a) {
                     (true, true) => BOTH,
@@ -90,17 +78,10 @@ pub fn write_preview(sim: &Simulator, severity_cm: f64, path: &Path) -> Result<V
                 img.put_pixel(x0 + c, 2 * GAP + h + r, colour);
             }
         }
-        out.push(PreviewColumn {
-            phase,
-            nominal_pixels: mn.count_ones(),
-            differing_pixels: mn.count_differing(&ma),
-        });
+        out.push(PreviewColumn { phase, nominal_pixels: mn.count_ones(), differing_pixels: mn.count_differing(&ma) });
     }
     let tmp = path.with_extension("png.tmp");
-    let err = |source| SimError::Image {
-        path: path.display().to_string(),
-        source,
-    };
+    let err = |source| SimError::Image { path: path.display().to_string(), source };
     img.save_with_format(&tmp, ImageFormat::Png).map_err(err)?;
     std::fs::rename(&tmp, path).map_err(|e| err(image::ImageError::IoError(e)))?;
     Ok(out)

@@ -21,18 +21,8 @@ struct Bounds {
 fn bounds(shape: &Shape, camera: &Camera) -> Option<Bounds> {
     let k = camera.intrinsics();
     let (w, h) = (k.width, k.height);
-    let full = Bounds {
-        r0: 0,
-        r1: h - 1,
-        c0: 0,
-        c1: w - 1,
-    };
-    let (mut umin, mut umax, mut vmin, mut vmax) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
+    let full = Bounds { r0: 0, r1: h - 1, c0: 0, c1: w - 1 };
+    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for corner in shape.bounding_corners(camera.cam_from_world()) {
         let Some((u, v)) = camera.project_cam(&corner) else {
             // Part of the box is behind the camera: fall back to testing the whole image.
@@ -50,12 +40,7 @@ fn bounds(shape: &Shape, camera: &Camera) -> Option<Bounds> {
     if c0 > c1 || r0 > r1 {
         return None;
     }
-    Some(Bounds {
-        r0: r0 as usize,
-        r1: r1 as usize,
-        c0: c0 as usize,
-        c1: c1 as usize,
-    })
+    Some(Bounds { r0: r0 as usize, r1: r1 as usize, c0: c0 as usize, c1: c1 as usize })
 }
 
 /// Sets columns `c0..=c1` of a packed row.
@@ -64,11 +49,7 @@ fn set_span(row: &mut [u64], c0: usize, c1: usize) {
     for (wi, word) in row.iter_mut().enumerate().take(w1 + 1).skip(w0) {
         let lo = if wi == w0 { c0 % 64 } else { 0 };
         let hi = if wi == w1 { c1 % 64 } else { 63 };
-        let bits = if hi - lo == 63 {
-            u64::MAX
-        } else {
-            ((1u64 << (hi - lo + 1)) - 1) << lo
-        };
+        let bits = if hi - lo == 63 { u64::MAX } else { ((1u64 << (hi - lo + 1)) - 1) << lo };
         *word |= bits;
     }
 }
@@ -84,26 +65,17 @@ pub fn render(shapes: &[Shape], camera: &Camera) -> Mask {
     let k = camera.intrinsics();
     let (h, w) = (k.height, k.width);
     let words_per_row = w.div_ceil(64);
-    let boxes: Vec<(Shape, Bounds)> = shapes
-        .iter()
-        .filter_map(|s| bounds(s, camera).map(|b| (*s, b)))
-        .collect();
+    let boxes: Vec<(Shape, Bounds)> = shapes.iter().filter_map(|s| bounds(s, camera).map(|b| (*s, b))).collect();
     let mut words = vec![0u64; h * words_per_row];
-    words
-        .par_chunks_mut(words_per_row)
-        .enumerate()
-        .for_each(|(r, row)| {
-            for (shape, b) in boxes.iter().filter(|(_, b)| (b.r0..=b.r1).contains(&r)) {
-                let Some(left) = (b.c0..=b.c1).find(|&c| shape.hit(&camera.pixel_ray(r, c))) else {
-                    continue;
-                };
-                let right = (left..=b.c1)
-                    .rev()
-                    .find(|&c| shape.hit(&camera.pixel_ray(r, c)))
-                    .unwrap_or(left);
-                set_span(row, left, right);
-            }
-        });
+    words.par_chunks_mut(words_per_row).enumerate().for_each(|(r, row)| {
+        for (shape, b) in boxes.iter().filter(|(_, b)| (b.r0..=b.r1).contains(&r)) {
+            let Some(left) = (b.c0..=b.c1).find(|&c| shape.hit(&camera.pixel_ray(r, c))) else {
+                continue;
+            };
+            let right = (left..=b.c1).rev().find(|&c| shape.hit(&camera.pixel_ray(r, c))).unwrap_or(left);
+            set_span(row, left, right);
+        }
+    });
     Mask::from_words(h, w, words)
 }
 

@@ -52,13 +52,7 @@ pub struct LinkFrames {
     pub tcp: Isometry3<f64>,
 }
 
-fn joint(
-    name: &'static str,
-    origin: [f64; 3],
-    axis: [f64; 3],
-    lower_deg: f64,
-    upper_deg: f64,
-) -> JointSpec {
+fn joint(name: &'static str, origin: [f64; 3], axis: [f64; 3], lower_deg: f64, upper_deg: f64) -> JointSpec {
     JointSpec {
         name,
         origin: Vector3::from(origin),
@@ -83,11 +77,7 @@ impl Robot {
             flange: Isometry3::translation(0.080, 0.0, 0.0),
             tool0: Isometry3::from_parts(
                 Translation3::identity(),
-                UnitQuaternion::from_euler_angles(
-                    std::f64::consts::PI,
-                    -std::f64::consts::FRAC_PI_2,
-                    0.0,
-                ),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, -std::f64::consts::FRAC_PI_2, 0.0),
             ),
             tcp: Isometry3::translation(0.0, 0.0, tcp_offset_m),
         }
@@ -133,11 +123,7 @@ impl Robot {
             links[i + 1] = links[i] * local;
         }
         let tool0 = links[JOINTS] * self.flange * self.tool0;
-        LinkFrames {
-            links,
-            tool0,
-            tcp: tool0 * self.tcp,
-        }
+        LinkFrames { links, tool0, tcp: tool0 * self.tcp }
     }
 
     /// The tool centre point pose in the base frame.

@@ -62,11 +62,7 @@ fn ray_segment_dist2(ray: &Ray, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
         }
     }
     // Edge t = 0: s free in [0, 1].
-    let s0 = if ee > 0.0 {
-        (ew / ee).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let s0 = if ee > 0.0 { (ew / ee).clamp(0.0, 1.0) } else { 0.0 };
     // Edges s = 0 and s = 1: t free in [0, ∞).
     let t0 = (-dw / dd).max(0.0);
     let t1 = ((de - dw) / dd).max(0.0);
@@ -115,19 +111,9 @@ impl Shape {
     /// The solid moved by `iso`.
     pub fn transformed(&self, iso: &Isometry3<f64>) -> Shape {
         match *self {
-            Shape::Sphere { center, radius } => Shape::Sphere {
-                center: iso * center,
-                radius,
-            },
-            Shape::Capsule { a, b, radius } => Shape::Capsule {
-                a: iso * a,
-                b: iso * b,
-                radius,
-            },
-            Shape::Cuboid { pose, half } => Shape::Cuboid {
-                pose: iso * pose,
-                half,
-            },
+            Shape::Sphere { center, radius } => Shape::Sphere { center: iso * center, radius },
+            Shape::Capsule { a, b, radius } => Shape::Capsule { a: iso * a, b: iso * b, radius },
+            Shape::Cuboid { pose, half } => Shape::Cuboid { pose: iso * pose, half },
         }
     }
 

@@ -67,13 +67,7 @@ impl Simulator {
         let body = ArmBody::gp8(config.gripper.clone());
         let camera = config.camera.build()?;
         let nominal_keys = config.job.key_poses(body.robot(), 0.0, 0.0)?;
-        Ok(Self {
-            config,
-            body,
-            camera,
-            world_from_base: Isometry3::identity(),
-            nominal_keys,
-        })
+        Ok(Self { config, body, camera, world_from_base: Isometry3::identity(), nominal_keys })
     }
 
     /// The configuration.
@@ -110,18 +104,13 @@ impl Simulator {
         let holds = [timing.home_hold_s, timing.dwell_s, timing.dwell_s];
         (0..spec.cycles)
             .map(|c| {
-                let (dp, dq) = self
-                    .attack(run)
-                    .map_or((0.0, 0.0), |a| a.drops_m(c, spec.cycles));
+                let (dp, dq) = self.attack(run).map_or((0.0, 0.0), |a| a.drops_m(c, spec.cycles));
                 let keys = if dp == 0.0 && dq == 0.0 {
                     self.nominal_keys.clone()
                 } else {
                     self.config.job.key_poses(self.body.robot(), dp, dq)?
                 };
-                let jitter = self
-                    .config
-                    .noise
-                    .hold_jitter(seed, run, c, self.config.fps, holds);
+                let jitter = self.config.noise.hold_jitter(seed, run, c, self.config.fps, holds);
                 Ok(CyclePlan::new(&keys, timing, &jitter))
             })
             .collect()
@@ -136,11 +125,7 @@ impl Simulator {
     /// If `run` is not an index of the configuration's runs.
     #[track_caller]
     pub fn trace(&self, run: usize, seed: u64) -> Result<RunTrace> {
-        assert!(
-            run < self.config.runs.len(),
-            "run index {run} out of range ({} runs)",
-            self.config.runs.len()
-        );
+        assert!(run < self.config.runs.len(), "run index {run} out of range ({} runs)", self.config.runs.len());
         let fps = self.config.fps;
         let robot = self.body.robot();
         let plans = self.plans(run, seed)?;
@@ -153,12 +138,7 @@ impl Simulator {
         starts.push(acc);
         let total = acc;
         let motion = self.config.noise.motion_noise(seed, run);
-        let cycle_at = |t: f64| {
-            starts
-                .partition_point(|&s| s <= t)
-                .saturating_sub(1)
-                .min(plans.len() - 1)
-        };
+        let cycle_at = |t: f64| starts.partition_point(|&s| s <= t).saturating_sub(1).min(plans.len() - 1);
         let executed = |t: f64| -> Result<(Joints, f64)> {
             let t = t.clamp(0.0, total);
             let c = cycle_at(t);
@@ -179,10 +159,7 @@ impl Simulator {
             let (qr, _) = executed(t + dt)?;
             reported.push(std::array::from_fn(|j| qr[j] + eps[j]));
         }
-        let cycle_start_frames: Vec<usize> = starts[..plans.len()]
-            .iter()
-            .map(|&s| (s * fps).ceil() as usize)
-            .collect();
+        let cycle_start_frames: Vec<usize> = starts[..plans.len()].iter().map(|&s| (s * fps).ceil() as usize).collect();
         let mut onset_frame = None;
         let mut replayed_from = vec![None; frames];
         if let Some(attack) = self.attack(run) {
@@ -205,12 +182,7 @@ impl Simulator {
                         replayed_from[k] = Some(src);
                     }
                 }
-                AttackSpec::Injection {
-                    joints,
-                    magnitude_deg,
-                    profile,
-                    ..
-                } => {
+                AttackSpec::Injection { joints, magnitude_deg, profile, .. } => {
                     let m = magnitude_deg.to_radians();
                     let span = (frames - onset).max(1) as f64;
                     for (k, rep) in reported.iter_mut().enumerate().skip(onset) {
@@ -239,29 +211,17 @@ impl Simulator {
 
     /// The exact silhouette of the arm at joints `q` with gripper opening `grip`.
     pub fn render_clean(&self, q: &Joints, grip: f64) -> Mask {
-        render(
-            &self.body.shapes(q, grip, &self.world_from_base),
-            &self.camera,
-        )
+        render(&self.body.shapes(q, grip, &self.world_from_base), &self.camera)
     }
 
     /// The camera mask of frame `frame` of a trace: the exact silhouette with tracker noise.
     ///
     /// # Errors
     /// [`SimError::OutOfView`] if the silhouette touches the image border.
-    pub fn frame_mask(
-        &self,
-        trace: &RunTrace,
-        run: usize,
-        frame: usize,
-        seed: u64,
-    ) -> Result<Mask> {
+    pub fn frame_mask(&self, trace: &RunTrace, run: usize, frame: usize, seed: u64) -> Result<Mask> {
         let mut mask = self.render_clean(&trace.truth[frame], trace.grip[frame]);
         if touches_border(&mask) {
-            return Err(SimError::OutOfView {
-                run: trace.id.clone(),
-                frame,
-            });
+            return Err(SimError::OutOfView { run: trace.id.clone(), frame });
         }
         let mut rng = rng_for(seed, run, Stream::Mask, frame as u64);
         self.config.noise.mask.apply(&mut mask, &mut rng);

@@ -19,19 +19,11 @@ fn fk_matches_hand_computed_poses() {
     let tcp = |q: Joints| robot.tcp(&q);
     // All zeros: upper arm vertical, forearm horizontal, tool along +x.
     let p = tcp([0.0; 6]);
-    assert_close(
-        &p.translation.vector,
-        [0.040 + 0.340 + 0.080 + TCP, 0.0, 0.330 + 0.345 + 0.040],
-        1e-12,
-    );
+    assert_close(&p.translation.vector, [0.040 + 0.340 + 0.080 + TCP, 0.0, 0.330 + 0.345 + 0.040], 1e-12);
     assert_close(&(p.rotation * Vector3::z()), [1.0, 0.0, 0.0], 1e-12);
     // B = -90 deg: the tool points straight down from the wrist centre.
     let p = tcp([0.0, 0.0, 0.0, 0.0, -90f64.to_radians(), 0.0]);
-    assert_close(
-        &p.translation.vector,
-        [0.380, 0.0, 0.715 - 0.080 - TCP],
-        1e-12,
-    );
+    assert_close(&p.translation.vector, [0.380, 0.0, 0.715 - 0.080 - TCP], 1e-12);
     assert_close(&(p.rotation * Vector3::z()), [0.0, 0.0, -1.0], 1e-12);
     // S = +90 deg swings the arm to +y.
     let p = tcp([90f64.to_radians(), 0.0, 0.0, 0.0, 0.0, 0.0]);
@@ -39,27 +31,15 @@ fn fk_matches_hand_computed_poses() {
     // L = +90 deg tilts the upper arm forward: elbow at (0.385, 0, 0.33); the forearm offset
     // (0.34, 0, 0.04) turns into (0.04, 0, -0.34) and the tool points down.
     let p = tcp([0.0, 90f64.to_radians(), 0.0, 0.0, 0.0, 0.0]);
-    assert_close(
-        &p.translation.vector,
-        [0.425, 0.0, -0.010 - 0.080 - TCP],
-        1e-12,
-    );
+    assert_close(&p.translation.vector, [0.425, 0.0, -0.010 - 0.080 - TCP], 1e-12);
     // U = +90 deg raises the forearm: wrist at (0.04 - 0.04, 0, 0.675 + 0.34).
     let p = tcp([0.0, 0.0, 90f64.to_radians(), 0.0, 0.0, 0.0]);
-    assert_close(
-        &p.translation.vector,
-        [0.0, 0.0, 0.675 + 0.340 + 0.080 + TCP],
-        1e-12,
-    );
+    assert_close(&p.translation.vector, [0.0, 0.0, 0.675 + 0.340 + 0.080 + TCP], 1e-12);
 }
 
 #[test]
 fn fk_matches_scipy_fixture() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/sim/gp8_fk.json"
-    ))
-    .unwrap();
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/sim/gp8_fk.json")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
     let robot = Robot::gp8(json["tcp_offset_m"].as_f64().unwrap());
     let cases = json["cases"].as_array().unwrap();
@@ -140,29 +120,15 @@ fn ik_round_trips_below_a_hundredth_of_a_millimetre() {
 fn ik_reports_unreachable_pose() {
     let robot = Robot::gp8(TCP);
     let target = Isometry3::translation(2.0, 0.0, 0.5);
-    let err = solve_ik(
-        &robot,
-        &target,
-        &[0.0, 0.0, 0.0, 0.0, -1.5, 0.0],
-        &IkSettings::default(),
-    )
-    .unwrap_err();
+    let err = solve_ik(&robot, &target, &[0.0, 0.0, 0.0, 0.0, -1.5, 0.0], &IkSettings::default()).unwrap_err();
     assert!(matches!(err, SimError::IkNotConverged { .. }), "{err}");
-    assert!(
-        err.to_string().contains("(2.0000, 0.0000, 0.5000)"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("(2.0000, 0.0000, 0.5000)"), "{err}");
 }
 
 #[test]
 fn joint_limits_are_checked_with_values() {
     let robot = Robot::gp8(TCP);
-    let err = robot
-        .check_limits(&[0.0, 150f64.to_radians(), 0.0, 0.0, 0.0, 0.0])
-        .unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "joint l = 150.000 deg is outside its limits [-65.0, 145.0] deg"
-    );
+    let err = robot.check_limits(&[0.0, 150f64.to_radians(), 0.0, 0.0, 0.0, 0.0]).unwrap_err();
+    assert_eq!(err.to_string(), "joint l = 150.000 deg is outside its limits [-65.0, 145.0] deg");
     assert!(robot.check_limits(&[0.0, 0.0, 0.0, 0.0, -1.5, 0.0]).is_ok());
 }

@@ -3,9 +3,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use vistr_data::Mask;
-use vistr_sim::{
-    ArmBody, CameraConfig, GripperConfig, Intrinsics, Shape, render, render_brute_force,
-};
+use vistr_sim::{ArmBody, CameraConfig, GripperConfig, Intrinsics, Shape, render, render_brute_force};
 
 /// A camera at the origin looking along +z, image x along world +x, image y along world +y.
 fn axis_camera(f: f64) -> vistr_sim::Camera {
@@ -13,14 +11,7 @@ fn axis_camera(f: f64) -> vistr_sim::Camera {
         eye: [0.0, 0.0, 0.0],
         target: [0.0, 0.0, 1.0],
         up: [0.0, -1.0, 0.0],
-        intrinsics: Intrinsics {
-            width: 640,
-            height: 480,
-            fx: f,
-            fy: f,
-            cx: 320.0,
-            cy: 240.0,
-        },
+        intrinsics: Intrinsics { width: 640, height: 480, fx: f, fy: f, cx: 320.0, cy: 240.0 },
     }
     .build()
     .unwrap()
@@ -54,54 +45,31 @@ fn sphere_on_axis_projects_to_its_tangent_cone_circle() {
     let f = 500.0;
     let cam = axis_camera(f);
     let (r, d) = (0.3, 2.0);
-    let mask = render(
-        &[Shape::Sphere {
-            center: Point3::new(0.0, 0.0, d),
-            radius: r,
-        }],
-        &cam,
-    );
+    let mask = render(&[Shape::Sphere { center: Point3::new(0.0, 0.0, d), radius: r }], &cam);
     let rho = f * r / (d * d - r * r).sqrt();
     let (n, u, v) = moments(&mask);
     let area = std::f64::consts::PI * rho * rho;
     // Pixel counting of a disk errs by O(sqrt(perimeter)); 0.3 % is about 3 sigma here.
     assert!((n - area).abs() < 0.003 * area, "area {n} vs {area}");
-    assert!(
-        (u - 320.0).abs() < 0.02 && (v - 240.0).abs() < 0.02,
-        "centroid ({u}, {v})"
-    );
+    assert!((u - 320.0).abs() < 0.02 && (v - 240.0).abs() < 0.02, "centroid ({u}, {v})");
 }
 
 #[test]
 fn off_axis_sphere_projects_to_the_conic_ellipse() {
     let f = 450.0;
     let cam = axis_camera(f);
-    for (center, radius) in [
-        (Vector3::new(0.6, 0.0, 1.8), 0.25),
-        (Vector3::new(-0.5, 0.0, 2.2), 0.35),
-    ] {
+    for (center, radius) in [(Vector3::new(0.6, 0.0, 1.8), 0.25), (Vector3::new(-0.5, 0.0, 2.2), 0.35)] {
         // A capsule with coincident ends is a sphere: test that code path too.
         for shape in [
-            Shape::Sphere {
-                center: Point3::from(center),
-                radius,
-            },
-            Shape::Capsule {
-                a: Point3::from(center),
-                b: Point3::from(center),
-                radius,
-            },
+            Shape::Sphere { center: Point3::from(center), radius },
+            Shape::Capsule { a: Point3::from(center), b: Point3::from(center), radius },
         ] {
             let mask = render(&[shape], &cam);
             let (a, b, x0) = sphere_ellipse(center, radius);
             let area = std::f64::consts::PI * a * b * f * f;
             let (n, u, v) = moments(&mask);
             assert!((n - area).abs() < 0.003 * area, "area {n} vs {area}");
-            assert!(
-                (u - (320.0 + f * x0)).abs() < 0.05,
-                "u {u} vs {}",
-                320.0 + f * x0
-            );
+            assert!((u - (320.0 + f * x0)).abs() < 0.05, "u {u} vs {}", 320.0 + f * x0);
             assert!((v - 240.0).abs() < 0.05, "v {v}");
             // The projection of the centre is not the centroid: the test can tell them apart.
             assert!((320.0 + f * center.x / center.z - u).abs() > 0.5);
@@ -114,19 +82,12 @@ fn face_on_box_projects_to_its_front_face_rectangle() {
     let f = 600.0;
     let cam = axis_camera(f);
     let (hx, hy, hz, d) = (0.213, 0.117, 0.1, 2.0);
-    let shape = Shape::Cuboid {
-        pose: Isometry3::translation(0.0, 0.0, d),
-        half: Vector3::new(hx, hy, hz),
-    };
+    let shape = Shape::Cuboid { pose: Isometry3::translation(0.0, 0.0, d), half: Vector3::new(hx, hy, hz) };
     let mask = render(&[shape], &cam);
     let (half_w, half_h) = (f * hx / (d - hz), f * hy / (d - hz));
     // Pixel centres strictly inside the rectangle: exact count.
-    let count =
-        |cx: f64, half: f64| ((cx + half - 0.5).floor() - (cx - half - 0.5).ceil() + 1.0) as usize;
-    assert_eq!(
-        mask.count_ones(),
-        count(320.0, half_w) * count(240.0, half_h)
-    );
+    let count = |cx: f64, half: f64| ((cx + half - 0.5).floor() - (cx - half - 0.5).ceil() + 1.0) as usize;
+    assert_eq!(mask.count_ones(), count(320.0, half_w) * count(240.0, half_h));
     let (_, u, v) = moments(&mask);
     assert!((u - 320.0).abs() < 1e-9 && (v - 240.0).abs() < 1e-9);
 }
@@ -153,21 +114,11 @@ fn span_renderer_equals_brute_force_on_arm_poses() {
 #[test]
 fn shape_behind_the_camera_is_invisible_and_straddling_shape_is_exact() {
     let cam = axis_camera(400.0);
-    let behind = Shape::Sphere {
-        center: Point3::new(0.0, 0.0, -2.0),
-        radius: 0.5,
-    };
+    let behind = Shape::Sphere { center: Point3::new(0.0, 0.0, -2.0), radius: 0.5 };
     assert_eq!(render(&[behind], &cam).count_ones(), 0);
     // A capsule from behind the camera to in front of it: bounds fall back to the whole image.
-    let straddle = Shape::Capsule {
-        a: Point3::new(0.3, 0.0, -1.0),
-        b: Point3::new(0.3, 0.1, 3.0),
-        radius: 0.05,
-    };
+    let straddle = Shape::Capsule { a: Point3::new(0.3, 0.0, -1.0), b: Point3::new(0.3, 0.1, 3.0), radius: 0.05 };
     let fast = render(&[straddle], &cam);
     assert!(fast.count_ones() > 0);
-    assert_eq!(
-        fast.count_differing(&render_brute_force(&[straddle], &cam)),
-        0
-    );
+    assert_eq!(fast.count_differing(&render_brute_force(&[straddle], &cam)), 0);
 }
