@@ -16,6 +16,7 @@ mod render;
 mod robot;
 mod seed;
 mod shapes;
+mod signature;
 mod sim;
 mod simulate;
 
@@ -29,8 +30,9 @@ pub use job::{CyclePlan, JobConfig, JobTiming, KeyPoses, Motion, Phase, Segment,
 pub use mask_noise::{MaskNoiseConfig, boundary};
 pub use noise::NoiseConfig;
 pub use preview::{PREVIEW_PHASES, PreviewColumn, write_preview};
-pub use render::{render, render_brute_force};
+pub use render::{render, render_brute_force, render_world_rays};
 pub use robot::{JOINTS, JointSpec, Joints, LinkFrames, Robot};
 pub use shapes::{Ray, Shape};
+pub use signature::{AttackSignature, attack_signature};
 pub use sim::{RunTrace, Simulator};
 pub use simulate::{Progress, SimSummary, dataset_info, simulate};

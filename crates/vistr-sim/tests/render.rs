@@ -3,7 +3,9 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use vistr_data::Mask;
-use vistr_sim::{ArmBody, CameraConfig, GripperConfig, Intrinsics, Shape, render, render_brute_force};
+use vistr_sim::{
+    ArmBody, CameraConfig, GripperConfig, Intrinsics, Shape, render, render_brute_force, render_world_rays,
+};
 
 /// A camera at the origin looking along +z, image x along world +x, image y along world +y.
 fn axis_camera(f: f64) -> vistr_sim::Camera {
@@ -108,6 +110,8 @@ fn span_renderer_equals_brute_force_on_arm_poses() {
         let slow = render_brute_force(&shapes, &cam);
         assert!(fast.count_ones() > 500, "the arm is visible");
         assert_eq!(fast.count_differing(&slow), 0, "q = {q:?}");
+        // World-frame ray tests agree up to pixels whose centre grazes a surface (rounding).
+        assert!(fast.count_differing(&render_world_rays(&shapes, &cam)) <= 2, "q = {q:?}");
     }
 }
 
@@ -121,4 +125,18 @@ fn shape_behind_the_camera_is_invisible_and_straddling_shape_is_exact() {
     let fast = render(&[straddle], &cam);
     assert!(fast.count_ones() > 0);
     assert_eq!(fast.count_differing(&render_brute_force(&[straddle], &cam)), 0);
+}
+
+#[test]
+fn span_renderer_equals_brute_force_along_a_cycle() {
+    use vistr_sim::{Preset, SimConfig, Simulator};
+    let mut cfg = SimConfig::preset(Preset::Small);
+    cfg.camera = CameraConfig::overhead(320, 240);
+    let sim = Simulator::new(cfg).unwrap();
+    let trace = sim.trace(0, 3).unwrap();
+    for k in (0..trace.len()).step_by(7) {
+        let shapes = sim.body().shapes(&trace.truth[k], trace.grip[k], &Isometry3::identity());
+        let fast = render(&shapes, sim.camera());
+        assert_eq!(fast.count_differing(&render_brute_force(&shapes, sim.camera())), 0, "frame {k}");
+    }
 }
