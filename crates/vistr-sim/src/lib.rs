@@ -29,7 +29,7 @@ pub use ik::{IkSettings, solve_ik};
 pub use job::{CyclePlan, JobConfig, JobTiming, KeyPoses, Motion, Phase, Segment, min_jerk};
 pub use mask_noise::{MaskNoiseConfig, boundary};
 pub use noise::NoiseConfig;
-pub use preview::{PREVIEW_PHASES, PreviewColumn, write_preview};
+pub use preview::{PREVIEW_PHASES, PREVIEW_SEVERITY_CM, PreviewColumn, preview, write_preview};
 pub use render::{render, render_brute_force, render_world_rays};
 pub use robot::{JOINTS, JointSpec, Joints, LinkFrames, Robot};
 pub use shapes::{Ray, Shape};

@@ -39,6 +39,18 @@ const ONLY_NOMINAL: Rgb<u8> = Rgb([40, 200, 230]);
 const SEPARATOR: Rgb<u8> = Rgb([90, 90, 90]);
 const GAP: u32 = 4;
 
+/// Severity (cm) of the attack shown by [`preview`].
+pub const PREVIEW_SEVERITY_CM: f64 = 5.0;
+
+/// Writes the contact sheet of `config` to `path`: a nominal cycle beside a 5 cm replay attack
+/// (see [`write_preview`]).
+///
+/// # Errors
+/// Invalid settings, IK failures, or [`SimError::Image`] if the file cannot be written.
+pub fn preview(config: crate::config::SimConfig, path: &Path) -> Result<Vec<PreviewColumn>> {
+    write_preview(&Simulator::new(config)?, PREVIEW_SEVERITY_CM, path)
+}
+
 /// Writes the contact sheet to `path` (PNG): the top row shows noise-free masks of a nominal
 /// cycle at [`PREVIEW_PHASES`], the bottom row the same phases with the pick and place moved
 /// down by `severity_cm` (white where both agree, red where only the attacked arm is, cyan

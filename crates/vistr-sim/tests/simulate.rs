@@ -177,3 +177,17 @@ fn stealthy_ramp_grows_over_the_attacked_cycles() {
     assert!((depth(1) - (pick_z - 0.0025)).abs() < 1e-4, "{}", depth(1));
     assert!((depth(2) - (pick_z - 0.0075)).abs() < 1e-4, "{}", depth(2));
 }
+
+#[test]
+fn preview_shows_both_rows_and_the_attack() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("sheet.png");
+    let columns = vistr_sim::preview(SimConfig::preset(Preset::Small), &path).unwrap();
+    assert_eq!(columns.len(), vistr_sim::PREVIEW_PHASES.len());
+    // The attack shows at the pick and place dwells, not at home.
+    let at = |p: vistr_sim::Phase| columns.iter().find(|c| c.phase == p).unwrap().differing_pixels;
+    assert_eq!(at(vistr_sim::Phase::HomeHold), 0);
+    assert!(at(vistr_sim::Phase::DwellPick) > 20 && at(vistr_sim::Phase::DwellPlace) > 20);
+    let img = image::open(&path).unwrap();
+    assert_eq!((img.width(), img.height()), (8 * 160 + 9 * 4, 2 * 120 + 3 * 4));
+}
