@@ -13,12 +13,7 @@ impl<T: Element> Tensor<T> {
     #[track_caller]
     pub fn mode_product(&self, mode: usize, u: MatRef<'_, T>) -> Self {
         let (before, size, after) = self.split_at_mode(mode);
-        assert_eq!(
-            u.ncols(),
-            size,
-            "mode-{mode} product needs a matrix with {size} columns, got {}",
-            u.ncols()
-        );
+        assert_eq!(u.ncols(), size, "mode-{mode} product needs a matrix with {size} columns, got {}", u.ncols());
         let rows = u.nrows();
         let mut shape = self.shape().to_vec();
         shape[mode] = rows;
@@ -30,16 +25,9 @@ impl<T: Element> Tensor<T> {
         let dst = out.data_mut();
         for b in 0..before {
             // Each slice of the row-major tensor is a `size x after` row-major matrix.
-            let block = MatRef::from_row_major_slice(
-                &src[b * size * after..(b + 1) * size * after],
-                size,
-                after,
-            );
-            let target = MatMut::from_row_major_slice_mut(
-                &mut dst[b * rows * after..(b + 1) * rows * after],
-                rows,
-                after,
-            );
+            let block = MatRef::from_row_major_slice(&src[b * size * after..(b + 1) * size * after], size, after);
+            let target =
+                MatMut::from_row_major_slice_mut(&mut dst[b * rows * after..(b + 1) * rows * after], rows, after);
             faer::linalg::matmul::matmul(target, Accum::Replace, u, block, T::one(), Par::Seq);
         }
         out
@@ -62,27 +50,14 @@ impl<T: Element> Tensor<T> {
     /// # Panics
     /// If there is not one matrix per mode or a size does not match.
     #[track_caller]
-    pub fn multi_mode_product(
-        &self,
-        matrices: &[MatRef<'_, T>],
-        skip: Option<usize>,
-        transpose: bool,
-    ) -> Self {
-        assert_eq!(
-            matrices.len(),
-            self.order(),
-            "one matrix per mode is needed"
-        );
+    pub fn multi_mode_product(&self, matrices: &[MatRef<'_, T>], skip: Option<usize>, transpose: bool) -> Self {
+        assert_eq!(matrices.len(), self.order(), "one matrix per mode is needed");
         let mut out = self.clone();
         for (mode, u) in matrices.iter().enumerate() {
             if Some(mode) == skip {
                 continue;
             }
-            out = if transpose {
-                out.mode_product_transposed(mode, *u)
-            } else {
-                out.mode_product(mode, *u)
-            };
+            out = if transpose { out.mode_product_transposed(mode, *u) } else { out.mode_product(mode, *u) };
         }
         out
     }
@@ -95,12 +70,7 @@ impl<T: Element> Tensor<T> {
     #[track_caller]
     pub fn mode_vector_product(&self, mode: usize, v: &[T]) -> Self {
         let (before, size, after) = self.split_at_mode(mode);
-        assert_eq!(
-            v.len(),
-            size,
-            "mode-{mode} vector product needs a vector of length {size}, got {}",
-            v.len()
-        );
+        assert_eq!(v.len(), size, "mode-{mode} vector product needs a vector of length {size}, got {}", v.len());
         let mut shape = self.shape().to_vec();
         shape.remove(mode);
         let mut out = Self::zeros(&shape);

@@ -25,9 +25,7 @@ impl ModeRank {
     /// [`TensorError::EnergyShare`] for a share outside (0, 1].
     pub fn resolve(self, mode: usize, size: usize, energies: &[f64]) -> Result<usize, TensorError> {
         match self {
-            ModeRank::Fixed(rank) if rank == 0 || rank > size => {
-                Err(TensorError::RankOutOfRange { mode, size, rank })
-            }
+            ModeRank::Fixed(rank) if rank == 0 || rank > size => Err(TensorError::RankOutOfRange { mode, size, rank }),
             ModeRank::Fixed(rank) => Ok(rank),
             ModeRank::Full => Ok(size),
             ModeRank::Energy(share) => energy_rank(energies, share).map(|rank| rank.min(size)),
@@ -66,12 +64,5 @@ pub fn energy_rank(energies: &[f64], share: f64) -> Result<usize, TensorError> {
 
 /// The rank rules for every mode, checked against the tensor's order.
 pub(crate) fn check_count(ranks: &[ModeRank], order: usize) -> Result<(), TensorError> {
-    if ranks.len() == order {
-        Ok(())
-    } else {
-        Err(TensorError::RankCount {
-            order,
-            got: ranks.len(),
-        })
-    }
+    if ranks.len() == order { Ok(()) } else { Err(TensorError::RankCount { order, got: ranks.len() }) }
 }

@@ -21,24 +21,14 @@ impl<T: Element> Tensor<T> {
     pub fn new(shape: &[usize], data: Vec<T>) -> Result<Self, TensorError> {
         let expected = shape.iter().product::<usize>();
         if data.len() != expected {
-            return Err(TensorError::DataLength {
-                shape: shape.to_vec(),
-                expected,
-                got: data.len(),
-            });
+            return Err(TensorError::DataLength { shape: shape.to_vec(), expected, got: data.len() });
         }
-        Ok(Self {
-            shape: shape.to_vec(),
-            data,
-        })
+        Ok(Self { shape: shape.to_vec(), data })
     }
 
     /// A tensor of zeros.
     pub fn zeros(shape: &[usize]) -> Self {
-        Self {
-            shape: shape.to_vec(),
-            data: vec![T::zero(); shape.iter().product()],
-        }
+        Self { shape: shape.to_vec(), data: vec![T::zero(); shape.iter().product()] }
     }
 
     /// Builds a tensor from a function of the multi-index.
@@ -57,10 +47,7 @@ impl<T: Element> Tensor<T> {
                 index[axis] = 0;
             }
         }
-        Self {
-            shape: shape.to_vec(),
-            data,
-        }
+        Self { shape: shape.to_vec(), data }
     }
 
     /// The size of each mode.
@@ -104,12 +91,7 @@ impl<T: Element> Tensor<T> {
     /// If `index` has the wrong length or an entry is out of range.
     #[track_caller]
     pub fn offset(&self, index: &[usize]) -> usize {
-        assert_eq!(
-            index.len(),
-            self.order(),
-            "index {index:?} for a tensor of shape {:?}",
-            self.shape
-        );
+        assert_eq!(index.len(), self.order(), "index {index:?} for a tensor of shape {:?}", self.shape);
         let mut offset = 0;
         for (axis, (&i, &n)) in index.iter().zip(&self.shape).enumerate() {
             assert!(i < n, "index {i} out of range for mode {axis} of size {n}");
@@ -145,22 +127,12 @@ impl<T: Element> Tensor<T> {
 
     /// Converts to `f64`.
     pub fn to_f64(&self) -> Tensor<f64> {
-        Tensor {
-            shape: self.shape.clone(),
-            data: self.data.iter().map(|x| x.to_f64()).collect(),
-        }
+        Tensor { shape: self.shape.clone(), data: self.data.iter().map(|x| x.to_f64()).collect() }
     }
 
     /// Converts to `f32` (rounding).
     pub fn to_f32(&self) -> Tensor<f32> {
-        Tensor {
-            shape: self.shape.clone(),
-            data: self
-                .data
-                .iter()
-                .map(|x| f32::from_f64(x.to_f64()))
-                .collect(),
-        }
+        Tensor { shape: self.shape.clone(), data: self.data.iter().map(|x| f32::from_f64(x.to_f64())).collect() }
     }
 
     /// Splits the shape around `mode`: (product of the sizes before, size of
@@ -171,11 +143,7 @@ impl<T: Element> Tensor<T> {
     /// If `mode >= self.order()`.
     #[track_caller]
     pub(crate) fn split_at_mode(&self, mode: usize) -> (usize, usize, usize) {
-        assert!(
-            mode < self.order(),
-            "mode {mode} out of range for a tensor of order {}",
-            self.order()
-        );
+        assert!(mode < self.order(), "mode {mode} out of range for a tensor of order {}", self.order());
         let before = self.shape[..mode].iter().product();
         let after = self.shape[mode + 1..].iter().product();
         (before, self.shape[mode], after)

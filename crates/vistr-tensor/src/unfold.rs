@@ -33,10 +33,7 @@ impl<T: Element> Tensor<T> {
     /// If `mode >= shape.len()` or the matrix does not have the unfolded size.
     #[track_caller]
     pub fn fold(matrix: faer::MatRef<'_, T>, mode: usize, shape: &[usize]) -> Self {
-        assert!(
-            mode < shape.len(),
-            "mode {mode} out of range for shape {shape:?}"
-        );
+        assert!(mode < shape.len(), "mode {mode} out of range for shape {shape:?}");
         let size = shape[mode];
         let before: usize = shape[..mode].iter().product();
         let after: usize = shape[mode + 1..].iter().product();

@@ -12,11 +12,7 @@ fn cases() -> Vec<Value> {
 }
 
 fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
+    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
 }
 
 fn tensor(v: &Value) -> Tensor {
@@ -32,16 +28,11 @@ fn matrix(v: &Value) -> Mat<f64> {
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
 fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
-    (0..m.nrows())
-        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
-        .collect()
+    (0..m.nrows()).flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)])).collect()
 }
 
 #[test]
@@ -52,13 +43,8 @@ fn unfold_and_fold_match_tensorly() {
         for (mode, expected) in case["unfoldings"].as_array().unwrap().iter().enumerate() {
             let unfolded = x.unfold(mode);
             let expected = matrix(expected);
-            assert_eq!(
-                (unfolded.nrows(), unfolded.ncols()),
-                (expected.nrows(), expected.ncols())
-            );
-            assert!(
-                max_abs_diff(&row_major(unfolded.as_ref()), &row_major(expected.as_ref())) == 0.0
-            );
+            assert_eq!((unfolded.nrows(), unfolded.ncols()), (expected.nrows(), expected.ncols()));
+            assert!(max_abs_diff(&row_major(unfolded.as_ref()), &row_major(expected.as_ref())) == 0.0);
             let folded = Tensor::fold(unfolded.as_ref(), mode, x.shape());
             assert_eq!(folded, x);
             checked += 1;
@@ -109,20 +95,14 @@ fn energy_ranks_match_numpy() {
 }
 
 fn fixed(case: &Value) -> Vec<ModeRank> {
-    numbers(&case["ranks"])
-        .iter()
-        .map(|&r| ModeRank::Fixed(r as usize))
-        .collect()
+    numbers(&case["ranks"]).iter().map(|&r| ModeRank::Fixed(r as usize)).collect()
 }
 
 fn assert_same_subspaces(tucker: &Tucker, expected: &Value, tol: f64, name: &str) {
     for (mode, f) in expected.as_array().unwrap().iter().enumerate() {
         let angles = principal_angles(tucker.factor(mode), matrix(f).as_ref());
         let largest = angles.iter().copied().fold(0.0, f64::max);
-        assert!(
-            largest < tol,
-            "{name}: mode {mode} largest principal angle {largest}"
-        );
+        assert!(largest < tol, "{name}: mode {mode} largest principal angle {largest}");
     }
 }
 
@@ -133,10 +113,7 @@ fn hosvd_matches_tensorly() {
         let name = case["name"].as_str().unwrap();
         let tucker = Tucker::hosvd(&x, &fixed(&case)).unwrap();
         let expected = case["hosvd_rel_error"].as_f64().unwrap();
-        assert!(
-            (tucker.relative_error(&x) - expected).abs() < 1e-10,
-            "{name}"
-        );
+        assert!((tucker.relative_error(&x) - expected).abs() < 1e-10, "{name}");
         assert_same_subspaces(&tucker, &case["hosvd_factors"], 1e-7, name);
     }
 }
@@ -149,10 +126,7 @@ fn hooi_matches_tensorly() {
         let tucker = Tucker::hooi(&x, &HooiSettings::new(fixed(&case))).unwrap();
         let expected = case["hooi_rel_error"].as_f64().unwrap();
         let got = tucker.relative_error(&x);
-        assert!(
-            (got - expected).abs() < 1e-7,
-            "{name}: {got} vs TensorLy {expected}"
-        );
+        assert!((got - expected).abs() < 1e-7, "{name}: {got} vs TensorLy {expected}");
         // HOOI never does worse than its HOSVD start.
         let hosvd = case["hosvd_rel_error"].as_f64().unwrap();
         assert!(got <= hosvd + 1e-12, "{name}");

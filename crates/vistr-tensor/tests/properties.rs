@@ -6,9 +6,7 @@ use vistr_tensor::{HooiSettings, ModeRank, Tensor, TensorError, Tucker, energy_r
 fn pseudo_random(shape: &[usize], seed: u64) -> Tensor {
     let mut state = seed;
     Tensor::from_fn(shape, |_| {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     })
 }
@@ -16,12 +14,7 @@ fn pseudo_random(shape: &[usize], seed: u64) -> Tensor {
 #[test]
 fn tucker_factors_are_orthonormal_and_hooi_improves_on_hosvd() {
     let x = pseudo_random(&[7, 6, 5, 4], 1);
-    let ranks = vec![
-        ModeRank::Fixed(3),
-        ModeRank::Fixed(2),
-        ModeRank::Fixed(4),
-        ModeRank::Fixed(2),
-    ];
+    let ranks = vec![ModeRank::Fixed(3), ModeRank::Fixed(2), ModeRank::Fixed(4), ModeRank::Fixed(2)];
     let hosvd = Tucker::hosvd(&x, &ranks).unwrap();
     let hooi = Tucker::hooi(&x, &HooiSettings::new(ranks)).unwrap();
     for model in [&hosvd, &hooi] {
@@ -77,9 +70,7 @@ fn vector_product_is_a_matrix_product_with_one_row() {
     for (a, b) in contracted.data().iter().zip(as_matrix.data()) {
         assert!((a - b).abs() < 1e-14);
     }
-    let scalar = Tensor::new(&[4], v.clone())
-        .unwrap()
-        .mode_vector_product(0, &v);
+    let scalar = Tensor::new(&[4], v.clone()).unwrap().mode_vector_product(0, &v);
     assert_eq!(scalar.shape(), &[] as &[usize]);
     assert!((scalar.data()[0] - v.iter().map(|a| a * a).sum::<f64>()).abs() < 1e-14);
 }
@@ -94,18 +85,12 @@ fn bad_inputs_get_clear_errors() {
     let err = Tucker::hosvd(&x, &[ModeRank::Fixed(2)]).unwrap_err();
     assert_eq!(err, TensorError::RankCount { order: 2, got: 1 });
     let err = Tucker::hosvd(&x, &[ModeRank::Fixed(2), ModeRank::Fixed(5)]).unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "Tucker rank of mode 1 must be in [1, 4], got 5"
-    );
+    assert_eq!(err.to_string(), "Tucker rank of mode 1 must be in [1, 4], got 5");
     let err = Tucker::hosvd(&x, &[ModeRank::Energy(1.5), ModeRank::Full]).unwrap_err();
     assert_eq!(err.to_string(), "energy share must be in (0, 1], got 1.5");
     let mut bad = x.clone();
     bad.data_mut()[7] = f64::INFINITY;
-    assert_eq!(
-        Tucker::hosvd(&bad, &[ModeRank::Full; 2]).unwrap_err(),
-        TensorError::NonFinite { index: 7 }
-    );
+    assert_eq!(Tucker::hosvd(&bad, &[ModeRank::Full; 2]).unwrap_err(), TensorError::NonFinite { index: 7 });
 }
 
 #[test]
@@ -127,4 +112,24 @@ fn f32_storage_round_trips_and_reduces_in_f64() {
     assert!(back.distance(&x) < 1e-6);
     let unfolded = single.unfold(1);
     assert_eq!(Tensor::fold(unfolded.as_ref(), 1, single.shape()), single);
+}
+
+#[test]
+fn principal_angles_resolve_small_rotations() {
+    use vistr_tensor::principal_angles;
+    // span(e1, e2) against the same plane rotated by 1e-9 out of e2 towards e3.
+    let t = 1e-9f64;
+    let a = Mat::from_fn(4, 2, |i, j| if i == j { 1.0 } else { 0.0 });
+    let b = Mat::from_fn(4, 2, |i, j| match (i, j) {
+        (0, 0) => 1.0,
+        (1, 1) => t.cos(),
+        (2, 1) => t.sin(),
+        _ => 0.0,
+    });
+    let angles = principal_angles(a.as_ref(), b.as_ref());
+    assert!(angles[0].abs() < 1e-15);
+    assert!((angles[1] - t).abs() < 1e-15, "{angles:?}");
+    let c = Mat::from_fn(4, 1, |i, _| if i == 3 { 2.0 } else { 0.0 });
+    let angles = principal_angles(a.as_ref(), c.as_ref());
+    assert!((angles[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
 }

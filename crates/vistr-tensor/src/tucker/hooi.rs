@@ -22,11 +22,7 @@ pub struct HooiSettings {
 impl HooiSettings {
     /// The given ranks, at most 100 sweeps, tolerance 1e-8 (TensorLy's defaults).
     pub fn new(ranks: Vec<ModeRank>) -> Self {
-        Self {
-            ranks,
-            max_iter: 100,
-            tol: 1e-8,
-        }
+        Self { ranks, max_iter: 100, tol: 1e-8 }
     }
 }
 
@@ -56,11 +52,6 @@ impl Tucker {
                 break;
             }
         }
-        Ok(Self {
-            core,
-            factors,
-            iterations: errors.len(),
-            relative_errors: errors,
-        })
+        Ok(Self { core, factors, iterations: errors.len(), relative_errors: errors })
     }
 }

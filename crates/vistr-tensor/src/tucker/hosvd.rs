@@ -20,20 +20,12 @@ impl Tucker {
     pub fn hosvd(x: &Tensor<f64>, ranks: &[ModeRank]) -> Result<Self, TensorError> {
         let factors = hosvd_factors(x, ranks)?;
         let core = project(x, &factors, None);
-        Ok(Self {
-            core,
-            factors,
-            iterations: 0,
-            relative_errors: Vec::new(),
-        })
+        Ok(Self { core, factors, iterations: 0, relative_errors: Vec::new() })
     }
 }
 
 /// The truncated HOSVD factors of every mode.
-pub(super) fn hosvd_factors(
-    x: &Tensor<f64>,
-    ranks: &[ModeRank],
-) -> Result<Vec<Mat<f64>>, TensorError> {
+pub(super) fn hosvd_factors(x: &Tensor<f64>, ranks: &[ModeRank]) -> Result<Vec<Mat<f64>>, TensorError> {
     check_count(ranks, x.order())?;
     x.check_finite()?;
     (0..x.order())

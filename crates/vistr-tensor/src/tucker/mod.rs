@@ -68,11 +68,7 @@ impl Tucker {
     pub fn relative_error(&self, x: &Tensor<f64>) -> f64 {
         let norm = x.frobenius_norm();
         let distance = x.distance(&self.reconstruct());
-        if norm > 0.0 {
-            distance / norm
-        } else {
-            distance
-        }
+        if norm > 0.0 { distance / norm } else { distance }
     }
 }
 
@@ -85,12 +81,6 @@ fn project(x: &Tensor<f64>, factors: &[Mat<f64>], skip: Option<usize>) -> Tensor
 /// The relative error implied by the core's norm, `sqrt(|X|^2 - |G|^2) / |X|`,
 /// valid for orthonormal factors and the optimal core (TensorLy's measure).
 fn implied_error(norm_x: f64, core: &Tensor<f64>) -> f64 {
-    let residual = (norm_x * norm_x - core.frobenius_norm().powi(2))
-        .abs()
-        .sqrt();
-    if norm_x > 0.0 {
-        residual / norm_x
-    } else {
-        residual
-    }
+    let residual = (norm_x * norm_x - core.frobenius_norm().powi(2)).abs().sqrt();
+    if norm_x > 0.0 { residual / norm_x } else { residual }
 }

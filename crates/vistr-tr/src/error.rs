@@ -1,0 +1,96 @@
+//! The crate's error type.
+
+use thiserror::Error;
+
+/// Everything that can go wrong when fitting or applying a tensor regression.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum TrError {
+    /// A mask does not have the size the model or the first mask has.
+    #[error("mask {index} is {got_height} x {got_width}, expected {height} x {width}")]
+    MaskShape {
+        /// The position of the mask in its sequence.
+        index: usize,
+        /// The expected height.
+        height: usize,
+        /// The expected width.
+        width: usize,
+        /// The mask's height.
+        got_height: usize,
+        /// The mask's width.
+        got_width: usize,
+    },
+    /// The number of angle vectors does not match the number of masks.
+    #[error("{masks} masks but {angles} values of angles for {joints} joints (need {masks} x {joints})")]
+    AngleCount {
+        /// The number of masks.
+        masks: usize,
+        /// The number of angle values given.
+        angles: usize,
+        /// The number of joints.
+        joints: usize,
+    },
+    /// Too few frames to identify the model.
+    #[error("{got} frames are too few to fit {parameters} parameters; need at least {needed}")]
+    TooFewFrames {
+        /// The frames given.
+        got: usize,
+        /// The number of free parameters of the fit.
+        parameters: usize,
+        /// The minimum number of frames.
+        needed: usize,
+    },
+    /// A target angle or a fitted value is not finite.
+    #[error("{what} has a non-finite value at frame {frame}, joint {joint}")]
+    NonFinite {
+        /// What was being checked.
+        what: &'static str,
+        /// The frame.
+        frame: usize,
+        /// The joint.
+        joint: usize,
+    },
+    /// The number of joints is zero.
+    #[error("the number of joints must be at least 1")]
+    NoJoints,
+    /// Every mask is empty, so there is nothing to regress on.
+    #[error("all {frames} masks are empty")]
+    EmptyMasks {
+        /// The number of frames.
+        frames: usize,
+    },
+    /// A settings value is out of range.
+    #[error("setting {name} = {value} is invalid: {reason}")]
+    Setting {
+        /// The setting.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        reason: &'static str,
+    },
+    /// A least-squares system of the ALS is singular.
+    #[error("the {step} normal equations ({size} x {size}) are singular at ALS iteration {iteration}; set a ridge > 0")]
+    Singular {
+        /// Which update.
+        step: &'static str,
+        /// The system size.
+        size: usize,
+        /// The iteration.
+        iteration: usize,
+    },
+    /// A model file's payload is inconsistent.
+    #[error("model file {path}: {reason}")]
+    CorruptModel {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Reading or writing a model file failed.
+    #[error(transparent)]
+    Data(#[from] vistr_data::DataError),
+    /// A tensor-algebra step failed.
+    #[error(transparent)]
+    Tensor(#[from] vistr_tensor::TensorError),
+}

@@ -1,0 +1,32 @@
+#![doc = include_str!("../README.md")]
+//!
+//! # Modules
+//! - [`GramAccumulator`], [`ModeGrams`]: streaming mode Gram matrices of masks.
+//! - [`MaskBasis`]: the mode-h and mode-w Tucker factors and frame projection.
+//! - [`AlsSettings`], [`BilinearProblem`], [`AlsFit`]: the ALS loop.
+//! - [`TrSettings`], [`Intercept`]: fit settings and the fitting pipeline.
+//! - [`TensorRegression`], [`FitReport`]: the fitted model and prediction.
+//! - [`TensorRegression::save`], [`TensorRegression::load`]: model files.
+//! - [`SyntheticArm`]: a synthetic mask workload for benchmarks and examples.
+#![warn(missing_docs)]
+
+mod als;
+mod basis;
+mod error;
+mod gram;
+mod model;
+mod runs;
+mod settings;
+mod store;
+mod synthetic;
+
+pub use als::{AlsFit, AlsSettings, BilinearProblem};
+pub use basis::MaskBasis;
+pub use error::TrError;
+pub use gram::{GramAccumulator, ModeGrams};
+pub use model::{FitReport, TensorRegression};
+pub use settings::{Intercept, TrSettings, project_all};
+pub use store::{MODEL_KIND, MODEL_VERSION};
+pub use synthetic::SyntheticArm;
+
+pub use vistr_tensor::ModeRank;

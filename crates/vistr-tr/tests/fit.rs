@@ -1,0 +1,157 @@
+//! The fitting pipeline: recovery of a known model, agreement with a dense
+//! Tucker, prediction, and input errors.
+
+#![allow(clippy::needless_range_loop)] // Index loops mirror the formulas being checked.
+
+mod common;
+
+use common::{Rng, random_masks};
+use faer::{Mat, MatRef};
+use vistr_data::Mask;
+use vistr_tensor::{ModeRank, Tensor, Tucker, principal_angles};
+use vistr_tr::{AlsSettings, GramAccumulator, Intercept, MaskBasis, TensorRegression, TrError, TrSettings};
+
+fn dense(mask: &Mask) -> Mat<f64> {
+    let x = mask.to_dense_f64();
+    MatRef::from_row_major_slice(&x, mask.height(), mask.width()).to_owned()
+}
+
+/// `B_h X B_w + b` on the dense mask.
+fn dense_prediction(b_h: MatRef<'_, f64>, b_w: &[f64], b: &[f64], mask: &Mask) -> Vec<f64> {
+    let x = dense(mask);
+    let xw = &x * MatRef::from_column_major_slice(b_w, b_w.len(), 1);
+    let a = b_h * &xw;
+    (0..b.len()).map(|j| a[(j, 0)] + b[j]).collect()
+}
+
+fn exact_settings(intercept: Intercept) -> TrSettings {
+    TrSettings {
+        rank_h: ModeRank::Full,
+        rank_w: ModeRank::Full,
+        als: AlsSettings { tol: 1e-12, max_iter: 10_000, ridge: 0.0 },
+        intercept,
+    }
+}
+
+#[test]
+fn a_known_bilinear_model_is_recovered_from_masks() {
+    let (h, w, j, n) = (12, 16, 3, 400);
+    let mut rng = Rng::new(11);
+    let masks = random_masks(&mut rng, n, h, w);
+    let b_h = Mat::from_fn(j, h, |_, _| rng.normal());
+    let mut b_w: Vec<f64> = (0..w).map(|_| rng.normal()).collect();
+    let norm = b_w.iter().map(|v| v * v).sum::<f64>().sqrt();
+    b_w.iter_mut().for_each(|v| *v /= norm);
+    let offset = [0.5, -1.0, 2.0];
+    for (intercept, b) in [(Intercept::None, [0.0; 3]), (Intercept::Fitted, offset)] {
+        let angles: Vec<f64> = masks.iter().flat_map(|m| dense_prediction(b_h.as_ref(), &b_w, &b, m)).collect();
+        let model = exact_settings(intercept).fit(&masks, &angles, j).unwrap();
+        assert!(model.report().converged, "{intercept:?}");
+        assert_eq!((model.report().rank_h, model.report().rank_w), (h, w));
+        // Unit-norm B_w with its largest entry positive: compare after fixing the sign.
+        let largest = b_w.iter().copied().fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+        let sign = largest.signum();
+        for c in 0..w {
+            assert!((model.b_w()[c] - sign * b_w[c]).abs() < 1e-7, "{intercept:?} B_w[{c}]");
+        }
+        let fitted = model.b_h();
+        for a in 0..j {
+            for r in 0..h {
+                assert!((fitted[(a, r)] - sign * b_h[(a, r)]).abs() < 1e-6, "{intercept:?} B_h[{a},{r}]");
+            }
+            assert!((model.intercept()[a] - b[a]).abs() < 1e-6, "{intercept:?} b[{a}]");
+        }
+    }
+}
+
+#[test]
+fn mask_basis_equals_the_dense_hosvd_factors_and_core() {
+    let (h, w, n) = (10, 70, 30);
+    let mut rng = Rng::new(5);
+    let masks = random_masks(&mut rng, n, h, w);
+    let grams = GramAccumulator::from_masks(h, w, &masks).unwrap().finish();
+    let (p, q) = (4, 6);
+    let basis = MaskBasis::from_grams(&grams, ModeRank::Fixed(p), ModeRank::Fixed(q)).unwrap();
+    let data: Vec<f64> = masks.iter().flat_map(Mask::to_dense_f64).collect();
+    let y = Tensor::new(&[n, h, w], data).unwrap();
+    let tucker = Tucker::hosvd(&y, &[ModeRank::Full, ModeRank::Fixed(p), ModeRank::Fixed(q)]).unwrap();
+    for (mode, u) in [(1, basis.u_h()), (2, basis.u_w())] {
+        let largest = principal_angles(u, tucker.factor(mode)).into_iter().fold(0.0, f64::max);
+        assert!(largest < 1e-8, "mode {mode}: {largest}");
+    }
+    // With the frame mode untruncated, the projected frames are the slices of
+    // Y x_2 U_h^T x_3 U_w^T (the paper's V for N = 1).
+    let projected = y.mode_product_transposed(1, basis.u_h()).mode_product_transposed(2, basis.u_w());
+    let frames = vistr_tr::project_all(&basis, &masks).unwrap();
+    let diff = frames.iter().zip(projected.data()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(diff < 1e-10, "{diff}");
+    // The energy rule on the Gram eigenvalues matches the one on the unfolding.
+    let by_energy = MaskBasis::from_grams(&grams, ModeRank::Energy(0.9), ModeRank::Energy(0.9)).unwrap();
+    let dense = Tucker::hosvd(&y, &[ModeRank::Full, ModeRank::Energy(0.9), ModeRank::Energy(0.9)]).unwrap();
+    assert_eq!(vec![n, by_energy.rank_h(), by_energy.rank_w()], dense.ranks());
+    let (kh, kw) = by_energy.kept_shares();
+    assert!(kh >= 0.9 && kw >= 0.9);
+}
+
+#[test]
+fn prediction_matches_the_dense_product_and_batches_agree() {
+    let mut rng = Rng::new(9);
+    let masks = random_masks(&mut rng, 200, 9, 130);
+    let angles: Vec<f64> = (0..200 * 2).map(|_| rng.normal()).collect();
+    let settings = TrSettings { rank_h: ModeRank::Fixed(5), rank_w: ModeRank::Fixed(8), ..TrSettings::default() };
+    let model = settings.fit(&masks, &angles, 2).unwrap();
+    let batch = model.predict_batch(&masks).unwrap();
+    for (i, mask) in masks.iter().enumerate() {
+        let one = model.predict(mask).unwrap();
+        let dense = dense_prediction(model.b_h().as_ref(), model.b_w(), model.intercept(), mask);
+        for k in 0..2 {
+            assert!((one[k] - dense[k]).abs() < 1e-10);
+            assert!((one[k] - batch[i * 2 + k]).abs() < 1e-12);
+        }
+    }
+    let wrong = model.predict(&Mask::new(9, 129)).unwrap_err();
+    assert_eq!(wrong.to_string(), "mask 0 is 9 x 129, expected 9 x 130");
+}
+
+#[test]
+fn bad_inputs_get_clear_errors() {
+    let mut rng = Rng::new(1);
+    let masks = random_masks(&mut rng, 20, 6, 8);
+    let angles = vec![0.1; 20 * 2];
+    let settings = TrSettings::default();
+    let err = |r: Result<TensorRegression, TrError>| r.unwrap_err().to_string();
+
+    assert_eq!(
+        err(settings.fit(&masks, &angles[..39], 2)),
+        "20 masks but 39 values of angles for 2 joints (need 20 x 2)"
+    );
+    let mut nan = angles.clone();
+    nan[13] = f64::NAN;
+    assert_eq!(err(settings.fit(&masks, &nan, 2)), "the joint angles has a non-finite value at frame 6, joint 1");
+    let mut mixed = masks.clone();
+    mixed[4] = Mask::new(6, 9);
+    assert_eq!(err(settings.fit(&mixed, &angles, 2)), "mask 4 is 6 x 9, expected 6 x 8");
+    assert_eq!(
+        err(settings.fit(&masks[..1], &angles[..2], 2)),
+        "1 frames are too few to fit 0 parameters; need at least 2"
+    );
+    let full = exact_settings(Intercept::Fitted);
+    assert_eq!(
+        err(full.fit(&masks[..5], &angles[..10], 2)),
+        "5 frames are too few to fit 21 parameters; need at least 11"
+    );
+    let empty = vec![Mask::new(6, 8); 20];
+    assert_eq!(err(settings.fit(&empty, &angles, 2)), "all 20 masks are empty");
+    assert_eq!(err(settings.fit(&masks, &[], 0)), "the number of joints must be at least 1");
+    let bad = TrSettings { als: AlsSettings { ridge: -1.0, ..AlsSettings::default() }, ..TrSettings::default() };
+    assert_eq!(err(bad.fit(&masks, &angles, 2)), "setting ridge = -1 is invalid: must be finite and >= 0");
+}
+
+#[test]
+fn public_types_are_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<TensorRegression>();
+    check::<MaskBasis>();
+    check::<TrSettings>();
+    check::<TrError>();
+}
