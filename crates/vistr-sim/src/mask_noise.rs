@@ -1,7 +1,6 @@
 //! Tracker-like mask noise: flipped boundary pixels, rare speckles, a rare missing chunk.
 
-use rand::RngExt;
-use rand_chacha::ChaCha8Rng;
+use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
 
@@ -77,8 +76,9 @@ impl MaskNoiseConfig {
         Ok(())
     }
 
-    /// Applies the noise to `mask` using `rng` (one generator per frame).
-    pub(crate) fn apply(&self, mask: &mut Mask, rng: &mut ChaCha8Rng) {
+    /// Applies the noise to `mask` using `rng` (the simulator gives every frame its own
+    /// generator).
+    pub fn apply(&self, mask: &mut Mask, rng: &mut impl Rng) {
         let scale = mask.width() as f64 / 640.0;
         if self.boundary_flip_prob > 0.0 {
             let boundary = boundary(mask);

@@ -191,3 +191,24 @@ fn preview_shows_both_rows_and_the_attack() {
     let img = image::open(&path).unwrap();
     assert_eq!((img.width(), img.height()), (8 * 160 + 9 * 4, 2 * 120 + 3 * 4));
 }
+
+#[test]
+fn bad_settings_and_a_camera_too_close_are_reported() {
+    let mut cfg = test_config();
+    cfg.runs[3].kind = RunKindSpec::Attack(AttackSpec::Replay { severity_cm: 1.0, ramp: false, onset_cycle: 0 });
+    let err = Simulator::new(cfg).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "invalid simulator setting `runs[3].attack`: onset_cycle must be in [1, 2] (a clean cycle first), got 0"
+    );
+
+    let mut cfg = test_config();
+    cfg.runs.truncate(1);
+    cfg.camera.intrinsics.fx *= 3.0;
+    cfg.camera.intrinsics.fy *= 3.0;
+    let tmp = tempfile::tempdir().unwrap();
+    let err = simulate(cfg, 1, &tmp.path().join("x"), |_| {}).unwrap_err();
+    assert!(matches!(err, vistr_sim::SimError::OutOfView { .. }), "{err}");
+    // Nothing half-written is left where the dataset would be.
+    assert!(!tmp.path().join("x").exists());
+}
