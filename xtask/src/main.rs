@@ -31,11 +31,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let root = workspace_root();
     if let Err(message) = std::env::set_current_dir(&root) {
-        eprintln!("error: cannot enter the workspace root {}: {message}", root.display());
+        eprintln!(
+            "error: cannot enter the workspace root {}: {message}",
+            root.display()
+        );
         return ExitCode::FAILURE;
     }
     let result = match cli.command {
-        Task::Bench { package, criterion_args } => bench(package.as_deref(), &criterion_args),
+        Task::Bench {
+            package,
+            criterion_args,
+        } => bench(package.as_deref(), &criterion_args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -64,7 +70,9 @@ fn bench(package: Option<&str>, criterion_args: &[String]) -> Result<(), String>
     command.arg("--").args(criterion_args);
     // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
     command.env("RAYON_NUM_THREADS", "2");
-    let status = command.status().map_err(|e| format!("cannot run cargo bench: {e}"))?;
+    let status = command
+        .status()
+        .map_err(|e| format!("cannot run cargo bench: {e}"))?;
     if status.success() {
         Ok(())
     } else {

@@ -1,0 +1,183 @@
+//! The i.i.d. Gaussian residual model of the paper's baselines.
+//!
+//! `r_t^i ~ N(m_1, Σ_1)` independently over frames and replications, with
+//! the closed-form maximum-likelihood estimates
+//! `m̂_1 = (1/NT) Σ_i Σ_t r_t^i` and
+//! `Σ̂_1 = (1/NT) Σ_i Σ_t (r_t^i − m̂_1)(r_t^i − m̂_1)ᵀ`.
+//! Its one-step predictive is the same `N(m̂_1, Σ̂_1)` at every frame.
+
+use faer::Mat;
+
+use crate::dense::RowMajor;
+use crate::error::{GpError, Result};
+use crate::predictive::{
+    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor,
+};
+
+/// The fitted i.i.d. model.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct IidGaussian {
+    mean: Vec<f64>,
+    sigma: RowMajor,
+    samples: usize,
+}
+
+impl IidGaussian {
+    /// Fits to replications (`T_i × J`; lengths may differ, every frame is
+    /// one sample).
+    ///
+    /// # Errors
+    /// [`GpError::InvalidData`] if there are no frames, the joint counts
+    /// differ, a value is not finite, or `Σ̂_1` is singular.
+    pub fn fit(replications: &[Mat<f64>]) -> Result<Self> {
+        let j = replications
+            .first()
+            .map(|r| r.ncols())
+            .ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+        let mut count = 0usize;
+        let mut mean = vec![0.0; j];
+        for (i, r) in replications.iter().enumerate() {
+            if r.ncols() != j {
+                return Err(GpError::InvalidData(format!(
+                    "replication {i} has {} joints, replication 0 has {j}",
+                    r.ncols()
+                )));
+            }
+            for t in 0..r.nrows() {
+                for (c, m) in mean.iter_mut().enumerate() {
+                    let v = r[(t, c)];
+                    if !v.is_finite() {
+                        return Err(GpError::InvalidData(format!(
+                            "replication {i} has the non-finite value {v} at frame {t}, joint {c}"
+                        )));
+                    }
+                    *m += v;
+                }
+            }
+            count += r.nrows();
+        }
+        if count < 2 || j == 0 {
+            return Err(GpError::InvalidData(format!(
+                "need at least 2 frames and 1 joint, got {count} frames of {j} joints"
+            )));
+        }
+        for m in &mut mean {
+            *m /= count as f64;
+        }
+        let mut sigma = Mat::<f64>::zeros(j, j);
+        for r in replications {
+            for t in 0..r.nrows() {
+                for a in 0..j {
+                    let da = r[(t, a)] - mean[a];
+                    for b in 0..=a {
+                        sigma[(a, b)] += da * (r[(t, b)] - mean[b]);
+                    }
+                }
+            }
+        }
+        for a in 0..j {
+            for b in 0..=a {
+                let v = sigma[(a, b)] / count as f64;
+                sigma[(a, b)] = v;
+                sigma[(b, a)] = v;
+            }
+        }
+        SigmaFactor::new(&sigma)?;
+        Ok(Self {
+            mean,
+            sigma: RowMajor::from_mat(sigma.as_ref()),
+            samples: count,
+        })
+    }
+
+    /// `m̂_1`.
+    pub fn mean(&self) -> &[f64] {
+        &self.mean
+    }
+
+    /// `Σ̂_1`.
+    pub fn sigma(&self) -> Mat<f64> {
+        self.sigma.to_mat()
+    }
+
+    /// Number of frames it was fitted to (`NT`).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// A predictor (the same distribution at every frame).
+    ///
+    /// # Errors
+    /// [`GpError::NotPositiveDefinite`] if `Σ̂_1` is not positive definite
+    /// (only possible for a value deserialised from elsewhere).
+    pub fn one_step(&self) -> Result<IidPredictor> {
+        let sigma = self.sigma();
+        Ok(IidPredictor {
+            factor: SigmaFactor::new(&sigma)?,
+            sigma,
+            mean: self.mean.clone(),
+            frame: 0,
+            scratch: vec![0.0; self.mean.len()],
+        })
+    }
+}
+
+/// One-step predictor of the i.i.d. model.
+#[derive(Debug, Clone)]
+pub struct IidPredictor {
+    factor: SigmaFactor,
+    sigma: Mat<f64>,
+    mean: Vec<f64>,
+    frame: usize,
+    scratch: Vec<f64>,
+}
+
+impl OneStepPredictor for IidPredictor {
+    fn joints(&self) -> usize {
+        self.mean.len()
+    }
+
+    fn next_frame(&self) -> usize {
+        self.frame
+    }
+
+    fn reset(&mut self) {
+        self.frame = 0;
+    }
+
+    fn predict(&self) -> Result<Prediction> {
+        Ok(Prediction {
+            frame: self.frame,
+            mean: self.mean.clone(),
+            omega: 1.0,
+            sigma: self.sigma.clone(),
+        })
+    }
+
+    fn step(&mut self, residual: &[f64]) -> Result<FrameScore> {
+        if residual.len() != self.mean.len() {
+            return Err(GpError::DimensionMismatch {
+                expected: self.mean.len(),
+                got: residual.len(),
+            });
+        }
+        for ((e, r), m) in self.scratch.iter_mut().zip(residual).zip(&self.mean) {
+            *e = r - m;
+        }
+        let g = self.factor.quadratic_in_place(&mut self.scratch);
+        let t = self.frame;
+        self.frame += 1;
+        Ok(self.factor.score(t, g, 1.0))
+    }
+}
+
+impl ResidualModel for IidGaussian {
+    fn joints(&self) -> usize {
+        self.mean.len()
+    }
+
+    fn predictor(&self, _config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
+        Ok(Box::new(self.one_step()?))
+    }
+}

@@ -1,0 +1,54 @@
+#![doc = include_str!("../README.md")]
+//!
+//! # Modules, in reading order
+//!
+//! | concept | module |
+//! | --- | --- |
+//! | kernels `k` and the noise term `k' = k + σ² δ` | [`kernel`] |
+//! | Cholesky with escalating, reported jitter | [`cholesky`] |
+//! | the matrix normal `MN(M, V, U)` | [`matrix_normal`] |
+//! | the time grid, length unification | [`grid`], [`unify`] |
+//! | replications centred on the prior mean | [`data`] |
+//! | profiled log-likelihood, gradient, scale convention | [`likelihood`] |
+//! | maximum-likelihood fit (L-BFGS) | [`fit`] |
+//! | the fitted MVGP | [`model`] |
+//! | the one-step predictive interface | [`predictive`] |
+//! | the MVGP's one-step predictor | [`one_step`] |
+//! | the i.i.d. Gaussian baseline | [`iid`] |
+//! | NLL, log-VOL, χ² threshold | [`metrics`] |
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+pub mod cholesky;
+pub mod data;
+pub mod dense;
+pub mod error;
+pub mod fit;
+pub mod grid;
+pub mod iid;
+pub mod kernel;
+pub mod likelihood;
+pub mod matrix_normal;
+pub mod metrics;
+pub mod model;
+pub mod one_step;
+pub mod predictive;
+pub mod unify;
+
+pub use cholesky::{JitterPolicy, JitteredCholesky};
+pub use data::{Centered, MeanSource};
+pub use dense::RowMajor;
+pub use error::{GpError, Result};
+pub use fit::{CheckedMvgpSettings, MvgpSettings, SigmaEstimate};
+pub use grid::TimeGrid;
+pub use iid::{IidGaussian, IidPredictor};
+pub use kernel::{Kernel, KernelFamily, NoisyKernel};
+pub use likelihood::{Hyperparameters, ProfiledLikelihood, profiled_log_likelihood};
+pub use matrix_normal::MatrixNormal;
+pub use metrics::{Metrics, chi2_threshold, score_cycle};
+pub use model::{FitReport, Mvgp};
+pub use one_step::{MvgpPredictor, WeightTable};
+pub use predictive::{
+    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window,
+};
+pub use unify::{Unified, UnifySettings, unify_lengths};

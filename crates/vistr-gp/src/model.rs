@@ -1,0 +1,249 @@
+//! The fitted matrix-variate GP `MGP(m, k', Σ)` on a time grid.
+
+use faer::Mat;
+
+use crate::cholesky::{JitterPolicy, JitteredCholesky};
+use crate::data::{Centered, MeanSource};
+use crate::dense::RowMajor;
+use crate::error::{GpError, Result};
+use crate::fit::SigmaEstimate;
+use crate::grid::TimeGrid;
+use crate::kernel::{KernelFamily, NoisyKernel, toeplitz};
+use crate::likelihood::{Hyperparameters, NO_JITTER, profiled_log_likelihood};
+use crate::matrix_normal::MatrixNormal;
+
+/// How the fit went.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct FitReport {
+    /// Where the optimiser started.
+    pub initial: Hyperparameters,
+    /// L-BFGS iterations.
+    pub iterations: u64,
+    /// Likelihood evaluations (each one Cholesky and inverse of `K'`).
+    pub evaluations: usize,
+    /// argmin's termination status, as text.
+    pub termination: String,
+    /// Jitter added to `K'` at the optimum (zero if none).
+    pub jitter: f64,
+    /// `(∂L/∂log ℓ, ∂L/∂log σ²)` at the optimum.
+    pub gradient: [f64; 2],
+}
+
+/// A matrix-variate GP on a regular grid of `T` frames with `J` outputs:
+/// `R ~ MN(M, K', Σ)`, `K' = K_corr(ℓ) + σ² I` (unit signal variance, see
+/// [`crate::likelihood`] for the scale convention).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Mvgp {
+    family: KernelFamily,
+    hyper: Hyperparameters,
+    grid: TimeGrid,
+    mean: RowMajor,
+    sigma: RowMajor,
+    replications: usize,
+    mean_source: MeanSource,
+    sigma_estimate: SigmaEstimate,
+    log_likelihood: Option<f64>,
+    report: Option<FitReport>,
+}
+
+impl Mvgp {
+    /// An MVGP with known parameters (e.g. to sample from, or loaded from
+    /// elsewhere): prior mean `mean` (`T × J`, one row per frame) and output
+    /// covariance `sigma` (`J × J`).
+    ///
+    /// # Errors
+    /// [`GpError::InvalidData`] for mismatched shapes,
+    /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite,
+    /// [`GpError::InvalidSetting`] for a non-positive parameter.
+    pub fn new(
+        family: KernelFamily,
+        hyper: Hyperparameters,
+        step: f64,
+        mean: Mat<f64>,
+        sigma: Mat<f64>,
+    ) -> Result<Self> {
+        for (name, v) in [
+            ("length_scale", hyper.length_scale),
+            ("noise_variance", hyper.noise_variance),
+            ("step", step),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(GpError::InvalidSetting {
+                    name,
+                    reason: "must be finite and positive",
+                    value: v.to_string(),
+                });
+            }
+        }
+        let j = mean.ncols();
+        if sigma.nrows() != j || sigma.ncols() != j || mean.nrows() == 0 {
+            return Err(GpError::InvalidData(format!(
+                "mean is {}x{j} and Sigma {}x{}: need a T x J mean with T >= 1 and a J x J Sigma",
+                mean.nrows(),
+                sigma.nrows(),
+                sigma.ncols()
+            )));
+        }
+        JitteredCholesky::factor(sigma.as_ref(), "Sigma", &NO_JITTER)?;
+        Ok(Self {
+            family,
+            hyper,
+            grid: TimeGrid::new(mean.nrows(), step),
+            mean: RowMajor::from_mat(mean.as_ref()),
+            sigma: RowMajor::from_mat(sigma.as_ref()),
+            replications: 0,
+            mean_source: MeanSource::Given,
+            sigma_estimate: SigmaEstimate::MaximumLikelihood,
+            log_likelihood: None,
+            report: None,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_fit(
+        family: KernelFamily,
+        hyper: Hyperparameters,
+        grid: TimeGrid,
+        data: &Centered,
+        sigma: Mat<f64>,
+        sigma_estimate: SigmaEstimate,
+        log_likelihood: f64,
+        report: FitReport,
+    ) -> Result<Self> {
+        Ok(Self {
+            family,
+            hyper,
+            grid,
+            mean: RowMajor::from_mat(data.mean().as_ref()),
+            sigma: RowMajor::from_mat(sigma.as_ref()),
+            replications: data.replications(),
+            mean_source: data.source(),
+            sigma_estimate,
+            log_likelihood: Some(log_likelihood),
+            report: Some(report),
+        })
+    }
+
+    /// The kernel family.
+    pub fn family(&self) -> KernelFamily {
+        self.family
+    }
+
+    /// `(ℓ, σ²)` under the unit-signal-variance convention.
+    pub fn hyperparameters(&self) -> Hyperparameters {
+        self.hyper
+    }
+
+    /// The noisy kernel `k' = k_corr + σ² δ`.
+    pub fn kernel(&self) -> NoisyKernel {
+        self.hyper.kernel(self.family)
+    }
+
+    /// The time grid.
+    pub fn grid(&self) -> TimeGrid {
+        self.grid
+    }
+
+    /// Number of frames `T`.
+    pub fn frames(&self) -> usize {
+        self.grid.frames
+    }
+
+    /// Number of outputs (joints) `J`.
+    pub fn joints(&self) -> usize {
+        self.sigma.rows
+    }
+
+    /// The prior mean `M` (`T × J`).
+    pub fn mean(&self) -> Mat<f64> {
+        self.mean.to_mat()
+    }
+
+    /// Row `t` of the prior mean, `m(t)`.
+    ///
+    /// # Panics
+    /// If `t >= T`.
+    #[track_caller]
+    pub fn mean_at(&self, t: usize) -> &[f64] {
+        assert!(
+            t < self.frames(),
+            "frame {t} is past the grid of {} frames",
+            self.frames()
+        );
+        self.mean.row(t)
+    }
+
+    /// The output covariance `Σ` (`J × J`).
+    pub fn sigma(&self) -> Mat<f64> {
+        self.sigma.to_mat()
+    }
+
+    /// Which `Σ` estimate this is.
+    pub fn sigma_estimate(&self) -> SigmaEstimate {
+        self.sigma_estimate
+    }
+
+    /// Where the prior mean came from.
+    pub fn mean_source(&self) -> MeanSource {
+        self.mean_source
+    }
+
+    /// Number of training replications (0 for a model built with [`Mvgp::new`]).
+    pub fn replications(&self) -> usize {
+        self.replications
+    }
+
+    /// The maximised log-likelihood of the training data (`None` if not fitted).
+    pub fn log_likelihood(&self) -> Option<f64> {
+        self.log_likelihood
+    }
+
+    /// The optimiser's report (`None` if not fitted).
+    pub fn report(&self) -> Option<&FitReport> {
+        self.report.as_ref()
+    }
+
+    /// `K'` on the grid (`T × T`).
+    pub fn gram(&self) -> Mat<f64> {
+        let k = self.kernel();
+        let col: Vec<f64> = (0..self.frames())
+            .map(|i| k.kernel.at_distance(i as f64 * self.grid.step))
+            .collect();
+        let mut g = toeplitz(&col);
+        for i in 0..self.frames() {
+            g[(i, i)] += k.noise_variance;
+        }
+        g
+    }
+
+    /// The distribution of one replication, `MN(M, K', Σ)`.
+    ///
+    /// # Errors
+    /// [`GpError::NotPositiveDefinite`] if `K'` cannot be factorised with the
+    /// default jitter policy.
+    pub fn distribution(&self) -> Result<MatrixNormal> {
+        let k = JitteredCholesky::factor(self.gram().as_ref(), "K'", &JitterPolicy::default())?;
+        let s = JitteredCholesky::factor(self.sigma().as_ref(), "Sigma", &NO_JITTER)?;
+        Ok(MatrixNormal::from_factors(self.mean(), k, s))
+    }
+
+    /// The profiled log-likelihood of `data` under this model's kernel
+    /// parameters (with `Σ` re-estimated from `data`), and its gradient.
+    ///
+    /// # Errors
+    /// As [`profiled_log_likelihood`].
+    pub fn profiled_log_likelihood(
+        &self,
+        data: &Centered,
+    ) -> Result<crate::likelihood::ProfiledLikelihood> {
+        profiled_log_likelihood(
+            data,
+            self.family,
+            self.grid.step,
+            self.hyper,
+            &JitterPolicy::default(),
+        )
+    }
+}

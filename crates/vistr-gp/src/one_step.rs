@@ -1,0 +1,300 @@
+//! The MVGP's one-step-ahead predictor.
+//!
+//! For frame `t` conditioned on the `k` frames before it (`k = min(t, w)`,
+//! or `k = t` with [`Window::All`]):
+//!
+//! `m̂_t = m(t) + β_kᵀ (R_{t−k..t} − M_{t−k..t})`, `β_k = K'_k⁻¹ k'_*`,
+//! `Ω̂_k = k'(0) − k'_*ᵀ K'_k⁻¹ k'_*`,
+//!
+//! where `K'_k` is the `k × k` covariance of `k` consecutive frames and
+//! `k'_*` their covariance with the next one. On a regular grid and a
+//! stationary kernel these depend on `k` only, never on `t`, and the
+//! `(k + 1) × (k + 1)` covariance of frames `t−k..=t` is the leading block of
+//! the `(w + 1) × (w + 1)` Toeplitz matrix `C`. So one Cholesky `C = L Lᵀ`
+//! gives every order at once: row `k` of `L` is `y = L_k⁻¹ k'_*`, hence
+//! `β_k = L_k⁻ᵀ y` and `Ω̂_k = L_kk²`. The `w + 1` weight vectors are
+//! computed once per predictor; a frame then costs `O(k J + J²)`.
+
+use std::sync::Arc;
+
+use faer::Mat;
+
+use crate::cholesky::{JitterPolicy, JitteredCholesky};
+use crate::error::{GpError, Result};
+use crate::kernel::toeplitz;
+use crate::model::Mvgp;
+use crate::predictive::{
+    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor, Window,
+};
+
+/// Precomputed predictive weights `β_k` and variances `Ω̂_k`, `k = 0..=w`.
+#[derive(Debug, Clone)]
+pub struct WeightTable {
+    /// Row `k` occupies `weights[k (k − 1) / 2 .. k (k + 1) / 2]`; entry `i`
+    /// weighs frame `t − k + i` (oldest first).
+    weights: Vec<f64>,
+    omega: Vec<f64>,
+    jitter: f64,
+}
+
+impl WeightTable {
+    /// Weights for conditioning on up to `max_order` earlier frames.
+    ///
+    /// # Errors
+    /// [`GpError::NotPositiveDefinite`] if the window covariance cannot be
+    /// factorised within the default jitter policy.
+    pub fn new(model: &Mvgp, max_order: usize) -> Result<Self> {
+        let k = model.kernel();
+        let step = model.grid().step;
+        let col: Vec<f64> = (0..=max_order)
+            .map(|i| k.kernel.at_distance(i as f64 * step))
+            .collect();
+        let mut c = toeplitz(&col);
+        for i in 0..=max_order {
+            c[(i, i)] += k.noise_variance;
+        }
+        let ch =
+            JitteredCholesky::factor(c.as_ref(), "window covariance", &JitterPolicy::default())?;
+        let l = ch.l();
+        let mut weights = Vec::with_capacity(max_order * (max_order + 1) / 2);
+        let mut omega = Vec::with_capacity(max_order + 1);
+        for order in 0..=max_order {
+            let lkk = l[(order, order)];
+            omega.push(lkk * lkk);
+            if order == 0 {
+                continue;
+            }
+            let mut y = Mat::from_fn(order, 1, |i, _| l[(order, i)]);
+            faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+                l.submatrix(0, 0, order, order).transpose(),
+                y.as_mut(),
+                faer::Par::Seq,
+            );
+            weights.extend((0..order).map(|i| y[(i, 0)]));
+        }
+        Ok(Self {
+            weights,
+            omega,
+            jitter: ch.jitter(),
+        })
+    }
+
+    /// The largest order `w`.
+    pub fn max_order(&self) -> usize {
+        self.omega.len() - 1
+    }
+
+    /// `β_k`, oldest frame first.
+    ///
+    /// # Panics
+    /// If `k > w`.
+    #[track_caller]
+    pub fn weights(&self, k: usize) -> &[f64] {
+        assert!(
+            k <= self.max_order(),
+            "order {k} above {}",
+            self.max_order()
+        );
+        &self.weights[k * (k.saturating_sub(1)) / 2..k * (k + 1) / 2]
+    }
+
+    /// `Ω̂_k`.
+    ///
+    /// # Panics
+    /// If `k > w`.
+    #[track_caller]
+    pub fn omega(&self, k: usize) -> f64 {
+        self.omega[k]
+    }
+
+    /// Jitter the Cholesky of the window covariance added (zero if none).
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+}
+
+/// What every predictor of one model and configuration shares.
+#[derive(Debug)]
+struct Shared {
+    table: WeightTable,
+    mean: Vec<f64>,
+    frames: usize,
+    sigma: Mat<f64>,
+    factor: SigmaFactor,
+    horizon: usize,
+}
+
+/// One-step predictor of an [`Mvgp`] (see the module docs).
+#[derive(Debug, Clone)]
+pub struct MvgpPredictor {
+    shared: Arc<Shared>,
+    joints: usize,
+    /// Ring buffer of centred residuals, each frame written twice (at slot
+    /// `s mod w` and `s mod w + w`) so the last `k` frames are contiguous.
+    buffer: Vec<f64>,
+    capacity: usize,
+    frame: usize,
+    scratch: Vec<f64>,
+}
+
+impl MvgpPredictor {
+    /// Precomputes the weights for `config`.
+    ///
+    /// # Errors
+    /// As [`WeightTable::new`]; [`GpError::NotPositiveDefinite`] if `Σ` is not
+    /// positive definite.
+    pub fn new(model: &Mvgp, config: &OneStepConfig) -> Result<Self> {
+        let horizon = model.frames() + config.extra_frames;
+        let capacity = match config.window {
+            Window::All => horizon.saturating_sub(1),
+            Window::Last(w) => w.min(horizon.saturating_sub(1)),
+        };
+        let table = WeightTable::new(model, capacity)?;
+        let sigma = model.sigma();
+        let factor = SigmaFactor::new(&sigma)?;
+        let mean = model.mean();
+        let j = model.joints();
+        let flat_mean: Vec<f64> = (0..model.frames())
+            .flat_map(|t| (0..j).map(move |c| (t, c)))
+            .map(|(t, c)| mean[(t, c)])
+            .collect();
+        Ok(Self {
+            shared: Arc::new(Shared {
+                table,
+                mean: flat_mean,
+                frames: model.frames(),
+                sigma,
+                factor,
+                horizon,
+            }),
+            joints: j,
+            buffer: vec![0.0; 2 * capacity * j],
+            capacity,
+            frame: 0,
+            scratch: vec![0.0; j],
+        })
+    }
+
+    /// The precomputed weights.
+    pub fn table(&self) -> &WeightTable {
+        &self.shared.table
+    }
+
+    /// Number of frames this predictor covers (`T` plus the extra frames).
+    pub fn horizon(&self) -> usize {
+        self.shared.horizon
+    }
+
+    fn mean_row(&self, t: usize) -> &[f64] {
+        let t = t.min(self.shared.frames - 1);
+        &self.shared.mean[t * self.joints..(t + 1) * self.joints]
+    }
+
+    /// Writes `m̂_t` into `out` and returns `Ω̂_t`.
+    #[inline]
+    fn predictive_mean(&self, t: usize, out: &mut [f64]) -> f64 {
+        let j = self.joints;
+        let k = t.min(self.capacity);
+        let start = if self.capacity > 0 && t > self.capacity {
+            t % self.capacity
+        } else {
+            0
+        };
+        out.copy_from_slice(self.mean_row(t));
+        let beta = self.shared.table.weights(k);
+        let window = &self.buffer[start * j..(start + k) * j];
+        for (b, d) in beta.iter().zip(window.chunks_exact(j)) {
+            for (o, x) in out.iter_mut().zip(d) {
+                *o += b * x;
+            }
+        }
+        self.shared.table.omega(k)
+    }
+
+    fn check_frame(&self) -> Result<()> {
+        if self.frame >= self.shared.horizon {
+            return Err(GpError::FrameOutOfRange {
+                frame: self.frame,
+                horizon: self.shared.horizon,
+            });
+        }
+        Ok(())
+    }
+}
+
+impl OneStepPredictor for MvgpPredictor {
+    fn joints(&self) -> usize {
+        self.joints
+    }
+
+    fn next_frame(&self) -> usize {
+        self.frame
+    }
+
+    fn reset(&mut self) {
+        self.frame = 0;
+    }
+
+    fn predict(&self) -> Result<Prediction> {
+        self.check_frame()?;
+        let mut mean = vec![0.0; self.joints];
+        let omega = self.predictive_mean(self.frame, &mut mean);
+        Ok(Prediction {
+            frame: self.frame,
+            mean,
+            omega,
+            sigma: self.shared.sigma.clone(),
+        })
+    }
+
+    fn step(&mut self, residual: &[f64]) -> Result<FrameScore> {
+        if residual.len() != self.joints {
+            return Err(GpError::DimensionMismatch {
+                expected: self.joints,
+                got: residual.len(),
+            });
+        }
+        self.check_frame()?;
+        let t = self.frame;
+        let j = self.joints;
+        let mut e = std::mem::take(&mut self.scratch);
+        let omega = self.predictive_mean(t, &mut e);
+        for (x, r) in e.iter_mut().zip(residual) {
+            *x = r - *x;
+        }
+        let g = self.shared.factor.quadratic_in_place(&mut e) / omega;
+        self.scratch = e;
+        if self.capacity > 0 {
+            let slot = t % self.capacity;
+            let tt = t.min(self.shared.frames - 1);
+            let m = &self.shared.mean[tt * j..(tt + 1) * j];
+            for (c, (r, mu)) in residual.iter().zip(m).enumerate() {
+                let d = r - mu;
+                self.buffer[slot * j + c] = d;
+                self.buffer[(slot + self.capacity) * j + c] = d;
+            }
+        }
+        self.frame += 1;
+        Ok(self.shared.factor.score(t, g, omega))
+    }
+}
+
+impl Mvgp {
+    /// A one-step predictor for a new cycle (see [`MvgpPredictor`]).
+    ///
+    /// # Errors
+    /// As [`MvgpPredictor::new`].
+    pub fn one_step(&self, config: &OneStepConfig) -> Result<MvgpPredictor> {
+        MvgpPredictor::new(self, config)
+    }
+}
+
+impl ResidualModel for Mvgp {
+    fn joints(&self) -> usize {
+        Mvgp::joints(self)
+    }
+
+    fn predictor(&self, config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
+        Ok(Box::new(MvgpPredictor::new(self, config)?))
+    }
+}

@@ -1,0 +1,194 @@
+//! Properties of the one-step predictors and the trait both models share.
+
+mod common;
+
+use faer::Mat;
+use vistr_gp::{
+    Centered, GpError, Hyperparameters, IidGaussian, KernelFamily, Metrics, MvgpSettings,
+    OneStepConfig, OneStepPredictor, ResidualModel, Window, profiled_log_likelihood, score_cycle,
+};
+
+fn hyper() -> Hyperparameters {
+    Hyperparameters {
+        length_scale: 8.0,
+        noise_variance: 0.05,
+    }
+}
+
+fn cfg(window: Window) -> OneStepConfig {
+    OneStepConfig {
+        window,
+        extra_frames: 0,
+    }
+}
+
+#[test]
+fn a_window_as_long_as_the_cycle_is_the_full_conditional() {
+    let model = common::truth(KernelFamily::SquaredExponential, hyper(), 120, 3);
+    let cycle = common::sample(&model, 1, 4).remove(0);
+    let mut all = model.one_step(&cfg(Window::All)).unwrap();
+    let mut long = model.one_step(&cfg(Window::Last(500))).unwrap();
+    let a = score_cycle(&mut all, cycle.as_ref()).unwrap();
+    let b = score_cycle(&mut long, cycle.as_ref()).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x.mahalanobis - y.mahalanobis).abs() < 1e-9 * x.mahalanobis.max(1.0));
+    }
+}
+
+#[test]
+fn a_window_of_several_length_scales_is_close_to_the_full_conditional() {
+    let model = common::truth(KernelFamily::SquaredExponential, hyper(), 200, 3);
+    let cycle = common::sample(&model, 1, 5).remove(0);
+    let full = model.one_step(&cfg(Window::All)).unwrap();
+    let w50 = model.one_step(&cfg(Window::Last(50))).unwrap();
+    // Same variance factor once the window is full, to 6 digits.
+    let (of, ow) = (full.table().omega(199), w50.table().omega(50));
+    assert!((of - ow).abs() < 1e-5 * of, "{of} vs {ow}");
+    let mut full = full;
+    let mut w50 = w50;
+    let a = Metrics::from_scores(&score_cycle(&mut full, cycle.as_ref()).unwrap()).unwrap();
+    let b = Metrics::from_scores(&score_cycle(&mut w50, cycle.as_ref()).unwrap()).unwrap();
+    assert!((a.nll - b.nll).abs() < 1e-3, "{a:?} vs {b:?}");
+}
+
+#[test]
+fn conditioning_sharpens_the_prior_predictive() {
+    let model = common::truth(KernelFamily::Matern52, hyper(), 100, 2);
+    let prior = model.one_step(&cfg(Window::Last(0))).unwrap();
+    let cond = model.one_step(&cfg(Window::Last(10))).unwrap();
+    let k = model.kernel();
+    assert!((prior.table().omega(0) - k.observation_variance()).abs() < 1e-14);
+    // More frames conditioned on never increase the predictive variance.
+    for order in 1..=10 {
+        assert!(cond.table().omega(order) <= cond.table().omega(order - 1) + 1e-15);
+    }
+    assert!(cond.table().omega(10) < 0.5 * prior.table().omega(0));
+}
+
+#[test]
+fn extra_frames_hold_the_last_mean_and_then_stop() {
+    let model = common::truth(KernelFamily::SquaredExponential, hyper(), 30, 2);
+    let mut p = model
+        .one_step(&OneStepConfig {
+            window: Window::Last(0),
+            extra_frames: 3,
+        })
+        .unwrap();
+    let zero = [0.0, 0.0];
+    for _ in 0..30 {
+        p.step(&zero).unwrap();
+    }
+    for _ in 0..3 {
+        let pred = p.predict().unwrap();
+        assert_eq!(pred.mean.as_slice(), model.mean_at(29));
+        p.step(&zero).unwrap();
+    }
+    assert_eq!(
+        p.step(&zero).unwrap_err(),
+        GpError::FrameOutOfRange {
+            frame: 33,
+            horizon: 33
+        }
+    );
+    assert_eq!(
+        p.step(&[0.0]).unwrap_err(),
+        GpError::DimensionMismatch {
+            expected: 2,
+            got: 1
+        }
+    );
+}
+
+#[test]
+fn both_models_serve_the_detector_through_one_trait() {
+    let truth = common::truth(KernelFamily::SquaredExponential, hyper(), 150, 3);
+    let train = common::sample(&truth, 6, 8);
+    let mvgp = MvgpSettings::default()
+        .check()
+        .unwrap()
+        .fit(&train)
+        .unwrap();
+    let iid = IidGaussian::fit(&train).unwrap();
+    let models: Vec<Box<dyn ResidualModel>> = vec![Box::new(mvgp), Box::new(iid)];
+    let cycle = common::sample(&truth, 1, 9).remove(0);
+    let mut nll = Vec::new();
+    for m in &models {
+        let mut p = m.predictor(&cfg(Window::Last(40))).unwrap();
+        assert_eq!(p.joints(), 3);
+        let scores = score_cycle(p.as_mut(), cycle.as_ref()).unwrap();
+        nll.push(Metrics::from_scores(&scores).unwrap());
+    }
+    // The temporal model predicts a smooth process far better than i.i.d.
+    assert!(nll[0].nll < nll[1].nll - 1.0, "{nll:?}");
+    assert!(nll[0].log_vol < nll[1].log_vol, "{nll:?}");
+}
+
+#[test]
+fn predictors_are_send_and_models_send_sync() {
+    fn send<T: Send>() {}
+    fn send_sync<T: Send + Sync>() {}
+    send::<vistr_gp::MvgpPredictor>();
+    send::<vistr_gp::IidPredictor>();
+    send_sync::<vistr_gp::Mvgp>();
+    send_sync::<vistr_gp::IidGaussian>();
+}
+
+#[test]
+fn near_singular_kernel_gets_reported_jitter() {
+    // A length scale far beyond the grid with no noise to speak of: K' is
+    // numerically of rank one or two, so the plain Cholesky fails.
+    let reps: Vec<Mat<f64>> = (0..3)
+        .map(|i| Mat::from_fn(200, 2, |t, j| ((t + 7 * i + j) as f64 / 30.0).sin()))
+        .collect();
+    let data = Centered::empirical(&reps).unwrap();
+    let p = profiled_log_likelihood(
+        &data,
+        KernelFamily::SquaredExponential,
+        1.0,
+        Hyperparameters {
+            length_scale: 1e4,
+            noise_variance: 1e-300,
+        },
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(p.jitter > 0.0, "expected jitter, got {}", p.jitter);
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let err = MvgpSettings {
+        step: -1.0,
+        ..Default::default()
+    }
+    .check()
+    .unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "invalid setting `step`: must be finite and positive (got -1)"
+    );
+    let err = MvgpSettings::default()
+        .check()
+        .unwrap()
+        .fit(&[Mat::<f64>::zeros(10, 2), Mat::<f64>::zeros(9, 2)])
+        .unwrap_err();
+    assert!(err.to_string().contains("replication 1 is 9x2"), "{err}");
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn fitted_models_round_trip_through_serde() {
+    let truth = common::truth(KernelFamily::SquaredExponential, hyper(), 60, 2);
+    let train = common::sample(&truth, 4, 3);
+    let mvgp = MvgpSettings::default()
+        .check()
+        .unwrap()
+        .fit(&train)
+        .unwrap();
+    let back: vistr_gp::Mvgp =
+        serde_json::from_str(&serde_json::to_string(&mvgp).unwrap()).unwrap();
+    assert_eq!(back, mvgp);
+    let iid = IidGaussian::fit(&train).unwrap();
+    let back: IidGaussian = serde_json::from_str(&serde_json::to_string(&iid).unwrap()).unwrap();
+    assert_eq!(back, iid);
+}
