@@ -94,7 +94,7 @@ fn main() -> vistr_gp::Result<()> {
     let threshold = chi2_threshold(0.005, j)?;
     let mut predictor = model.one_step(&OneStepConfig {
         window: Window::Last(50),
-        extra_frames: 0,
+        ..Default::default()
     })?;
     let mut scores = Vec::new();
     for _ in 0..20 {

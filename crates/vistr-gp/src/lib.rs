@@ -49,6 +49,6 @@ pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp};
 pub use one_step::{MvgpPredictor, WeightTable};
 pub use predictive::{
-    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window,
+    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window,
 };
 pub use unify::{Unified, UnifySettings, unify_lengths};

@@ -20,11 +20,13 @@ use std::sync::Arc;
 use faer::Mat;
 
 use crate::cholesky::{JitterPolicy, JitteredCholesky};
+use crate::data::MeanSource;
 use crate::error::{GpError, Result};
 use crate::kernel::toeplitz;
 use crate::model::Mvgp;
 use crate::predictive::{
-    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor, Window,
+    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel,
+    SigmaFactor, Window,
 };
 
 /// Precomputed predictive weights `β_k` and variances `Ω̂_k`, `k = 0..=w`.
@@ -122,6 +124,7 @@ struct Shared {
     sigma: Mat<f64>,
     factor: SigmaFactor,
     horizon: usize,
+    omega_scale: f64,
 }
 
 /// One-step predictor of an [`Mvgp`] (see the module docs).
@@ -150,6 +153,11 @@ impl MvgpPredictor {
             Window::Last(w) => w.min(horizon.saturating_sub(1)),
         };
         let table = WeightTable::new(model, capacity)?;
+        let n = model.replications();
+        let omega_scale = match (config.mean_uncertainty, model.mean_source()) {
+            (MeanUncertainty::Include, MeanSource::Empirical) if n > 0 => 1.0 + 1.0 / n as f64,
+            _ => 1.0,
+        };
         let sigma = model.sigma();
         let factor = SigmaFactor::new(&sigma)?;
         let mean = model.mean();
@@ -166,6 +174,7 @@ impl MvgpPredictor {
                 sigma,
                 factor,
                 horizon,
+                omega_scale,
             }),
             joints: j,
             buffer: vec![0.0; 2 * capacity * j],
@@ -208,7 +217,12 @@ impl MvgpPredictor {
                 *o += b * x;
             }
         }
-        self.shared.table.omega(k)
+        self.shared.table.omega(k) * self.shared.omega_scale
+    }
+
+    /// The factor `Ω̂` is scaled by (`1 + 1/N` or 1, see [`MeanUncertainty`]).
+    pub fn omega_scale(&self) -> f64 {
+        self.shared.omega_scale
     }
 
     fn check_frame(&self) -> Result<()> {

@@ -21,12 +21,35 @@ pub enum Window {
     Last(usize),
 }
 
+/// Whether the predictive variance accounts for the prior mean having been
+/// estimated from the `N` training replications.
+///
+/// With `M̂` the empirical mean of `N` replications of `MN(M, K', Σ)`, a new
+/// cycle satisfies `R − M̂ ~ MN(0, (1 + 1/N) K', Σ)`: the one-step weights are
+/// unchanged and `Ω̂` grows by `1 + 1/N`. Ignoring it inflates `g_t` by that
+/// factor and, for `N = 10`, `J = 6`, roughly doubles the false-alarm rate at
+/// `α = 0.005`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum MeanUncertainty {
+    /// Scale `Ω̂` by `1 + 1/N` when the model's mean is the empirical mean of
+    /// its `N` training replications (no effect otherwise).
+    #[default]
+    Include,
+    /// Use `Ω̂` as the paper writes it, treating `M̂` as the true mean. Right
+    /// for data drawn from the fitted model itself.
+    Ignore,
+}
+
 /// How a one-step predictor is set up.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct OneStepConfig {
     /// The conditioning set (ignored by the i.i.d. model).
     pub window: Window,
+    /// Whether `Ω̂` includes the uncertainty of an empirical mean (ignored by
+    /// the i.i.d. model).
+    pub mean_uncertainty: MeanUncertainty,
     /// Frames allowed past the model's grid of `T` frames, for cycles a few
     /// frames longer than the training ones; there the prior mean holds its
     /// last value `m(T − 1)`. Ignored by the i.i.d. model, which has no grid.
@@ -34,10 +57,11 @@ pub struct OneStepConfig {
 }
 
 impl Default for OneStepConfig {
-    /// All earlier frames, no frames past the grid.
+    /// All earlier frames, mean uncertainty included, no frames past the grid.
     fn default() -> Self {
         Self {
             window: Window::All,
+            mean_uncertainty: MeanUncertainty::Include,
             extra_frames: 0,
         }
     }

@@ -103,7 +103,7 @@ fn one_step_predictive_matches_numpy() {
         ] {
             let config = OneStepConfig {
                 window,
-                extra_frames: 0,
+                ..Default::default()
             };
             let mut p = model.one_step(&config).unwrap();
             for (t, want) in g["one_step"][name][key]

@@ -18,7 +18,7 @@ fn hyper() -> Hyperparameters {
 fn cfg(window: Window) -> OneStepConfig {
     OneStepConfig {
         window,
-        extra_frames: 0,
+        ..Default::default()
     }
 }
 
@@ -72,6 +72,7 @@ fn extra_frames_hold_the_last_mean_and_then_stop() {
         .one_step(&OneStepConfig {
             window: Window::Last(0),
             extra_frames: 3,
+            ..Default::default()
         })
         .unwrap();
     let zero = [0.0, 0.0];
