@@ -26,11 +26,15 @@ pub struct AlsSettings {
     pub max_iter: usize,
     /// Ridge penalty added to both normal equations (0 = the paper's plain least squares).
     pub ridge: f64,
+    /// Form the normal equations from the frames' second moments, computed once,
+    /// when `P * Q` is at most this (each sweep then costs O(P^2 Q^2) instead of
+    /// O(n J P Q)); above it, from the frames at every sweep. 0 always uses the frames.
+    pub moments_limit: usize,
 }
 
 impl Default for AlsSettings {
     fn default() -> Self {
-        Self { tol: 1e-6, max_iter: 1000, ridge: 0.0 }
+        Self { tol: 1e-6, max_iter: 10_000, ridge: 0.0, moments_limit: 1024 }
     }
 }
 
@@ -110,42 +114,32 @@ impl AlsSettings {
         let n = problem.len();
         assert_eq!(targets.len(), n * joints, "targets must be frames x joints");
         assert_eq!(frames.len(), n * p * q, "frames must be frames x P x Q");
-        let a = MatRef::from_row_major_slice(targets, n, joints);
-        let stacked = MatRef::from_row_major_slice(frames, n * p, q);
-        let par = Par::rayon(0);
+        let engine = if p * q <= self.moments_limit {
+            Engine::Moments(Moments::new(problem))
+        } else {
+            Engine::Frames(Frames::new(problem))
+        };
+        let target_energy: f64 = targets.iter().map(|t| t * t).sum();
 
         let mut c = vec![0.0; q];
         c[0] = 1.0;
         let mut c_h = Mat::<f64>::zeros(joints, p);
         let mut previous: Option<(Mat<f64>, Vec<f64>)> = None;
         let mut objective = Vec::new();
-        let mut u = Mat::<f64>::zeros(n * p, 1);
-        let mut w_bar = vec![0.0; n * joints * q];
         for iteration in 0..self.max_iter {
-            // C_h update: U = V x_4 c (n x P), C_h^T = (U^T U + ridge I)^-1 U^T A.
-            faer::linalg::matmul::matmul(u.as_mut(), Accum::Replace, stacked, col(&c), 1.0, par);
-            let u_mat = MatRef::from_column_major_slice(u.col_as_slice(0), p, n).transpose();
-            let gram = ridged(&(u_mat.transpose() * u_mat), self.ridge);
-            let rhs = u_mat.transpose() * a;
-            let solution = solve_spd(&gram, &rhs, "C_h", iteration)?;
-            c_h = solution.transpose().to_owned();
+            // C_h step: C_h^T = (U^T U + ridge I)^-1 U^T A with U = V x_4 c.
+            let (gram, rhs) = engine.c_h_system(&c);
+            c_h = solve_spd(&ridged(&gram, self.ridge), &rhs, "C_h", iteration)?.transpose().to_owned();
+            // C_w step: c = (W^T W + ridge I)^-1 W^T vec(A) with W = V x_3 C_h.
+            let (gram, rhs) = engine.c_w_system(&c_h);
+            c = solve_spd(&ridged(&gram, self.ridge), &rhs, "C_w", iteration)?.col_as_slice(0).to_vec();
 
-            // C_w update: W_t = C_h V_t (J x Q) stacked to (n J) x Q,
-            // c = (W^T W + ridge I)^-1 W^T vec(A).
-            w_bar.par_chunks_mut(joints * q).zip(frames.par_chunks(p * q)).for_each(|(w_t, v_t)| {
-                let target = MatMut::from_row_major_slice_mut(w_t, joints, q);
-                let v_t = MatRef::from_row_major_slice(v_t, p, q);
-                faer::linalg::matmul::matmul(target, Accum::Replace, c_h.as_ref(), v_t, 1.0, Par::Seq);
-            });
-            let w_mat = MatRef::from_row_major_slice(&w_bar, n * joints, q);
-            let gram = ridged(&(w_mat.transpose() * w_mat), self.ridge);
-            let rhs = w_mat.transpose() * col(targets);
-            let solution = solve_spd(&gram, &rhs, "C_w", iteration)?;
-            c = solution.col_as_slice(0).to_vec();
-
-            // The fit, then rebalancing (which leaves the fit unchanged).
-            let fitted = w_mat * col(&c);
-            let loss: f64 = fitted.col_as_slice(0).iter().zip(targets).map(|(f, t)| (t - f).powi(2)).sum();
+            // The loss ||a - W c||^2 from the normal equations, then rebalancing
+            // (which leaves the fit unchanged).
+            let gc = &gram * col(&c);
+            let c_gc: f64 = c.iter().zip(gc.col_as_slice(0)).map(|(a, b)| a * b).sum();
+            let c_r: f64 = c.iter().zip(rhs.col_as_slice(0)).map(|(a, b)| a * b).sum();
+            let loss = (target_energy - 2.0 * c_r + c_gc).max(0.0);
             let (norm_h, norm_w) = (c_h.norm_l2(), l2(&c));
             if norm_h > 0.0 && norm_w > 0.0 {
                 let s = (norm_w / norm_h).sqrt();
@@ -153,10 +147,11 @@ impl AlsSettings {
                 c.iter_mut().for_each(|v| *v /= s);
             }
             let penalty = self.ridge * (c_h.norm_l2().powi(2) + l2(&c).powi(2));
-            objective.push(0.5 * (loss + penalty));
-            if let Some(index) = objective.last().filter(|v| !v.is_finite()).map(|_| iteration) {
-                return Err(TrError::NonFinite { what: "the ALS objective", frame: index, joint: 0 });
+            let value = 0.5 * (loss + penalty);
+            if !value.is_finite() {
+                return Err(TrError::NonFinite { what: "the ALS objective", frame: iteration, joint: 0 });
             }
+            objective.push(value);
 
             let current = normalised(&c_h, &c);
             let converged = previous.as_ref().is_some_and(|(ph, pw)| {
@@ -172,6 +167,123 @@ impl AlsSettings {
         }
         let (c_h, c_w) = previous.unwrap_or_else(|| normalised(&c_h, &c));
         Ok(AlsFit { c_h, c_w, iterations: self.max_iter, converged: false, objective })
+    }
+}
+
+/// How the normal equations of each step are formed.
+enum Engine<'a> {
+    Moments(Moments),
+    Frames(Frames<'a>),
+}
+
+impl Engine<'_> {
+    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+        match self {
+            Engine::Moments(m) => m.c_h_system(c),
+            Engine::Frames(f) => f.c_h_system(c),
+        }
+    }
+
+    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+        match self {
+            Engine::Moments(m) => m.c_w_system(c_h),
+            Engine::Frames(f) => f.c_w_system(c_h),
+        }
+    }
+}
+
+/// Second moments of the frames, computed once: `S = sum vec(V_t) vec(V_t)^T`
+/// (PQ x PQ) and `T = sum a_t vec(V_t)^T` (J x PQ). Each sweep then costs
+/// O(P^2 Q^2), independent of the number of frames.
+struct Moments {
+    s: Mat<f64>,
+    t: Mat<f64>,
+    p: usize,
+    q: usize,
+}
+
+impl Moments {
+    fn new(problem: &BilinearProblem<'_>) -> Self {
+        let (p, q, n) = (problem.p, problem.q, problem.len());
+        let v = MatRef::from_row_major_slice(problem.frames, n, p * q);
+        let a = MatRef::from_row_major_slice(problem.targets, n, problem.joints);
+        let mut s = Mat::<f64>::zeros(p * q, p * q);
+        faer::linalg::matmul::matmul(s.as_mut(), Accum::Replace, v.transpose(), v, 1.0, Par::rayon(0));
+        let mut t = Mat::<f64>::zeros(problem.joints, p * q);
+        faer::linalg::matmul::matmul(t.as_mut(), Accum::Replace, a.transpose(), v, 1.0, Par::rayon(0));
+        Self { s, t, p, q }
+    }
+
+    /// `G[p, p'] = sum_{q, q'} S[(p, q), (p', q')] c_q c_q'`, `R[p, j] = sum_q T[j, (p, q)] c_q`.
+    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+        let (p, q) = (self.p, self.q);
+        let gram = Mat::from_fn(p, p, |i, k| {
+            let mut acc = 0.0;
+            for (a, ca) in c.iter().enumerate() {
+                let inner: f64 = c.iter().enumerate().map(|(b, cb)| self.s[(i * q + a, k * q + b)] * cb).sum();
+                acc += ca * inner;
+            }
+            acc
+        });
+        let rhs = Mat::from_fn(p, self.t.nrows(), |i, j| (0..q).map(|a| self.t[(j, i * q + a)] * c[a]).sum());
+        (gram, rhs)
+    }
+
+    /// `H[q, q'] = sum_{p, p'} M[p, p'] S[(p, q), (p', q')]` with `M = C_h^T C_h`,
+    /// `r[q] = sum_{j, p} C_h[j, p] T[j, (p, q)]`.
+    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+        let (p, q) = (self.p, self.q);
+        let m = c_h.transpose() * c_h;
+        let mut gram = Mat::<f64>::zeros(q, q);
+        for i in 0..p {
+            for k in 0..p {
+                let weight = m[(i, k)];
+                for a in 0..q {
+                    for b in 0..q {
+                        gram[(a, b)] += weight * self.s[(i * q + a, k * q + b)];
+                    }
+                }
+            }
+        }
+        let rhs = Mat::from_fn(q, 1, |a, _| {
+            (0..c_h.nrows()).map(|j| (0..p).map(|i| c_h[(j, i)] * self.t[(j, i * q + a)]).sum::<f64>()).sum()
+        });
+        (gram, rhs)
+    }
+}
+
+/// The normal equations formed from the frames at every sweep: O(n J P Q)
+/// per sweep, O(n P Q) memory beyond the frames. Used when PQ is large.
+struct Frames<'a> {
+    problem: BilinearProblem<'a>,
+}
+
+impl<'a> Frames<'a> {
+    fn new(problem: &BilinearProblem<'a>) -> Self {
+        Self { problem: *problem }
+    }
+
+    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+        let BilinearProblem { frames, targets, p, q, joints } = self.problem;
+        let n = self.problem.len();
+        let stacked = MatRef::from_row_major_slice(frames, n * p, q);
+        let u = stacked * col(c);
+        let u_mat = MatRef::from_column_major_slice(u.col_as_slice(0), p, n).transpose();
+        let a = MatRef::from_row_major_slice(targets, n, joints);
+        (u_mat.transpose() * u_mat, u_mat.transpose() * a)
+    }
+
+    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+        let BilinearProblem { frames, targets, p, q, joints } = self.problem;
+        let n = self.problem.len();
+        let mut w_bar = vec![0.0; n * joints * q];
+        w_bar.par_chunks_mut(joints * q).zip(frames.par_chunks(p * q)).for_each(|(w_t, v_t)| {
+            let target = MatMut::from_row_major_slice_mut(w_t, joints, q);
+            let v_t = MatRef::from_row_major_slice(v_t, p, q);
+            faer::linalg::matmul::matmul(target, Accum::Replace, c_h.as_ref(), v_t, 1.0, Par::Seq);
+        });
+        let w_mat = MatRef::from_row_major_slice(&w_bar, n * joints, q);
+        (w_mat.transpose() * w_mat, w_mat.transpose() * col(targets))
     }
 }
 

@@ -64,18 +64,21 @@ fn als_equals_a_direct_least_squares_solve() {
     let sign = if direct_c[0].abs() >= direct_c[1].abs() { direct_c[0].signum() } else { direct_c[1].signum() };
     direct_c.iter_mut().for_each(|v| *v *= sign);
 
-    let settings = AlsSettings { tol: 1e-12, max_iter: 100_000, ridge: 0.0 };
-    let fit = settings.solve(&BilinearProblem { frames: &frames, targets: &targets, p, q, joints: j }).unwrap();
-    assert!(fit.converged);
-    let als_loss = 2.0 * fit.objective.last().unwrap();
-    assert!((als_loss - direct_loss).abs() < 1e-9 * direct_loss, "ALS {als_loss} vs direct {direct_loss}");
-    for k in 0..q {
-        assert!((fit.c_w[k] - direct_c[k]).abs() < 1e-6, "C_w {:?} vs {direct_c:?}", fit.c_w);
-    }
-    for a in 0..j {
-        for b in 0..p {
-            let direct = direct_c_h[(a, b)] * sign;
-            assert!((fit.c_h[(a, b)] - direct).abs() < 1e-6 * (1.0 + direct.abs()), "C_h[{a},{b}]");
+    // Both ways of forming the normal equations: from moments and from frames.
+    for moments_limit in [1024, 0] {
+        let settings = AlsSettings { tol: 1e-12, max_iter: 100_000, ridge: 0.0, moments_limit };
+        let fit = settings.solve(&BilinearProblem { frames: &frames, targets: &targets, p, q, joints: j }).unwrap();
+        assert!(fit.converged);
+        let als_loss = 2.0 * fit.objective.last().unwrap();
+        assert!((als_loss - direct_loss).abs() < 1e-9 * direct_loss, "ALS {als_loss} vs direct {direct_loss}");
+        for k in 0..q {
+            assert!((fit.c_w[k] - direct_c[k]).abs() < 1e-6, "C_w {:?} vs {direct_c:?}", fit.c_w);
+        }
+        for a in 0..j {
+            for b in 0..p {
+                let direct = direct_c_h[(a, b)] * sign;
+                assert!((fit.c_h[(a, b)] - direct).abs() < 1e-6 * (1.0 + direct.abs()), "C_h[{a},{b}]");
+            }
         }
     }
 }
@@ -84,12 +87,12 @@ fn als_equals_a_direct_least_squares_solve() {
 fn objective_never_increases() {
     let arm = SyntheticArm { height: 40, width: 56, joints: 3, cycle_length: 150, seed: 5 };
     let (masks, angles) = arm.run(0);
-    for ridge in [0.0, 1e-2, 10.0] {
+    for (ridge, moments_limit) in [(0.0, 1024), (0.0, 0), (1e-2, 1024), (10.0, 0)] {
         for intercept in [Intercept::Fitted, Intercept::None] {
             let settings = TrSettings {
                 rank_h: ModeRank::Energy(0.99),
                 rank_w: ModeRank::Energy(0.99),
-                als: AlsSettings { tol: 1e-10, max_iter: 300, ridge },
+                als: AlsSettings { tol: 1e-10, max_iter: 300, ridge, moments_limit },
                 intercept,
             };
             let model = settings.fit(&masks, &angles, 3).unwrap();

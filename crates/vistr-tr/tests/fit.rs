@@ -25,10 +25,14 @@ fn dense_prediction(b_h: MatRef<'_, f64>, b_w: &[f64], b: &[f64], mask: &Mask) -
 }
 
 fn exact_settings(intercept: Intercept) -> TrSettings {
+    exact_settings_with(intercept, 1024)
+}
+
+fn exact_settings_with(intercept: Intercept, moments_limit: usize) -> TrSettings {
     TrSettings {
         rank_h: ModeRank::Full,
         rank_w: ModeRank::Full,
-        als: AlsSettings { tol: 1e-12, max_iter: 10_000, ridge: 0.0 },
+        als: AlsSettings { tol: 1e-12, max_iter: 10_000, ridge: 0.0, moments_limit },
         intercept,
     }
 }
@@ -43,9 +47,11 @@ fn a_known_bilinear_model_is_recovered_from_masks() {
     let norm = b_w.iter().map(|v| v * v).sum::<f64>().sqrt();
     b_w.iter_mut().for_each(|v| *v /= norm);
     let offset = [0.5, -1.0, 2.0];
-    for (intercept, b) in [(Intercept::None, [0.0; 3]), (Intercept::Fitted, offset)] {
+    for (intercept, b, limit) in
+        [(Intercept::None, [0.0; 3], 1024), (Intercept::Fitted, offset, 1024), (Intercept::Fitted, offset, 0)]
+    {
         let angles: Vec<f64> = masks.iter().flat_map(|m| dense_prediction(b_h.as_ref(), &b_w, &b, m)).collect();
-        let model = exact_settings(intercept).fit(&masks, &angles, j).unwrap();
+        let model = exact_settings_with(intercept, limit).fit(&masks, &angles, j).unwrap();
         assert!(model.report().converged, "{intercept:?}");
         assert_eq!((model.report().rank_h, model.report().rank_w), (h, w));
         // Unit-norm B_w with its largest entry positive: compare after fixing the sign.
