@@ -41,5 +41,36 @@ fn main() -> Result<(), vistr_tr::TrError> {
         report.iterations,
         report.converged
     );
+    // Single-thread prediction over every frame, wall clock and this thread's CPU time.
+    // Best of 5 passes over all frames (the machine may be shared).
+    let mut out = vec![0.0; arm.joints];
+    let mut checksum = 0.0;
+    let (mut best_wall, mut best_cpu) = (0.0f64, 0.0f64);
+    for _ in 0..5 {
+        let (wall, cpu) = (Instant::now(), thread_cpu_seconds());
+        for mask in &masks {
+            model.predict_into(mask, &mut out)?;
+            checksum += out[0];
+        }
+        let (wall, cpu) = (wall.elapsed().as_secs_f64(), thread_cpu_seconds() - cpu);
+        best_wall = best_wall.max(masks.len() as f64 / wall);
+        best_cpu = best_cpu.max(masks.len() as f64 / cpu);
+    }
+    println!(
+        "prediction, one thread, best of 5 passes: {best_wall:.0} frames/s wall, {best_cpu:.0} frames/s of CPU time (checksum {checksum:.3})"
+    );
     Ok(())
+}
+
+/// This thread's CPU time from /proc (Linux), or NaN elsewhere.
+fn thread_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/thread-self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the parenthesised command name: utime and stime are the 12th and 13th.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(f64::NAN)
+        + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(f64::NAN);
+    ticks / 100.0
 }

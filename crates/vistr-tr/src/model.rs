@@ -160,12 +160,12 @@ impl TensorRegression {
         assert_eq!(out.len(), self.joints, "a prediction has {} joints", self.joints);
         check_mask(mask, self.height, self.width, 0)?;
         out.copy_from_slice(&self.intercept);
-        let words_per_row = mask.words_per_row();
-        for (row, words) in mask.words().chunks_exact(words_per_row.max(1)).enumerate() {
-            if words.iter().all(|&w| w == 0) {
+        let words_per_row = mask.words_per_row().max(1);
+        for (row, words) in mask.words().chunks_exact(words_per_row).enumerate() {
+            // One pass per row: empty rows yield `None` without a second scan.
+            let Some(weight) = row_dot(words, &self.cumulative_b_w) else {
                 continue;
-            }
-            let weight = row_dot(words, &self.cumulative_b_w);
+            };
             let column = &self.b_h_t[row * self.joints..(row + 1) * self.joints];
             for (o, b) in out.iter_mut().zip(column) {
                 *o += weight * b;

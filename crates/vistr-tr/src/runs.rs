@@ -34,22 +34,21 @@ pub(crate) fn for_each_run(words: &[u64], mut f: impl FnMut(usize, usize)) {
 
 /// `sum(weights[c] for set columns c)` of a row, given the prefix sums
 /// `cumulative[c] = sum(weights[..c])` (length `width + 1`): each run
-/// `[s, e)` adds `cumulative[e] - cumulative[s]`.
+/// `[s, e)` adds `cumulative[e] - cumulative[s]`. `None` for an empty row.
 #[inline]
-pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> f64 {
+pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> Option<f64> {
     let mut carry = 0u64;
+    let mut any = 0u64;
     let mut sum = 0.0;
     for (k, &x) in words.iter().enumerate() {
+        any |= x;
         let mut transitions = x ^ ((x << 1) | carry);
         while transitions != 0 {
             let bit = transitions.trailing_zeros() as usize;
-            let value = cumulative[k * 64 + bit];
-            // A transition onto a set bit starts a run, onto a clear bit ends one.
-            if (x >> bit) & 1 == 1 {
-                sum -= value;
-            } else {
-                sum += value;
-            }
+            // A transition onto a set bit starts a run (minus), onto a clear bit
+            // ends one (plus); branch-free, as transitions are unpredictable.
+            let starts = ((x >> bit) & 1) as f64;
+            sum += (1.0 - 2.0 * starts) * cumulative[k * 64 + bit];
             transitions &= transitions - 1;
         }
         carry = x >> 63;
@@ -57,7 +56,7 @@ pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> f64 {
     if carry == 1 {
         sum += cumulative[words.len() * 64];
     }
-    sum
+    (any != 0).then_some(sum)
 }
 
 /// Prefix sums of `values` with a leading zero: `out[c] = sum(values[..c])`.
@@ -104,7 +103,9 @@ mod tests {
                 let weights: Vec<f64> = (0..width).map(|c| (c as f64).sin()).collect();
                 let cumulative = prefix_sums(weights.iter().copied());
                 let direct: f64 = mask.row_ones(row).map(|c| weights[c]).sum();
-                assert!((row_dot(mask.row_words(row), &cumulative) - direct).abs() < 1e-12);
+                let dot = row_dot(mask.row_words(row), &cumulative);
+                assert_eq!(dot.is_some(), mask.row_count_ones(row) > 0);
+                assert!((dot.unwrap_or(0.0) - direct).abs() < 1e-12);
             }
         }
     }

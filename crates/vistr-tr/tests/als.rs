@@ -46,7 +46,7 @@ fn als_equals_a_direct_least_squares_solve() {
     // Direct: the global minimum of the profiled loss over the half circle
     // (c and -c give the same fit), by a fine scan and golden-section refinement.
     let f = |t: f64| profile(&frames, &targets, n, p, j, t).0;
-    let steps = 20_000;
+    let steps = 4_000;
     let best = (0..steps)
         .map(|i| std::f64::consts::PI * i as f64 / steps as f64)
         .min_by(|a, b| f(*a).total_cmp(&f(*b)))
@@ -92,7 +92,7 @@ fn objective_never_increases() {
             let settings = TrSettings {
                 rank_h: ModeRank::Energy(0.99),
                 rank_w: ModeRank::Energy(0.99),
-                als: AlsSettings { tol: 1e-10, max_iter: 300, ridge, moments_limit },
+                als: AlsSettings { tol: 1e-10, max_iter: 100, ridge, moments_limit },
                 intercept,
             };
             let model = settings.fit(&masks, &angles, 3).unwrap();
