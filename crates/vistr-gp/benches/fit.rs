@@ -8,19 +8,14 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{
-    Centered, Hyperparameters, KernelFamily, Mvgp, MvgpSettings, profiled_log_likelihood,
-};
+use vistr_gp::{Centered, Hyperparameters, KernelFamily, Mvgp, MvgpSettings, profiled_log_likelihood};
 
 fn sampled(n: usize, t: usize, j: usize) -> Vec<Mat<f64>> {
     let sigma = Mat::from_fn(j, j, |r, c| if r == c { 1.0 } else { 0.2 });
     let mean = Mat::from_fn(t, j, |r, c| ((r as f64) / 40.0 + c as f64).sin());
     let truth = Mvgp::new(
         KernelFamily::SquaredExponential,
-        Hyperparameters {
-            length_scale: 15.0,
-            noise_variance: 0.05,
-        },
+        Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
         1.0,
         mean,
         sigma,
@@ -42,26 +37,13 @@ fn bench_fit(c: &mut Criterion) {
             b.iter(|| settings.fit(reps).expect("fit"))
         });
         let data = Centered::empirical(&reps).expect("data");
-        let at = Hyperparameters {
-            length_scale: 12.0,
-            noise_variance: 0.1,
-        };
-        group.bench_with_input(
-            BenchmarkId::new("likelihood_and_gradient", &id),
-            &data,
-            |b, data| {
-                b.iter(|| {
-                    profiled_log_likelihood(
-                        data,
-                        KernelFamily::SquaredExponential,
-                        1.0,
-                        at,
-                        &Default::default(),
-                    )
+        let at = Hyperparameters { length_scale: 12.0, noise_variance: 0.1 };
+        group.bench_with_input(BenchmarkId::new("likelihood_and_gradient", &id), &data, |b, data| {
+            b.iter(|| {
+                profiled_log_likelihood(data, KernelFamily::SquaredExponential, 1.0, at, &Default::default())
                     .expect("likelihood")
-                })
-            },
-        );
+            })
+        });
     }
     group.finish();
 }

@@ -9,9 +9,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{
-    Hyperparameters, IidGaussian, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window,
-};
+use vistr_gp::{Hyperparameters, IidGaussian, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window};
 
 const T: usize = 634;
 const J: usize = 6;
@@ -21,10 +19,7 @@ fn bench_one_step(c: &mut Criterion) {
     let mean = Mat::from_fn(T, J, |r, c| ((r as f64) / 40.0 + c as f64).sin());
     let model = Mvgp::new(
         KernelFamily::SquaredExponential,
-        Hyperparameters {
-            length_scale: 15.0,
-            noise_variance: 0.05,
-        },
+        Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
         1.0,
         mean,
         sigma,
@@ -33,24 +28,14 @@ fn bench_one_step(c: &mut Criterion) {
     let dist = model.distribution().expect("distribution");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let cycle = dist.sample(&mut rng);
-    let rows: Vec<Vec<f64>> = (0..T)
-        .map(|t| (0..J).map(|j| cycle[(t, j)]).collect())
-        .collect();
+    let rows: Vec<Vec<f64>> = (0..T).map(|t| (0..J).map(|j| cycle[(t, j)]).collect()).collect();
     let train: Vec<Mat<f64>> = (0..4).map(|_| dist.sample(&mut rng)).collect();
     let iid = IidGaussian::fit(&train).expect("iid");
 
     let mut group = c.benchmark_group("one_step_cycle_T634_J6");
     group.throughput(Throughput::Elements(T as u64));
-    for (name, window) in [
-        ("mvgp_window50", Window::Last(50)),
-        ("mvgp_all", Window::All),
-    ] {
-        let mut p = model
-            .one_step(&OneStepConfig {
-                window,
-                ..Default::default()
-            })
-            .expect("predictor");
+    for (name, window) in [("mvgp_window50", Window::Last(50)), ("mvgp_all", Window::All)] {
+        let mut p = model.one_step(&OneStepConfig { window, ..Default::default() }).expect("predictor");
         group.bench_function(BenchmarkId::from_parameter(name), |b| {
             b.iter(|| {
                 p.reset();

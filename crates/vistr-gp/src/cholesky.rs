@@ -28,11 +28,7 @@ pub struct JitterPolicy {
 impl Default for JitterPolicy {
     /// `1e-10`, growing ×10, at most 7 retries (so at most `1e-4 · mean diag`).
     fn default() -> Self {
-        Self {
-            initial_relative: 1e-10,
-            growth: 10.0,
-            max_attempts: 7,
-        }
+        Self { initial_relative: 1e-10, growth: 10.0, max_attempts: 7 }
     }
 }
 
@@ -115,12 +111,7 @@ impl JitteredCholesky {
                 }
             }
         }
-        Err(GpError::NotPositiveDefinite {
-            what,
-            dim: n,
-            pivot: last_pivot,
-            jitter,
-        })
+        Err(GpError::NotPositiveDefinite { what, dim: n, pivot: last_pivot, jitter })
     }
 
     /// The jitter added to the diagonal (zero if none was needed).
@@ -191,8 +182,7 @@ mod tests {
     #[test]
     fn an_indefinite_matrix_is_an_error_naming_it() {
         let a = Mat::from_fn(2, 2, |i, j| if i == j { -1.0 } else { 0.0 });
-        let err =
-            JitteredCholesky::factor(a.as_ref(), "Sigma", &JitterPolicy::default()).unwrap_err();
+        let err = JitteredCholesky::factor(a.as_ref(), "Sigma", &JitterPolicy::default()).unwrap_err();
         match err {
             GpError::NotPositiveDefinite { what, dim, .. } => {
                 assert_eq!((what, dim), ("Sigma", 2));

@@ -28,14 +28,10 @@ pub struct Centered {
 }
 
 fn check_shapes(replications: &[Mat<f64>]) -> Result<(usize, usize)> {
-    let first = replications
-        .first()
-        .ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    let first = replications.first().ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
     let (t, j) = (first.nrows(), first.ncols());
     if t < 2 || j == 0 {
-        return Err(GpError::InvalidData(format!(
-            "replication 0 is {t}x{j}: need at least 2 frames and 1 joint"
-        )));
+        return Err(GpError::InvalidData(format!("replication 0 is {t}x{j}: need at least 2 frames and 1 joint")));
     }
     for (i, r) in replications.iter().enumerate() {
         if (r.nrows(), r.ncols()) != (t, j) {
@@ -70,9 +66,7 @@ impl Centered {
         let (t, j) = check_shapes(replications)?;
         let n = replications.len();
         if n < 2 {
-            return Err(GpError::InvalidData(format!(
-                "an empirical mean needs at least 2 replications, got {n}"
-            )));
+            return Err(GpError::InvalidData(format!("an empirical mean needs at least 2 replications, got {n}")));
         }
         let mut mean = Mat::<f64>::zeros(t, j);
         for r in replications {
@@ -102,16 +96,8 @@ impl Centered {
     fn build(replications: &[Mat<f64>], mean: Mat<f64>, source: MeanSource) -> Self {
         let (t, j) = (mean.nrows(), mean.ncols());
         let n = replications.len();
-        let stacked = Mat::from_fn(t, n * j, |row, c| {
-            replications[c / j][(row, c % j)] - mean[(row, c % j)]
-        });
-        Self {
-            stacked,
-            mean,
-            replications: n,
-            joints: j,
-            source,
-        }
+        let stacked = Mat::from_fn(t, n * j, |row, c| replications[c / j][(row, c % j)] - mean[(row, c % j)]);
+        Self { stacked, mean, replications: n, joints: j, source }
     }
 
     /// Number of frames `T`.

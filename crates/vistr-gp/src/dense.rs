@@ -26,11 +26,7 @@ impl RowMajor {
                 data.push(m[(i, j)]);
             }
         }
-        Self {
-            rows: m.nrows(),
-            cols: m.ncols(),
-            data,
-        }
+        Self { rows: m.nrows(), cols: m.ncols(), data }
     }
 
     /// A faer copy.

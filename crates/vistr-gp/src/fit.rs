@@ -84,11 +84,7 @@ fn positive(name: &'static str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(GpError::InvalidSetting {
-            name,
-            reason: "must be finite and positive",
-            value: v.to_string(),
-        })
+        Err(GpError::InvalidSetting { name, reason: "must be finite and positive", value: v.to_string() })
     }
 }
 
@@ -106,18 +102,10 @@ impl MvgpSettings {
             positive("initial.noise_variance", h.noise_variance)?;
         }
         if self.max_iters == 0 {
-            return Err(GpError::InvalidSetting {
-                name: "max_iters",
-                reason: "must be at least 1",
-                value: "0".into(),
-            });
+            return Err(GpError::InvalidSetting { name: "max_iters", reason: "must be at least 1", value: "0".into() });
         }
         if self.memory == 0 {
-            return Err(GpError::InvalidSetting {
-                name: "memory",
-                reason: "must be at least 1",
-                value: "0".into(),
-            });
+            return Err(GpError::InvalidSetting { name: "memory", reason: "must be at least 1", value: "0".into() });
         }
         self.jitter.check()?;
         Ok(CheckedMvgpSettings(self.clone()))
@@ -146,9 +134,7 @@ impl CheckedMvgpSettings {
     /// As [`CheckedMvgpSettings::fit`].
     pub fn fit_centered(&self, data: &Centered) -> Result<Mvgp> {
         let s = &self.0;
-        let start = s
-            .initial
-            .unwrap_or_else(|| initial_guess(data, s.family, s.step));
+        let start = s.initial.unwrap_or_else(|| initial_guess(data, s.family, s.step));
         let objective = Objective {
             data,
             family: s.family,
@@ -171,10 +157,8 @@ impl CheckedMvgpSettings {
             .run()
             .map_err(|e| GpError::Optimiser(e.to_string()))?;
         let state = result.state();
-        let best = state
-            .get_best_param()
-            .cloned()
-            .ok_or_else(|| GpError::Optimiser("no parameter was evaluated".into()))?;
+        let best =
+            state.get_best_param().cloned().ok_or_else(|| GpError::Optimiser("no parameter was evaluated".into()))?;
         let iterations = state.get_iter();
         let termination = state.get_termination_status().to_string();
         let theta = [best[0], best[1]];
@@ -187,10 +171,8 @@ impl CheckedMvgpSettings {
         };
         let mut sigma = at_best.sigma.clone();
         sigma *= faer::Scale(factor);
-        let evaluations = *objective
-            .evaluations
-            .lock()
-            .map_err(|_| GpError::Optimiser("evaluation counter poisoned".into()))?;
+        let evaluations =
+            *objective.evaluations.lock().map_err(|_| GpError::Optimiser("evaluation counter poisoned".into()))?;
         let report = FitReport {
             initial: start,
             iterations,
@@ -233,17 +215,11 @@ pub(crate) fn initial_guess(data: &Centered, _family: KernelFamily, step: f64) -
         }
     }
     if acf[0] <= 0.0 {
-        return Hyperparameters {
-            length_scale: step,
-            noise_variance: 1.0,
-        };
+        return Hyperparameters { length_scale: step, noise_variance: 1.0 };
     }
     let rho1 = acf[1] / acf[0];
     if rho1 <= 0.05 {
-        return Hyperparameters {
-            length_scale: step,
-            noise_variance: 10.0,
-        };
+        return Hyperparameters { length_scale: step, noise_variance: 10.0 };
     }
     let noise_variance = (1.0 / rho1 - 1.0).clamp(1e-4, 10.0);
     let mut lag = max_lag as f64;
@@ -256,10 +232,7 @@ pub(crate) fn initial_guess(data: &Centered, _family: KernelFamily, step: f64) -
             break;
         }
     }
-    Hyperparameters {
-        length_scale: lag.max(1.0) * step,
-        noise_variance,
-    }
+    Hyperparameters { length_scale: lag.max(1.0) * step, noise_variance }
 }
 
 /// The argmin problem: per-entry negative profiled log-likelihood.
@@ -278,10 +251,7 @@ impl Objective<'_> {
     fn evaluate(&self, theta: &[f64; 2]) -> Result<ProfiledLikelihood> {
         if let Ok(cache) = self.cache.lock()
             && let Some((at, value)) = cache.as_ref()
-            && at
-                .iter()
-                .zip(theta)
-                .all(|(a, b)| a.to_bits() == b.to_bits())
+            && at.iter().zip(theta).all(|(a, b)| a.to_bits() == b.to_bits())
         {
             return Ok(value.clone());
         }
@@ -310,10 +280,7 @@ impl Objective<'_> {
     fn theta(p: &[f64]) -> std::result::Result<[f64; 2], argmin::core::Error> {
         match p {
             [a, b] => Ok([*a, *b]),
-            _ => Err(argmin::core::Error::msg(format!(
-                "expected 2 parameters, got {}",
-                p.len()
-            ))),
+            _ => Err(argmin::core::Error::msg(format!("expected 2 parameters, got {}", p.len()))),
         }
     }
 }

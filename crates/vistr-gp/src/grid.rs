@@ -21,10 +21,7 @@ impl TimeGrid {
     /// If `step` is not finite and positive.
     #[track_caller]
     pub fn new(frames: usize, step: f64) -> Self {
-        assert!(
-            step.is_finite() && step > 0.0,
-            "grid step must be finite and positive, got {step}"
-        );
+        assert!(step.is_finite() && step > 0.0, "grid step must be finite and positive, got {step}");
         Self { frames, step }
     }
 

@@ -10,9 +10,7 @@ use faer::Mat;
 
 use crate::dense::RowMajor;
 use crate::error::{GpError, Result};
-use crate::predictive::{
-    FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor,
-};
+use crate::predictive::{FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor};
 
 /// The fitted i.i.d. model.
 #[derive(Debug, Clone, PartialEq)]
@@ -84,11 +82,7 @@ impl IidGaussian {
             }
         }
         SigmaFactor::new(&sigma)?;
-        Ok(Self {
-            mean,
-            sigma: RowMajor::from_mat(sigma.as_ref()),
-            samples: count,
-        })
+        Ok(Self { mean, sigma: RowMajor::from_mat(sigma.as_ref()), samples: count })
     }
 
     /// `m̂_1`.
@@ -147,20 +141,12 @@ impl OneStepPredictor for IidPredictor {
     }
 
     fn predict(&self) -> Result<Prediction> {
-        Ok(Prediction {
-            frame: self.frame,
-            mean: self.mean.clone(),
-            omega: 1.0,
-            sigma: self.sigma.clone(),
-        })
+        Ok(Prediction { frame: self.frame, mean: self.mean.clone(), omega: 1.0, sigma: self.sigma.clone() })
     }
 
     fn step(&mut self, residual: &[f64]) -> Result<FrameScore> {
         if residual.len() != self.mean.len() {
-            return Err(GpError::DimensionMismatch {
-                expected: self.mean.len(),
-                got: residual.len(),
-            });
+            return Err(GpError::DimensionMismatch { expected: self.mean.len(), got: residual.len() });
         }
         for ((e, r), m) in self.scratch.iter_mut().zip(residual).zip(&self.mean) {
             *e = r - m;

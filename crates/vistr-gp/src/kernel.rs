@@ -48,15 +48,8 @@ impl Kernel {
             length_scale.is_finite() && length_scale > 0.0,
             "length scale must be finite and positive, got {length_scale}"
         );
-        assert!(
-            variance.is_finite() && variance > 0.0,
-            "signal variance must be finite and positive, got {variance}"
-        );
-        Self {
-            family,
-            length_scale,
-            variance,
-        }
+        assert!(variance.is_finite() && variance > 0.0, "signal variance must be finite and positive, got {variance}");
+        Self { family, length_scale, variance }
     }
 
     /// The paper's squared-exponential kernel.
@@ -145,10 +138,7 @@ impl NoisyKernel {
             noise_variance.is_finite() && noise_variance >= 0.0,
             "noise variance must be finite and non-negative, got {noise_variance}"
         );
-        Self {
-            kernel,
-            noise_variance,
-        }
+        Self { kernel, noise_variance }
     }
 
     /// The variance of one noisy observation, `k(0) + σ²`.
@@ -207,14 +197,8 @@ mod tests {
         for k in kernels() {
             for tau in [0.0, 0.3, 1.0, 2.5, 7.0] {
                 let h: f64 = 1e-6;
-                let up = Kernel {
-                    length_scale: k.length_scale * h.exp(),
-                    ..k
-                };
-                let down = Kernel {
-                    length_scale: k.length_scale * (-h).exp(),
-                    ..k
-                };
+                let up = Kernel { length_scale: k.length_scale * h.exp(), ..k };
+                let down = Kernel { length_scale: k.length_scale * (-h).exp(), ..k };
                 let fd = (up.at_distance(tau) - down.at_distance(tau)) / (2.0 * h);
                 let an = k.d_log_length_scale(tau);
                 assert!((fd - an).abs() < 1e-8, "{k:?} τ={tau}: fd {fd} vs {an}");

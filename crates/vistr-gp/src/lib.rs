@@ -48,7 +48,5 @@ pub use matrix_normal::MatrixNormal;
 pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp};
 pub use one_step::{MvgpPredictor, WeightTable};
-pub use predictive::{
-    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window,
-};
+pub use predictive::{FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window};
 pub use unify::{Unified, UnifySettings, unify_lengths};

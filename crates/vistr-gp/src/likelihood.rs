@@ -47,10 +47,7 @@ impl Hyperparameters {
 
     /// Inverse of [`Hyperparameters::to_log`].
     pub fn from_log(log: [f64; 2]) -> Self {
-        Self {
-            length_scale: log[0].exp(),
-            noise_variance: log[1].exp(),
-        }
+        Self { length_scale: log[0].exp(), noise_variance: log[1].exp() }
     }
 
     /// The noisy kernel `k' = k_corr + σ² δ` of family `family`.
@@ -59,10 +56,7 @@ impl Hyperparameters {
     /// If a parameter is not finite and positive.
     #[track_caller]
     pub fn kernel(self, family: KernelFamily) -> NoisyKernel {
-        NoisyKernel::new(
-            Kernel::new(family, self.length_scale, 1.0),
-            self.noise_variance,
-        )
+        NoisyKernel::new(Kernel::new(family, self.length_scale, 1.0), self.noise_variance)
     }
 }
 
@@ -94,10 +88,7 @@ pub fn profiled_log_likelihood(
     params: Hyperparameters,
     jitter: &JitterPolicy,
 ) -> Result<ProfiledLikelihood> {
-    for (what, v) in [
-        ("length scale", params.length_scale),
-        ("noise variance", params.noise_variance),
-    ] {
+    for (what, v) in [("length scale", params.length_scale), ("noise variance", params.noise_variance)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(GpError::NonFinite { what, value: v });
         }
@@ -109,12 +100,8 @@ pub fn profiled_log_likelihood(
     let kernel = Kernel::new(family, params.length_scale, 1.0);
 
     // K' and ∂K'/∂log ℓ are symmetric Toeplitz on a regular grid.
-    let col: Vec<f64> = (0..t)
-        .map(|k| kernel.at_distance(k as f64 * step))
-        .collect();
-    let dcol: Vec<f64> = (0..t)
-        .map(|k| kernel.d_log_length_scale(k as f64 * step))
-        .collect();
+    let col: Vec<f64> = (0..t).map(|k| kernel.at_distance(k as f64 * step)).collect();
+    let dcol: Vec<f64> = (0..t).map(|k| kernel.d_log_length_scale(k as f64 * step)).collect();
     let mut kp = toeplitz(&col);
     for i in 0..t {
         kp[(i, i)] += params.noise_variance;
@@ -125,14 +112,7 @@ pub fn profiled_log_likelihood(
 
     // A = K'⁻¹ D (T × NJ) and S = Σ_i D_iᵀ A_i.
     let mut a = Mat::<f64>::zeros(t, n * j);
-    matmul(
-        a.as_mut(),
-        Accum::Replace,
-        x.as_ref(),
-        data.stacked.as_ref(),
-        1.0,
-        par,
-    );
+    matmul(a.as_mut(), Accum::Replace, x.as_ref(), data.stacked.as_ref(), 1.0, par);
     let mut s = Mat::<f64>::zeros(j, j);
     for i in 0..n {
         matmul(
@@ -163,14 +143,7 @@ pub fn profiled_log_likelihood(
         );
     }
     x *= faer::Scale(nf * jf);
-    matmul(
-        x.as_mut(),
-        Accum::Add,
-        bt.transpose(),
-        bt.as_ref(),
-        -1.0,
-        par,
-    );
+    matmul(x.as_mut(), Accum::Add, bt.transpose(), bt.as_ref(), -1.0, par);
     // tr(X T(c)) for a symmetric Toeplitz T(c) is Σ_k c_k s_k(X), s_k the sum
     // of both k-th diagonals (the main diagonal once).
     let mut g_len = 0.0;
@@ -184,17 +157,8 @@ pub fn profiled_log_likelihood(
         }
     }
     let g_noise = params.noise_variance * trace;
-    Ok(ProfiledLikelihood {
-        log_likelihood,
-        sigma,
-        gradient: [-0.5 * g_len, -0.5 * g_noise],
-        jitter: chol.jitter(),
-    })
+    Ok(ProfiledLikelihood { log_likelihood, sigma, gradient: [-0.5 * g_len, -0.5 * g_noise], jitter: chol.jitter() })
 }
 
 /// A covariance estimate must be positive definite as it stands.
-pub(crate) const NO_JITTER: JitterPolicy = JitterPolicy {
-    initial_relative: 1e-12,
-    growth: 10.0,
-    max_attempts: 0,
-};
+pub(crate) const NO_JITTER: JitterPolicy = JitterPolicy { initial_relative: 1e-12, growth: 10.0, max_attempts: 0 };

@@ -28,11 +28,7 @@ pub struct MatrixNormal {
 }
 
 /// No jitter: a covariance passed by the user must be positive definite.
-const STRICT: JitterPolicy = JitterPolicy {
-    initial_relative: 1e-12,
-    growth: 10.0,
-    max_attempts: 0,
-};
+const STRICT: JitterPolicy = JitterPolicy { initial_relative: 1e-12, growth: 10.0, max_attempts: 0 };
 
 impl MatrixNormal {
     /// `MN(mean, row_cov, col_cov)`.
@@ -66,11 +62,7 @@ impl MatrixNormal {
     }
 
     /// Builds the distribution from already computed factors.
-    pub(crate) fn from_factors(
-        mean: Mat<f64>,
-        row: JitteredCholesky,
-        col: JitteredCholesky,
-    ) -> Self {
+    pub(crate) fn from_factors(mean: Mat<f64>, row: JitteredCholesky, col: JitteredCholesky) -> Self {
         Self { mean, row, col }
     }
 
@@ -86,22 +78,14 @@ impl MatrixNormal {
     #[track_caller]
     pub fn log_density(&self, x: MatRef<'_, f64>) -> f64 {
         let (n, m) = (self.mean.nrows(), self.mean.ncols());
-        assert!(
-            x.nrows() == n && x.ncols() == m,
-            "X must be {n}x{m}, got {}x{}",
-            x.nrows(),
-            x.ncols()
-        );
+        assert!(x.nrows() == n && x.ncols() == m, "X must be {n}x{m}, got {}x{}", x.nrows(), x.ncols());
         let d = x - &self.mean;
         // A = L_V⁻¹ D (n×m); Bᵀ = L_U⁻¹ Aᵀ (m×n); quadratic form = ‖B‖².
         let a = self.row.whiten(d.as_ref());
         let b = self.col.whiten(a.transpose());
         let quad = b.squared_norm_l2();
         let (nf, mf) = (n as f64, m as f64);
-        -0.5 * (nf * mf * (2.0 * std::f64::consts::PI).ln()
-            + mf * self.row.log_det()
-            + nf * self.col.log_det()
-            + quad)
+        -0.5 * (nf * mf * (2.0 * std::f64::consts::PI).ln() + mf * self.row.log_det() + nf * self.col.log_det() + quad)
     }
 
     /// One draw `M + L_V Z L_Uᵀ`.
@@ -135,9 +119,7 @@ mod tests {
         let d = Mat::from_fn(n * p, 1, |r, _| x[(r % n, r / n)] - m[(r % n, r / n)]);
         let ch = JitteredCholesky::factor(big.as_ref(), "kron", &STRICT).unwrap();
         let w = ch.whiten(d.as_ref());
-        -0.5 * ((n * p) as f64 * (2.0 * std::f64::consts::PI).ln()
-            + ch.log_det()
-            + w.squared_norm_l2())
+        -0.5 * ((n * p) as f64 * (2.0 * std::f64::consts::PI).ln() + ch.log_det() + w.squared_norm_l2())
     }
 
     #[test]
@@ -172,14 +154,8 @@ mod tests {
         // Standard error of a product moment is about sqrt(V00 V11 U00 U11 / draws).
         let se = (v[(0, 0)] * v[(1, 1)] * u[(0, 0)] * u[(1, 1)] / draws as f64).sqrt();
         let want = v[(0, 1)] * u[(0, 1)];
-        assert!(
-            (c00_11 - want).abs() < 5.0 * se,
-            "{c00_11} vs {want} (se {se})"
-        );
-        assert!(
-            (c10_01 - want).abs() < 5.0 * se,
-            "{c10_01} vs {want} (se {se})"
-        );
+        assert!((c00_11 - want).abs() < 5.0 * se, "{c00_11} vs {want} (se {se})");
+        assert!((c10_01 - want).abs() < 5.0 * se, "{c10_01} vs {want} (se {se})");
     }
 
     #[test]

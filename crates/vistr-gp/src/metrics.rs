@@ -45,10 +45,7 @@ impl Metrics {
 ///
 /// # Errors
 /// The first error of [`OneStepPredictor::step`].
-pub fn score_cycle(
-    predictor: &mut dyn OneStepPredictor,
-    cycle: MatRef<'_, f64>,
-) -> Result<Vec<FrameScore>> {
+pub fn score_cycle(predictor: &mut dyn OneStepPredictor, cycle: MatRef<'_, f64>) -> Result<Vec<FrameScore>> {
     predictor.reset();
     let mut row = vec![0.0; cycle.ncols()];
     (0..cycle.nrows())
@@ -97,12 +94,7 @@ mod tests {
 
     #[test]
     fn metrics_average_the_terms() {
-        let s = |nll, h| FrameScore {
-            frame: 0,
-            mahalanobis: 0.0,
-            half_log_det: h,
-            nll,
-        };
+        let s = |nll, h| FrameScore { frame: 0, mahalanobis: 0.0, half_log_det: h, nll };
         let m = Metrics::from_scores(&[s(1.0, -2.0), s(3.0, -4.0)]).unwrap();
         assert_eq!((m.nll, m.log_vol, m.frames), (2.0, -3.0, 2));
         assert!(Metrics::from_scores(&[]).is_none());

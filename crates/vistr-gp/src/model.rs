@@ -64,11 +64,9 @@ impl Mvgp {
         mean: Mat<f64>,
         sigma: Mat<f64>,
     ) -> Result<Self> {
-        for (name, v) in [
-            ("length_scale", hyper.length_scale),
-            ("noise_variance", hyper.noise_variance),
-            ("step", step),
-        ] {
+        for (name, v) in
+            [("length_scale", hyper.length_scale), ("noise_variance", hyper.noise_variance), ("step", step)]
+        {
             if !(v.is_finite() && v > 0.0) {
                 return Err(GpError::InvalidSetting {
                     name,
@@ -167,11 +165,7 @@ impl Mvgp {
     /// If `t >= T`.
     #[track_caller]
     pub fn mean_at(&self, t: usize) -> &[f64] {
-        assert!(
-            t < self.frames(),
-            "frame {t} is past the grid of {} frames",
-            self.frames()
-        );
+        assert!(t < self.frames(), "frame {t} is past the grid of {} frames", self.frames());
         self.mean.row(t)
     }
 
@@ -208,9 +202,7 @@ impl Mvgp {
     /// `K'` on the grid (`T × T`).
     pub fn gram(&self) -> Mat<f64> {
         let k = self.kernel();
-        let col: Vec<f64> = (0..self.frames())
-            .map(|i| k.kernel.at_distance(i as f64 * self.grid.step))
-            .collect();
+        let col: Vec<f64> = (0..self.frames()).map(|i| k.kernel.at_distance(i as f64 * self.grid.step)).collect();
         let mut g = toeplitz(&col);
         for i in 0..self.frames() {
             g[(i, i)] += k.noise_variance;
@@ -234,16 +226,7 @@ impl Mvgp {
     ///
     /// # Errors
     /// As [`profiled_log_likelihood`].
-    pub fn profiled_log_likelihood(
-        &self,
-        data: &Centered,
-    ) -> Result<crate::likelihood::ProfiledLikelihood> {
-        profiled_log_likelihood(
-            data,
-            self.family,
-            self.grid.step,
-            self.hyper,
-            &JitterPolicy::default(),
-        )
+    pub fn profiled_log_likelihood(&self, data: &Centered) -> Result<crate::likelihood::ProfiledLikelihood> {
+        profiled_log_likelihood(data, self.family, self.grid.step, self.hyper, &JitterPolicy::default())
     }
 }

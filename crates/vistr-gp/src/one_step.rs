@@ -25,8 +25,7 @@ use crate::error::{GpError, Result};
 use crate::kernel::toeplitz;
 use crate::model::Mvgp;
 use crate::predictive::{
-    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel,
-    SigmaFactor, Window,
+    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor, Window,
 };
 
 /// Precomputed predictive weights `β_k` and variances `Ω̂_k`, `k = 0..=w`.
@@ -48,15 +47,12 @@ impl WeightTable {
     pub fn new(model: &Mvgp, max_order: usize) -> Result<Self> {
         let k = model.kernel();
         let step = model.grid().step;
-        let col: Vec<f64> = (0..=max_order)
-            .map(|i| k.kernel.at_distance(i as f64 * step))
-            .collect();
+        let col: Vec<f64> = (0..=max_order).map(|i| k.kernel.at_distance(i as f64 * step)).collect();
         let mut c = toeplitz(&col);
         for i in 0..=max_order {
             c[(i, i)] += k.noise_variance;
         }
-        let ch =
-            JitteredCholesky::factor(c.as_ref(), "window covariance", &JitterPolicy::default())?;
+        let ch = JitteredCholesky::factor(c.as_ref(), "window covariance", &JitterPolicy::default())?;
         let l = ch.l();
         let mut weights = Vec::with_capacity(max_order * (max_order + 1) / 2);
         let mut omega = Vec::with_capacity(max_order + 1);
@@ -74,11 +70,7 @@ impl WeightTable {
             );
             weights.extend((0..order).map(|i| y[(i, 0)]));
         }
-        Ok(Self {
-            weights,
-            omega,
-            jitter: ch.jitter(),
-        })
+        Ok(Self { weights, omega, jitter: ch.jitter() })
     }
 
     /// The largest order `w`.
@@ -92,11 +84,7 @@ impl WeightTable {
     /// If `k > w`.
     #[track_caller]
     pub fn weights(&self, k: usize) -> &[f64] {
-        assert!(
-            k <= self.max_order(),
-            "order {k} above {}",
-            self.max_order()
-        );
+        assert!(k <= self.max_order(), "order {k} above {}", self.max_order());
         &self.weights[k * (k.saturating_sub(1)) / 2..k * (k + 1) / 2]
     }
 
@@ -162,10 +150,8 @@ impl MvgpPredictor {
         let factor = SigmaFactor::new(&sigma)?;
         let mean = model.mean();
         let j = model.joints();
-        let flat_mean: Vec<f64> = (0..model.frames())
-            .flat_map(|t| (0..j).map(move |c| (t, c)))
-            .map(|(t, c)| mean[(t, c)])
-            .collect();
+        let flat_mean: Vec<f64> =
+            (0..model.frames()).flat_map(|t| (0..j).map(move |c| (t, c))).map(|(t, c)| mean[(t, c)]).collect();
         Ok(Self {
             shared: Arc::new(Shared {
                 table,
@@ -204,11 +190,7 @@ impl MvgpPredictor {
     fn predictive_mean(&self, t: usize, out: &mut [f64]) -> f64 {
         let j = self.joints;
         let k = t.min(self.capacity);
-        let start = if self.capacity > 0 && t > self.capacity {
-            t % self.capacity
-        } else {
-            0
-        };
+        let start = if self.capacity > 0 && t > self.capacity { t % self.capacity } else { 0 };
         out.copy_from_slice(self.mean_row(t));
         let beta = self.shared.table.weights(k);
         let window = &self.buffer[start * j..(start + k) * j];
@@ -227,10 +209,7 @@ impl MvgpPredictor {
 
     fn check_frame(&self) -> Result<()> {
         if self.frame >= self.shared.horizon {
-            return Err(GpError::FrameOutOfRange {
-                frame: self.frame,
-                horizon: self.shared.horizon,
-            });
+            return Err(GpError::FrameOutOfRange { frame: self.frame, horizon: self.shared.horizon });
         }
         Ok(())
     }
@@ -253,20 +232,12 @@ impl OneStepPredictor for MvgpPredictor {
         self.check_frame()?;
         let mut mean = vec![0.0; self.joints];
         let omega = self.predictive_mean(self.frame, &mut mean);
-        Ok(Prediction {
-            frame: self.frame,
-            mean,
-            omega,
-            sigma: self.shared.sigma.clone(),
-        })
+        Ok(Prediction { frame: self.frame, mean, omega, sigma: self.shared.sigma.clone() })
     }
 
     fn step(&mut self, residual: &[f64]) -> Result<FrameScore> {
         if residual.len() != self.joints {
-            return Err(GpError::DimensionMismatch {
-                expected: self.joints,
-                got: residual.len(),
-            });
+            return Err(GpError::DimensionMismatch { expected: self.joints, got: residual.len() });
         }
         self.check_frame()?;
         let t = self.frame;

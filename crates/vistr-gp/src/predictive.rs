@@ -59,11 +59,7 @@ pub struct OneStepConfig {
 impl Default for OneStepConfig {
     /// All earlier frames, mean uncertainty included, no frames past the grid.
     fn default() -> Self {
-        Self {
-            window: Window::All,
-            mean_uncertainty: MeanUncertainty::Include,
-            extra_frames: 0,
-        }
+        Self { window: Window::All, mean_uncertainty: MeanUncertainty::Include, extra_frames: 0 }
     }
 }
 
@@ -152,11 +148,7 @@ pub(crate) struct SigmaFactor {
 
 impl SigmaFactor {
     pub(crate) fn new(sigma: &Mat<f64>) -> Result<Self> {
-        let ch = crate::cholesky::JitteredCholesky::factor(
-            sigma.as_ref(),
-            "Sigma",
-            &crate::likelihood::NO_JITTER,
-        )?;
+        let ch = crate::cholesky::JitteredCholesky::factor(sigma.as_ref(), "Sigma", &crate::likelihood::NO_JITTER)?;
         let j = sigma.nrows();
         let l = ch.l();
         let mut flat = vec![0.0; j * j];
@@ -165,11 +157,7 @@ impl SigmaFactor {
                 flat[r * j + c] = l[(r, c)];
             }
         }
-        Ok(Self {
-            l: flat,
-            j,
-            log_det: ch.log_det(),
-        })
+        Ok(Self { l: flat, j, log_det: ch.log_det() })
     }
 
     /// `eᵀ Σ⁻¹ e`, by forward substitution in place on `e`.

@@ -26,9 +26,7 @@ pub struct UnifySettings {
 impl Default for UnifySettings {
     /// At most 5 % (about 30 frames of a 634-frame cycle).
     fn default() -> Self {
-        Self {
-            max_dropped_fraction: 0.05,
-        }
+        Self { max_dropped_fraction: 0.05 }
     }
 }
 
@@ -51,9 +49,7 @@ pub struct Unified {
 /// drop more than `settings.max_dropped_fraction` of one of them (the message
 /// names the replication and both lengths).
 pub fn unify_lengths(replications: &[Mat<f64>], settings: &UnifySettings) -> Result<Unified> {
-    let first = replications
-        .first()
-        .ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    let first = replications.first().ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
     let joints = first.ncols();
     for (i, r) in replications.iter().enumerate() {
         if r.ncols() != joints {
@@ -63,9 +59,7 @@ pub fn unify_lengths(replications: &[Mat<f64>], settings: &UnifySettings) -> Res
             )));
         }
         if r.nrows() == 0 {
-            return Err(GpError::InvalidData(format!(
-                "replication {i} has no frames"
-            )));
+            return Err(GpError::InvalidData(format!("replication {i} has no frames")));
         }
     }
     let frames = replications.iter().map(|r| r.nrows()).min().unwrap_or(0);
@@ -82,10 +76,7 @@ pub fn unify_lengths(replications: &[Mat<f64>], settings: &UnifySettings) -> Res
         dropped.push(cut);
     }
     Ok(Unified {
-        replications: replications
-            .iter()
-            .map(|r| r.subrows(0, frames).to_owned())
-            .collect(),
+        replications: replications.iter().map(|r| r.subrows(0, frames).to_owned()).collect(),
         frames,
         dropped,
     })
@@ -118,11 +109,8 @@ mod tests {
 
     #[test]
     fn refuses_mismatched_joints() {
-        let err = unify_lengths(
-            &[Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)],
-            &UnifySettings::default(),
-        )
-        .unwrap_err();
+        let err =
+            unify_lengths(&[Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)], &UnifySettings::default()).unwrap_err();
         assert!(err.to_string().contains("replication 1 has 3 joints"));
     }
 }

@@ -5,8 +5,8 @@
 use faer::Mat;
 use serde_json::Value;
 use vistr_gp::{
-    Centered, Hyperparameters, IidGaussian, KernelFamily, MatrixNormal, Mvgp, OneStepConfig,
-    OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood,
+    Centered, Hyperparameters, IidGaussian, KernelFamily, MatrixNormal, Mvgp, OneStepConfig, OneStepPredictor, Window,
+    chi2_threshold, profiled_log_likelihood,
 };
 
 fn golden() -> Value {
@@ -18,26 +18,17 @@ fn golden() -> Value {
 fn mat(v: &Value) -> Mat<f64> {
     let rows = v.as_array().expect("matrix rows");
     let cols = rows[0].as_array().expect("matrix row").len();
-    Mat::from_fn(rows.len(), cols, |i, j| {
-        rows[i][j].as_f64().expect("number")
-    })
+    Mat::from_fn(rows.len(), cols, |i, j| rows[i][j].as_f64().expect("number"))
 }
 
 fn vec(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("vector")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
+    v.as_array().expect("vector").iter().map(|x| x.as_f64().expect("number")).collect()
 }
 
 #[track_caller]
 fn close(got: f64, want: f64, what: &str) {
     let tol = 1e-8 * want.abs().max(1e-3);
-    assert!(
-        (got - want).abs() <= tol,
-        "{what}: got {got:.15e}, want {want:.15e}"
-    );
+    assert!((got - want).abs() <= tol, "{what}: got {got:.15e}, want {want:.15e}");
 }
 
 fn family(name: &str) -> KernelFamily {
@@ -59,23 +50,13 @@ fn hyper(g: &Value) -> Hyperparameters {
 #[test]
 fn profiled_likelihood_sigma_and_gradient_match_numpy() {
     let g = golden();
-    let reps: Vec<Mat<f64>> = g["replications"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(mat)
-        .collect();
+    let reps: Vec<Mat<f64>> = g["replications"].as_array().unwrap().iter().map(mat).collect();
     let data = Centered::empirical(&reps).unwrap();
     for name in ["se", "m32", "m52"] {
         let want = &g["likelihood"][name];
-        let got = profiled_log_likelihood(&data, family(name), 1.0, hyper(&g), &Default::default())
-            .unwrap();
+        let got = profiled_log_likelihood(&data, family(name), 1.0, hyper(&g), &Default::default()).unwrap();
         assert!(got.jitter <= 0.0, "jitter {} added", got.jitter);
-        close(
-            got.log_likelihood,
-            want["log_likelihood"].as_f64().unwrap(),
-            name,
-        );
+        close(got.log_likelihood, want["log_likelihood"].as_f64().unwrap(), name);
         let sigma = mat(&want["sigma"]);
         for i in 0..3 {
             for j in 0..3 {
@@ -96,22 +77,10 @@ fn one_step_predictive_matches_numpy() {
     let cycle = mat(&g["cycle"]);
     for name in ["se", "m52"] {
         let model = Mvgp::new(family(name), hyper(&g), 1.0, mean.clone(), sigma.clone()).unwrap();
-        for (key, window) in [
-            ("all", Window::All),
-            ("last5", Window::Last(5)),
-            ("prior", Window::Last(0)),
-        ] {
-            let config = OneStepConfig {
-                window,
-                ..Default::default()
-            };
+        for (key, window) in [("all", Window::All), ("last5", Window::Last(5)), ("prior", Window::Last(0))] {
+            let config = OneStepConfig { window, ..Default::default() };
             let mut p = model.one_step(&config).unwrap();
-            for (t, want) in g["one_step"][name][key]
-                .as_array()
-                .unwrap()
-                .iter()
-                .enumerate()
-            {
+            for (t, want) in g["one_step"][name][key].as_array().unwrap().iter().enumerate() {
                 let pred = p.predict().unwrap();
                 let what = format!("{name}/{key} frame {t}");
                 for (a, b) in pred.mean.iter().zip(vec(&want["mean"])) {
@@ -121,11 +90,7 @@ fn one_step_predictive_matches_numpy() {
                 let r: Vec<f64> = (0..3).map(|j| cycle[(t, j)]).collect();
                 let s = p.step(&r).unwrap();
                 close(s.mahalanobis, want["g"].as_f64().unwrap(), &what);
-                close(
-                    s.half_log_det,
-                    want["half_log_det"].as_f64().unwrap(),
-                    &what,
-                );
+                close(s.half_log_det, want["half_log_det"].as_f64().unwrap(), &what);
                 close(s.nll, want["nll"].as_f64().unwrap(), &what);
             }
             // One frame past the grid is refused without extra frames.
@@ -138,28 +103,14 @@ fn one_step_predictive_matches_numpy() {
 fn matrix_normal_matches_scipy() {
     let g = golden();
     let m = &g["matrix_normal"];
-    let mn = MatrixNormal::new(
-        mat(&m["mean"]),
-        mat(&m["row_cov"]).as_ref(),
-        mat(&m["col_cov"]).as_ref(),
-    )
-    .unwrap();
-    close(
-        mn.log_density(mat(&m["x"]).as_ref()),
-        m["log_density"].as_f64().unwrap(),
-        "matrix normal",
-    );
+    let mn = MatrixNormal::new(mat(&m["mean"]), mat(&m["row_cov"]).as_ref(), mat(&m["col_cov"]).as_ref()).unwrap();
+    close(mn.log_density(mat(&m["x"]).as_ref()), m["log_density"].as_f64().unwrap(), "matrix normal");
 }
 
 #[test]
 fn iid_baseline_matches_numpy() {
     let g = golden();
-    let reps: Vec<Mat<f64>> = g["replications"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(mat)
-        .collect();
+    let reps: Vec<Mat<f64>> = g["replications"].as_array().unwrap().iter().map(mat).collect();
     let iid = IidGaussian::fit(&reps).unwrap();
     for (a, b) in iid.mean().iter().zip(vec(&g["iid"]["mean"])) {
         close(*a, b, "m1");
@@ -178,14 +129,6 @@ fn iid_baseline_matches_numpy() {
         let r: Vec<f64> = (0..3).map(|j| cycle[(t, j)]).collect();
         last = Some(p.step(&r).unwrap());
     }
-    close(
-        last.unwrap().mahalanobis,
-        g["iid"]["g_frame7"].as_f64().unwrap(),
-        "iid g_7",
-    );
-    close(
-        chi2_threshold(0.005, 6).unwrap(),
-        g["chi2_isf_0.005_6"].as_f64().unwrap(),
-        "chi2 quantile",
-    );
+    close(last.unwrap().mahalanobis, g["iid"]["g_frame7"].as_f64().unwrap(), "iid g_7");
+    close(chi2_threshold(0.005, 6).unwrap(), g["chi2_isf_0.005_6"].as_f64().unwrap(), "chi2 quantile");
 }

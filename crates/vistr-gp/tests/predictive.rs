@@ -4,22 +4,16 @@ mod common;
 
 use faer::Mat;
 use vistr_gp::{
-    Centered, GpError, Hyperparameters, IidGaussian, KernelFamily, Metrics, MvgpSettings,
-    OneStepConfig, OneStepPredictor, ResidualModel, Window, profiled_log_likelihood, score_cycle,
+    Centered, GpError, Hyperparameters, IidGaussian, KernelFamily, Metrics, MvgpSettings, OneStepConfig,
+    OneStepPredictor, ResidualModel, Window, profiled_log_likelihood, score_cycle,
 };
 
 fn hyper() -> Hyperparameters {
-    Hyperparameters {
-        length_scale: 8.0,
-        noise_variance: 0.05,
-    }
+    Hyperparameters { length_scale: 8.0, noise_variance: 0.05 }
 }
 
 fn cfg(window: Window) -> OneStepConfig {
-    OneStepConfig {
-        window,
-        ..Default::default()
-    }
+    OneStepConfig { window, ..Default::default() }
 }
 
 #[test]
@@ -68,13 +62,8 @@ fn conditioning_sharpens_the_prior_predictive() {
 #[test]
 fn extra_frames_hold_the_last_mean_and_then_stop() {
     let model = common::truth(KernelFamily::SquaredExponential, hyper(), 30, 2);
-    let mut p = model
-        .one_step(&OneStepConfig {
-            window: Window::Last(0),
-            extra_frames: 3,
-            ..Default::default()
-        })
-        .unwrap();
+    let mut p =
+        model.one_step(&OneStepConfig { window: Window::Last(0), extra_frames: 3, ..Default::default() }).unwrap();
     let zero = [0.0, 0.0];
     for _ in 0..30 {
         p.step(&zero).unwrap();
@@ -84,31 +73,15 @@ fn extra_frames_hold_the_last_mean_and_then_stop() {
         assert_eq!(pred.mean.as_slice(), model.mean_at(29));
         p.step(&zero).unwrap();
     }
-    assert_eq!(
-        p.step(&zero).unwrap_err(),
-        GpError::FrameOutOfRange {
-            frame: 33,
-            horizon: 33
-        }
-    );
-    assert_eq!(
-        p.step(&[0.0]).unwrap_err(),
-        GpError::DimensionMismatch {
-            expected: 2,
-            got: 1
-        }
-    );
+    assert_eq!(p.step(&zero).unwrap_err(), GpError::FrameOutOfRange { frame: 33, horizon: 33 });
+    assert_eq!(p.step(&[0.0]).unwrap_err(), GpError::DimensionMismatch { expected: 2, got: 1 });
 }
 
 #[test]
 fn both_models_serve_the_detector_through_one_trait() {
     let truth = common::truth(KernelFamily::SquaredExponential, hyper(), 150, 3);
     let train = common::sample(&truth, 6, 8);
-    let mvgp = MvgpSettings::default()
-        .check()
-        .unwrap()
-        .fit(&train)
-        .unwrap();
+    let mvgp = MvgpSettings::default().check().unwrap().fit(&train).unwrap();
     let iid = IidGaussian::fit(&train).unwrap();
     let models: Vec<Box<dyn ResidualModel>> = vec![Box::new(mvgp), Box::new(iid)];
     let cycle = common::sample(&truth, 1, 9).remove(0);
@@ -138,18 +111,14 @@ fn predictors_are_send_and_models_send_sync() {
 fn near_singular_kernel_gets_reported_jitter() {
     // A length scale far beyond the grid with no noise to speak of: K' is
     // numerically of rank one or two, so the plain Cholesky fails.
-    let reps: Vec<Mat<f64>> = (0..3)
-        .map(|i| Mat::from_fn(200, 2, |t, j| ((t + 7 * i + j) as f64 / 30.0).sin()))
-        .collect();
+    let reps: Vec<Mat<f64>> =
+        (0..3).map(|i| Mat::from_fn(200, 2, |t, j| ((t + 7 * i + j) as f64 / 30.0).sin())).collect();
     let data = Centered::empirical(&reps).unwrap();
     let p = profiled_log_likelihood(
         &data,
         KernelFamily::SquaredExponential,
         1.0,
-        Hyperparameters {
-            length_scale: 1e4,
-            noise_variance: 1e-300,
-        },
+        Hyperparameters { length_scale: 1e4, noise_variance: 1e-300 },
         &Default::default(),
     )
     .unwrap();
@@ -158,21 +127,10 @@ fn near_singular_kernel_gets_reported_jitter() {
 
 #[test]
 fn bad_settings_are_named() {
-    let err = MvgpSettings {
-        step: -1.0,
-        ..Default::default()
-    }
-    .check()
-    .unwrap_err();
-    assert_eq!(
-        err.to_string(),
-        "invalid setting `step`: must be finite and positive (got -1)"
-    );
-    let err = MvgpSettings::default()
-        .check()
-        .unwrap()
-        .fit(&[Mat::<f64>::zeros(10, 2), Mat::<f64>::zeros(9, 2)])
-        .unwrap_err();
+    let err = MvgpSettings { step: -1.0, ..Default::default() }.check().unwrap_err();
+    assert_eq!(err.to_string(), "invalid setting `step`: must be finite and positive (got -1)");
+    let err =
+        MvgpSettings::default().check().unwrap().fit(&[Mat::<f64>::zeros(10, 2), Mat::<f64>::zeros(9, 2)]).unwrap_err();
     assert!(err.to_string().contains("replication 1 is 9x2"), "{err}");
 }
 
@@ -181,13 +139,8 @@ fn bad_settings_are_named() {
 fn fitted_models_round_trip_through_serde() {
     let truth = common::truth(KernelFamily::SquaredExponential, hyper(), 60, 2);
     let train = common::sample(&truth, 4, 3);
-    let mvgp = MvgpSettings::default()
-        .check()
-        .unwrap()
-        .fit(&train)
-        .unwrap();
-    let back: vistr_gp::Mvgp =
-        serde_json::from_str(&serde_json::to_string(&mvgp).unwrap()).unwrap();
+    let mvgp = MvgpSettings::default().check().unwrap().fit(&train).unwrap();
+    let back: vistr_gp::Mvgp = serde_json::from_str(&serde_json::to_string(&mvgp).unwrap()).unwrap();
     assert_eq!(back, mvgp);
     let iid = IidGaussian::fit(&train).unwrap();
     let back: IidGaussian = serde_json::from_str(&serde_json::to_string(&iid).unwrap()).unwrap();

@@ -12,21 +12,15 @@ mod common;
 use vistr_gp::{Hyperparameters, KernelFamily, MvgpSettings, SigmaEstimate};
 
 fn recover(n: usize, t: usize, j: usize, seed: u64) {
-    let truth_h = Hyperparameters {
-        length_scale: 15.0,
-        noise_variance: 0.05,
-    };
+    let truth_h = Hyperparameters { length_scale: 15.0, noise_variance: 0.05 };
     let truth = common::truth(KernelFamily::SquaredExponential, truth_h, t, j);
     let reps = common::sample(&truth, n, seed);
     let ml = MvgpSettings::default().check().unwrap().fit(&reps).unwrap();
-    let unbiased = MvgpSettings {
-        sigma_estimate: SigmaEstimate::Unbiased,
-        ..Default::default()
-    }
-    .check()
-    .unwrap()
-    .fit(&reps)
-    .unwrap();
+    let unbiased = MvgpSettings { sigma_estimate: SigmaEstimate::Unbiased, ..Default::default() }
+        .check()
+        .unwrap()
+        .fit(&reps)
+        .unwrap();
     let h = ml.hyperparameters();
     let report = ml.report().unwrap();
     assert!(
@@ -52,10 +46,7 @@ fn recover(n: usize, t: usize, j: usize, seed: u64) {
     // The optimum is a stationary point of the profiled likelihood.
     let g = report.gradient;
     let scale = (n * t * j) as f64;
-    assert!(
-        g[0].abs() / scale < 1e-5 && g[1].abs() / scale < 1e-5,
-        "{report:?}"
-    );
+    assert!(g[0].abs() / scale < 1e-5 && g[1].abs() / scale < 1e-5, "{report:?}");
 }
 
 #[test]

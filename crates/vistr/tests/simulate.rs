@@ -18,8 +18,17 @@ fn small_preset_simulates_and_checks() {
     let out = folder.path().join("cell");
     let preview = folder.path().join("preview.png");
     let out_arg = out.to_str().unwrap();
-    let (code, stdout, stderr) =
-        vistr(&["simulate", "--preset", "small", "--seed", "3", "--out", out_arg, "--preview", preview.to_str().unwrap()]);
+    let (code, stdout, stderr) = vistr(&[
+        "simulate",
+        "--preset",
+        "small",
+        "--seed",
+        "3",
+        "--out",
+        out_arg,
+        "--preview",
+        preview.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.contains("wrote the preview sheet"), "{stdout}");
     assert!(preview.metadata().unwrap().len() > 1000);

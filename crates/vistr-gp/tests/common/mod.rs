@@ -8,13 +8,7 @@ use vistr_gp::{Hyperparameters, KernelFamily, Mvgp};
 
 /// A fixed, well-conditioned but clearly non-diagonal `J × J` covariance.
 pub fn sigma(j: usize) -> Mat<f64> {
-    let b = Mat::from_fn(j, j, |r, c| {
-        if r == c {
-            1.0
-        } else {
-            0.3 * (((r * 5 + c * 3) % 7) as f64 / 7.0 - 0.4)
-        }
-    });
+    let b = Mat::from_fn(j, j, |r, c| if r == c { 1.0 } else { 0.3 * (((r * 5 + c * 3) % 7) as f64 / 7.0 - 0.4) });
     let mut s = &b * b.transpose();
     for i in 0..j {
         s[(i, i)] += 0.1 * (i + 1) as f64;
