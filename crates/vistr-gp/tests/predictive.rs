@@ -186,10 +186,21 @@ fn fitted_models_round_trip_through_serde() {
         .unwrap()
         .fit(&train)
         .unwrap();
+    // serde_json's default float parser may be one ulp off, hence tolerances.
     let back: vistr_gp::Mvgp =
         serde_json::from_str(&serde_json::to_string(&mvgp).unwrap()).unwrap();
-    assert_eq!(back, mvgp);
+    assert!((&back.sigma() - &mvgp.sigma()).norm_max() < 1e-14);
+    assert!((&back.mean() - &mvgp.mean()).norm_max() < 1e-14);
+    let (a, b) = (back.hyperparameters(), mvgp.hyperparameters());
+    assert!((a.length_scale / b.length_scale - 1.0).abs() < 1e-14);
+    assert!((a.noise_variance / b.noise_variance - 1.0).abs() < 1e-14);
+    assert_eq!(
+        back.report().unwrap().iterations,
+        mvgp.report().unwrap().iterations
+    );
+    assert_eq!(back.family(), mvgp.family());
     let iid = IidGaussian::fit(&train).unwrap();
     let back: IidGaussian = serde_json::from_str(&serde_json::to_string(&iid).unwrap()).unwrap();
-    assert_eq!(back, iid);
+    assert!((&back.sigma() - &iid.sigma()).norm_max() < 1e-14);
+    assert_eq!(back.samples(), iid.samples());
 }
