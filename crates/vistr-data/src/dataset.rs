@@ -91,9 +91,19 @@ impl Dataset {
     /// Decodes every mask of every run (warming the cache), returning the
     /// problems found: unreadable PNGs and masks of the wrong size.
     pub fn verify_masks(&self) -> Vec<DataError> {
+        self.verify_masks_with(|| {})
+    }
+
+    /// As [`Dataset::verify_masks`], calling `on_frame` after each frame (for progress bars).
+    pub fn verify_masks_with(&self, mut on_frame: impl FnMut()) -> Vec<DataError> {
         let mut errors = Vec::new();
         for run in &self.runs {
-            errors.extend(run.masks().filter_map(Result::err));
+            for mask in run.masks() {
+                if let Err(error) = mask {
+                    errors.push(error);
+                }
+                on_frame();
+            }
         }
         errors
     }

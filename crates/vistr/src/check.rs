@@ -38,15 +38,7 @@ fn verify_masks(dataset: &Dataset) -> Vec<DataError> {
         ProgressStyle::with_template("reading masks {bar:40} {pos}/{len} frames ({per_sec}, {eta} left)")
             .expect("a valid progress template"),
     );
-    let mut errors = Vec::new();
-    for run in dataset.runs() {
-        for mask in run.masks() {
-            if let Err(error) = mask {
-                errors.push(error);
-            }
-            bar.inc(1);
-        }
-    }
+    let errors = dataset.verify_masks_with(|| bar.inc(1));
     bar.finish_and_clear();
     errors
 }
