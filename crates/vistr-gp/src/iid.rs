@@ -156,6 +156,11 @@ impl OneStepPredictor for IidPredictor {
         self.frame += 1;
         Ok(self.factor.score(t, g, 1.0))
     }
+
+    fn skip(&mut self) -> Result<()> {
+        self.frame += 1;
+        Ok(())
+    }
 }
 
 impl ResidualModel for IidGaussian {

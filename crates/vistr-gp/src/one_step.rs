@@ -125,6 +125,9 @@ pub struct MvgpPredictor {
     buffer: Vec<f64>,
     capacity: usize,
     frame: usize,
+    /// Consecutive frames observed right before `frame` (a skipped frame
+    /// breaks the run): the predictor conditions on at most these.
+    observed: usize,
     scratch: Vec<f64>,
 }
 
@@ -166,6 +169,7 @@ impl MvgpPredictor {
             buffer: vec![0.0; 2 * capacity * j],
             capacity,
             frame: 0,
+            observed: 0,
             scratch: vec![0.0; j],
         })
     }
@@ -189,11 +193,14 @@ impl MvgpPredictor {
     #[inline]
     fn predictive_mean(&self, t: usize, out: &mut [f64]) -> f64 {
         let j = self.joints;
-        let k = t.min(self.capacity);
+        // The last `filled` frames sit contiguously from slot `start`; the
+        // predictor uses the newest `k` of them.
+        let filled = t.min(self.capacity);
+        let k = filled.min(self.observed);
         let start = if self.capacity > 0 && t > self.capacity { t % self.capacity } else { 0 };
         out.copy_from_slice(self.mean_row(t));
         let beta = self.shared.table.weights(k);
-        let window = &self.buffer[start * j..(start + k) * j];
+        let window = &self.buffer[(start + filled - k) * j..(start + filled) * j];
         for (b, d) in beta.iter().zip(window.chunks_exact(j)) {
             for (o, x) in out.iter_mut().zip(d) {
                 *o += b * x;
@@ -226,6 +233,7 @@ impl OneStepPredictor for MvgpPredictor {
 
     fn reset(&mut self) {
         self.frame = 0;
+        self.observed = 0;
     }
 
     fn predict(&self) -> Result<Prediction> {
@@ -260,7 +268,15 @@ impl OneStepPredictor for MvgpPredictor {
             }
         }
         self.frame += 1;
+        self.observed += 1;
         Ok(self.shared.factor.score(t, g, omega))
+    }
+
+    fn skip(&mut self) -> Result<()> {
+        self.check_frame()?;
+        self.frame += 1;
+        self.observed = 0;
+        Ok(())
     }
 }
 

@@ -123,6 +123,14 @@ pub trait OneStepPredictor: Send {
     /// length, [`crate::GpError::FrameOutOfRange`] past the horizon. On error
     /// the history is unchanged.
     fn step(&mut self, residual: &[f64]) -> Result<FrameScore>;
+
+    /// Advances one frame without an observation (an occluded or lost frame):
+    /// later predictions condition only on the frames observed after it,
+    /// which keeps them honest (wider) instead of imputing a value.
+    ///
+    /// # Errors
+    /// [`crate::GpError::FrameOutOfRange`] past the horizon.
+    fn skip(&mut self) -> Result<()>;
 }
 
 /// A fitted residual model that hands out one-step predictors.

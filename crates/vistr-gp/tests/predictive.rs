@@ -154,3 +154,40 @@ fn fitted_models_round_trip_through_serde() {
     assert!((&back.sigma() - &iid.sigma()).norm_max() < 1e-14);
     assert_eq!(back.samples(), iid.samples());
 }
+
+#[test]
+fn a_skipped_frame_restarts_the_conditioning_set() {
+    let model = common::truth(KernelFamily::SquaredExponential, hyper(), 120, 3);
+    let cycle = common::sample(&model, 1, 6).remove(0);
+    let row = |t: usize| (0..3).map(|c| cycle[(t, c)]).collect::<Vec<f64>>();
+    let mut gapped = model.one_step(&cfg(Window::All)).unwrap();
+    for t in 0..40 {
+        gapped.step(&row(t)).unwrap();
+    }
+    gapped.skip().unwrap();
+    // Right after the gap: the prior predictive of frame 41.
+    let prior = model.one_step(&cfg(Window::Last(0))).unwrap();
+    let first = gapped.predict().unwrap();
+    assert_eq!(first.frame, 41);
+    assert_eq!(first.mean.as_slice(), model.mean_at(41));
+    assert!((first.omega - prior.table().omega(0) * prior.omega_scale()).abs() < 1e-12);
+    // k frames after the gap: the same as a window of k on the same history.
+    for k in 1..=12 {
+        gapped.step(&row(40 + k)).unwrap();
+        let mut window = model.one_step(&cfg(Window::Last(k))).unwrap();
+        for t in 0..=(40 + k) {
+            window.step(&row(t)).unwrap();
+        }
+        let (a, b) = (gapped.predict().unwrap(), window.predict().unwrap());
+        assert_eq!(a.frame, b.frame);
+        assert!((a.omega - b.omega).abs() < 1e-12, "k = {k}");
+        for (x, y) in a.mean.iter().zip(&b.mean) {
+            assert!((x - y).abs() < 1e-12, "k = {k}: {x} vs {y}");
+        }
+    }
+    // The i.i.d. predictor only advances its frame counter.
+    let iid = IidGaussian::fit(&common::sample(&model, 3, 7)).unwrap();
+    let mut p = iid.one_step().unwrap();
+    p.skip().unwrap();
+    assert_eq!(p.next_frame(), 1);
+}

@@ -31,7 +31,11 @@ pub struct FitReport {
 }
 
 /// A fitted bilinear tensor regression `â = B_h X B_w + b`.
-#[derive(Clone, Debug)]
+///
+/// Serialisable with serde (for embedding in a larger model file); the payload
+/// is validated on deserialisation.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(into = "crate::store::StoredModel", try_from = "crate::store::StoredModel")]
 pub struct TensorRegression {
     pub(crate) height: usize,
     pub(crate) width: usize,
