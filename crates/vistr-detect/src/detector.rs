@@ -1,0 +1,316 @@
+//! The fitted detector and its online stream.
+
+use serde::{Deserialize, Serialize};
+use faer::linalg::solvers::DenseSolveCore;
+use vistr_gp::OneStepPredictor;
+
+use crate::cycle::{CycleModel, CycleTracker};
+use crate::error::{DetectError, Result};
+use crate::estimator::{Estimator, StateEstimator};
+use crate::fit::FitSummary;
+use crate::frame::{Degradation, FrameInput, FrameReport};
+use crate::recent::Recent;
+use crate::residuals::Residuals;
+use crate::threshold::Threshold;
+
+/// What the detector was fitted for: the cell's robot, joints and camera.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelInfo {
+    /// Robot model, as the dataset names it.
+    pub robot: String,
+    /// Joint names, in the order of the reported angles.
+    pub joints: Vec<String>,
+    /// Frames per second (timestamps further apart than 1.5 frames mean lost frames).
+    pub fps: f64,
+    /// Mask height.
+    pub height: usize,
+    /// Mask width.
+    pub width: usize,
+}
+
+/// Everything needed to detect, as one value (what a model file holds).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DetectorParts {
+    /// The cell.
+    pub info: ModelInfo,
+    /// Mask → angles.
+    pub estimator: Estimator,
+    /// The residuals' one-step predictive.
+    pub residuals: Residuals,
+    /// When `g_t` raises an alarm.
+    pub threshold: Threshold,
+    /// Where cycles start.
+    pub cycle: CycleModel,
+    /// Foreground pixel counts outside this range make a frame degraded.
+    pub plausible_pixels: (u64, u64),
+    /// How the fit went.
+    pub summary: FitSummary,
+}
+
+/// A fitted detector: a state estimator, a residual model and a threshold.
+///
+/// Immutable; any number of [`DetectorStream`]s can run on one detector.
+#[derive(Clone, Debug)]
+pub struct Detector {
+    parts: DetectorParts,
+    /// `Σ⁻¹`, `J x J` row-major, for the per-joint contributions.
+    sigma_inverse: Vec<f64>,
+}
+
+impl TryFrom<DetectorParts> for Detector {
+    type Error = String;
+
+    /// Checks that the parts agree with each other.
+    fn try_from(parts: DetectorParts) -> std::result::Result<Self, String> {
+        let j = parts.info.joints.len();
+        let (h, w) = parts.estimator.mask_size();
+        if parts.estimator.joints() != j || parts.residuals.joints() != j || parts.cycle.weights.len() != j {
+            return Err(format!(
+                "{j} joint names, but the estimator has {}, the residual model {} and the cycle template {} joints",
+                parts.estimator.joints(),
+                parts.residuals.joints(),
+                parts.cycle.weights.len()
+            ));
+        }
+        if (h, w) != (parts.info.height, parts.info.width) {
+            return Err(format!(
+                "the estimator takes {h} x {w} masks, the cell's are {} x {}",
+                parts.info.height, parts.info.width
+            ));
+        }
+        if !(parts.info.fps.is_finite() && parts.info.fps > 0.0) {
+            return Err(format!("frame rate {} is not positive", parts.info.fps));
+        }
+        if !parts.threshold.value.is_finite() || parts.cycle.template.len() % j != 0 {
+            return Err("the threshold or the cycle template is malformed".into());
+        }
+        let sigma = parts.residuals.sigma();
+        let inverse = sigma.llt(faer::Side::Lower).map_err(|_| "Sigma is not positive definite".to_string())?.inverse();
+        let sigma_inverse = (0..j * j).map(|k| inverse[(k / j, k % j)]).collect();
+        // A predictor must be constructible (weights precomputed now, not mid-stream).
+        parts.residuals.predictor().map_err(|e| e.to_string())?;
+        Ok(Self { parts, sigma_inverse })
+    }
+}
+
+impl Detector {
+    /// Assembles a detector from parts.
+    ///
+    /// # Errors
+    /// [`DetectError::InvalidData`] if the parts disagree.
+    pub fn from_parts(parts: DetectorParts) -> Result<Self> {
+        Self::try_from(parts).map_err(DetectError::InvalidData)
+    }
+
+    /// The parts.
+    pub fn parts(&self) -> &DetectorParts {
+        &self.parts
+    }
+
+    /// The cell it was fitted for.
+    pub fn info(&self) -> &ModelInfo {
+        &self.parts.info
+    }
+
+    /// The number of joints `J`.
+    pub fn joints(&self) -> usize {
+        self.parts.info.joints.len()
+    }
+
+    /// The threshold in force.
+    pub fn threshold(&self) -> &Threshold {
+        &self.parts.threshold
+    }
+
+    /// `Σ`: a frame's predictive covariance is `Ω̂_t Σ`.
+    pub fn sigma(&self) -> faer::Mat<f64> {
+        self.parts.residuals.sigma()
+    }
+
+    /// A new stream, starting at the first frame of a cycle.
+    ///
+    /// # Errors
+    /// Numerical failure of the residual model's predictor (checked at load).
+    pub fn stream(&self) -> Result<DetectorStream<'_>> {
+        Ok(DetectorStream {
+            detector: self,
+            predictor: self.parts.residuals.predictor()?,
+            tracker: CycleTracker::new(),
+            recent: Recent::new(self.parts.cycle.memory(), self.joints()),
+            next_index: 0,
+            last_time: None,
+        })
+    }
+}
+
+/// Gaps longer than this many cycles restart the cycle tracking at the
+/// frame after the gap instead of stepping through every lost frame.
+const MAX_GAP_CYCLES: u64 = 10;
+
+/// The online detector for one camera + controller stream.
+///
+/// Feed frames in order with [`DetectorStream::push`]; each returns its
+/// [`FrameReport`] at once. Memory is fixed when the stream is created.
+pub struct DetectorStream<'d> {
+    detector: &'d Detector,
+    predictor: Box<dyn OneStepPredictor>,
+    tracker: CycleTracker,
+    recent: Recent,
+    next_index: u64,
+    last_time: Option<f64>,
+}
+
+impl DetectorStream<'_> {
+    /// Frames seen so far, lost frames included.
+    pub fn frames(&self) -> u64 {
+        self.next_index
+    }
+
+    /// Tests one frame.
+    pub fn push(&mut self, input: FrameInput<'_>) -> FrameReport {
+        let d = self.detector;
+        let j = d.joints();
+        let mut degraded = self.check_time(input.time_s);
+
+        let estimate = match self.usable_mask(input) {
+            Ok(()) => {
+                let mut e = vec![0.0; j];
+                d.parts.estimator.estimate_into(input.mask, &mut e).ok().map(|()| e)
+            }
+            Err(reason) => {
+                degraded.get_or_insert(reason);
+                None
+            }
+        };
+        if input.reported.len() != j {
+            degraded.get_or_insert(Degradation::AngleCount { got: input.reported.len(), expected: j });
+        } else if let Some(joint) = input.reported.iter().position(|a| !a.is_finite()) {
+            degraded.get_or_insert(Degradation::NonFiniteAngle { joint });
+        }
+        let residual = match (&estimate, &degraded) {
+            (Some(e), None) => Some(input.reported.iter().zip(e).map(|(a, b)| a - b).collect::<Vec<f64>>()),
+            _ => None,
+        };
+
+        let index = self.next_index;
+        let mut report = FrameReport {
+            frame: index,
+            cycle: self.tracker.cycle,
+            phase: self.tracker.phase(index),
+            estimate: estimate.clone(),
+            residual: residual.clone(),
+            predictive_mean: None,
+            omega: None,
+            statistic: None,
+            threshold: d.parts.threshold.value,
+            alarm: false,
+            contributions: None,
+            degraded: None,
+        };
+        let mut scored = false;
+        if let Some(r) = &residual {
+            match self.predictor.predict() {
+                Ok(prediction) => {
+                    if let Ok(score) = self.predictor.step(r) {
+                        let e: Vec<f64> = r.iter().zip(&prediction.mean).map(|(a, b)| a - b).collect();
+                        let contributions = (0..j)
+                            .map(|a| {
+                                let row = &d.sigma_inverse[a * j..(a + 1) * j];
+                                e[a] * row.iter().zip(&e).map(|(s, x)| s * x).sum::<f64>() / prediction.omega
+                            })
+                            .collect();
+                        report.statistic = Some(score.mahalanobis);
+                        report.alarm = d.parts.threshold.alarm(score.mahalanobis);
+                        report.predictive_mean = Some(prediction.mean);
+                        report.omega = Some(prediction.omega);
+                        report.contributions = Some(contributions);
+                        scored = true;
+                    }
+                }
+                Err(_) => degraded = Some(Degradation::PastHorizon),
+            }
+        }
+        if !scored {
+            // Nothing to condition on: later frames see a gap here.
+            let _ = self.predictor.skip();
+        }
+        report.degraded = if scored { None } else { degraded.or(Some(Degradation::PastHorizon)) };
+        self.finish_frame(estimate.as_deref(), if scored { residual.as_deref() } else { None });
+        report
+    }
+
+    /// Validates the timestamp; steps over lost frames.
+    fn check_time(&mut self, time_s: f64) -> Option<Degradation> {
+        let previous = self.last_time;
+        let Some(previous) = previous else {
+            if time_s.is_finite() {
+                self.last_time = Some(time_s);
+                return None;
+            }
+            return Some(Degradation::BadTimestamp { previous: f64::NAN, time_s });
+        };
+        let dt = time_s - previous;
+        if !(time_s.is_finite() && dt > 0.0) {
+            return Some(Degradation::BadTimestamp { previous, time_s });
+        }
+        self.last_time = Some(time_s);
+        let steps = (dt * self.detector.parts.info.fps).round();
+        if steps < 2.0 {
+            return None;
+        }
+        let missing = (steps - 1.0).min(u64::MAX as f64) as u64;
+        let cycle = self.detector.parts.cycle.nominal_length as u64;
+        if missing > MAX_GAP_CYCLES * cycle {
+            // The phase is lost: resume as if a cycle started here.
+            self.next_index = self.next_index.saturating_add(missing);
+            self.tracker = CycleTracker::starting_at(self.next_index, self.tracker.cycle + 1);
+            self.predictor.reset();
+        } else {
+            for _ in 0..missing {
+                let _ = self.predictor.skip();
+                self.finish_frame(None, None);
+            }
+        }
+        Some(Degradation::TimestampGap { missing })
+    }
+
+    fn usable_mask(&self, input: FrameInput<'_>) -> std::result::Result<(), Degradation> {
+        let info = &self.detector.parts.info;
+        let got = (input.mask.height(), input.mask.width());
+        if got != (info.height, info.width) {
+            return Err(Degradation::MaskSize { got, expected: (info.height, info.width) });
+        }
+        let pixels = input.mask.count_ones() as u64;
+        let range = self.detector.parts.plausible_pixels;
+        if pixels == 0 {
+            Err(Degradation::EmptyMask)
+        } else if pixels < range.0 || pixels > range.1 {
+            Err(Degradation::ImplausibleMask { pixels, range })
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Remembers the frame, then lets the cycle tracker move the boundary.
+    fn finish_frame(&mut self, estimate: Option<&[f64]>, residual: Option<&[f64]>) {
+        let index = self.next_index;
+        self.recent.push(index, estimate, residual);
+        let model: &CycleModel = &self.detector.parts.cycle;
+        let recent = &self.recent;
+        let boundary = self.tracker.observe(model, index, || model.cost(recent.last_estimates(model.template_length())));
+        if boundary.restart {
+            self.predictor.reset();
+            for k in 0..self.recent.len() {
+                let frame = self.recent.get(k);
+                if frame.index < self.tracker.start {
+                    continue;
+                }
+                let _ = match frame.residual {
+                    Some(r) => self.predictor.step(r).map(|_| ()),
+                    None => self.predictor.skip(),
+                };
+            }
+        }
+        self.next_index += 1;
+    }
+}

@@ -1,0 +1,221 @@
+//! The vision state estimator: mask in, joint angles out, behind one trait,
+//! and its cross-fitting.
+//!
+//! The detector only needs [`StateEstimator`]; [`Estimator`] is the closed set
+//! of estimators a model file can hold (the tensor regression now, the CNN
+//! baseline later), and [`EstimatorSettings`] says how to fit one.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use vistr_data::Mask;
+use vistr_tr::{GramAccumulator, MaskBasis, TensorRegression, TrSettings, project_all};
+
+use crate::error::{DetectError, Result};
+
+/// Anything that turns a mask into joint angles (radians).
+pub trait StateEstimator: Send + Sync {
+    /// The number of joints `J` it estimates.
+    fn joints(&self) -> usize;
+
+    /// The mask size `(height, width)` it takes.
+    fn mask_size(&self) -> (usize, usize);
+
+    /// Writes the estimate for `mask` into `out` (length `J`).
+    ///
+    /// # Errors
+    /// A mask of the wrong size or an `out` of the wrong length.
+    fn estimate_into(&self, mask: &Mask, out: &mut [f64]) -> Result<()>;
+}
+
+/// The estimators a detector can be built on.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum Estimator {
+    /// The paper's bilinear tensor regression (`vistr-tr`).
+    TensorRegression(TensorRegression),
+}
+
+impl Estimator {
+    /// Short name, as `vistr fit --estimator` spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::TensorRegression(_) => "tr",
+        }
+    }
+
+    /// One line on what was fitted.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::TensorRegression(m) => {
+                let r = m.report();
+                format!(
+                    "tensor regression: P = {} (keeps {:.1}% of the mode-h energy), Q = {} ({:.1}%), intercept {:?}, \
+                     ALS {} sweeps{}, {} training frames",
+                    r.rank_h,
+                    100.0 * r.kept_share_h,
+                    r.rank_w,
+                    100.0 * r.kept_share_w,
+                    m.intercept_kind(),
+                    r.iterations,
+                    if r.converged { " (converged)" } else { " (NOT converged)" },
+                    r.frames
+                )
+            }
+        }
+    }
+}
+
+impl StateEstimator for Estimator {
+    fn joints(&self) -> usize {
+        match self {
+            Self::TensorRegression(m) => m.joints(),
+        }
+    }
+
+    fn mask_size(&self) -> (usize, usize) {
+        match self {
+            Self::TensorRegression(m) => (m.height(), m.width()),
+        }
+    }
+
+    fn estimate_into(&self, mask: &Mask, out: &mut [f64]) -> Result<()> {
+        match self {
+            Self::TensorRegression(m) => Ok(m.predict_into(mask, out)?),
+        }
+    }
+}
+
+/// One nominal training run: its masks and reported angles.
+#[derive(Clone, Debug)]
+pub struct TrainingRun {
+    /// The run's id (for messages).
+    pub id: String,
+    /// One mask per frame.
+    pub masks: Vec<Mask>,
+    /// Reported angles, frames x `J`, row-major, radians.
+    pub reported: Vec<f64>,
+}
+
+impl TrainingRun {
+    /// The number of frames.
+    pub fn frames(&self) -> usize {
+        self.masks.len()
+    }
+}
+
+/// An estimator fitted on all runs, with every run's estimates from an
+/// estimator fitted *without* that run.
+#[derive(Clone, Debug)]
+pub struct CrossFit {
+    /// Fitted on every run: the one the detector uses.
+    pub estimator: Estimator,
+    /// Per run, frames x `J` (radians): estimates by the fold that left the run out.
+    pub out_of_fold: Vec<Vec<f64>>,
+    /// Per run, frames x `J`: estimates by `estimator` (in sample).
+    pub in_sample: Vec<Vec<f64>>,
+}
+
+/// How to fit a state estimator.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum EstimatorSettings {
+    /// The tensor regression with these settings.
+    TensorRegression(TrSettings),
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        Self::TensorRegression(TrSettings::default())
+    }
+}
+
+impl EstimatorSettings {
+    /// Fits on all `runs` and cross-fits: leaves each run out in turn.
+    /// `progress(done, total)` is called after each of the `runs.len() + 1` fits.
+    ///
+    /// # Errors
+    /// Fewer than 2 runs, runs whose masks or angles disagree, or a failing fit
+    /// (the message names the fold).
+    pub fn cross_fit(
+        &self,
+        runs: &[TrainingRun],
+        joints: usize,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<CrossFit> {
+        check_runs(runs, joints)?;
+        match self {
+            Self::TensorRegression(settings) => cross_fit_tr(settings, runs, joints, progress),
+        }
+    }
+}
+
+fn check_runs(runs: &[TrainingRun], joints: usize) -> Result<()> {
+    if runs.len() < 2 {
+        return Err(DetectError::InvalidData(format!(
+            "cross-fitting needs at least 2 nominal fit runs, got {}",
+            runs.len()
+        )));
+    }
+    for run in runs {
+        if run.masks.is_empty() {
+            return Err(DetectError::InvalidData(format!("fit run {} has no frames", run.id)));
+        }
+        if run.reported.len() != run.masks.len() * joints {
+            return Err(DetectError::InvalidData(format!(
+                "fit run {}: {} masks but {} angle values for {joints} joints",
+                run.id,
+                run.masks.len(),
+                run.reported.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The Gram matrices are sums over frames, so each fold merges the per-run
+/// sums instead of re-reading the masks: a fold costs one eigendecomposition,
+/// one projection pass and ALS.
+fn cross_fit_tr(
+    settings: &TrSettings,
+    runs: &[TrainingRun],
+    joints: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<CrossFit> {
+    let (height, width) = (runs[0].masks[0].height(), runs[0].masks[0].width());
+    let grams: Vec<GramAccumulator> = runs
+        .iter()
+        .map(|r| GramAccumulator::from_masks(height, width, &r.masks))
+        .collect::<std::result::Result<_, _>>()?;
+    let total = runs.len() + 1;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let fit_on = |train: &[usize]| -> Result<TensorRegression> {
+        let mut gram = grams[train[0]].clone();
+        for &k in &train[1..] {
+            gram.merge(&grams[k]);
+        }
+        let basis = MaskBasis::from_grams(&gram.finish(), settings.rank_h, settings.rank_w)?;
+        let mut frames = Vec::new();
+        let mut angles = Vec::new();
+        for &k in train {
+            frames.extend(project_all(&basis, &runs[k].masks)?);
+            angles.extend_from_slice(&runs[k].reported);
+        }
+        let model = settings.fit_projected(basis, frames, &angles, joints)?;
+        progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
+        Ok(model)
+    };
+    let out_of_fold = (0..runs.len())
+        .into_par_iter()
+        .map(|left_out| {
+            let train: Vec<usize> = (0..runs.len()).filter(|&k| k != left_out).collect();
+            let model = fit_on(&train).map_err(|e| {
+                DetectError::InvalidData(format!("cross-fit fold without run {}: {e}", runs[left_out].id))
+            })?;
+            Ok(model.predict_batch(&runs[left_out].masks)?)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let all: Vec<usize> = (0..runs.len()).collect();
+    let model = fit_on(&all)?;
+    let in_sample = runs.iter().map(|r| model.predict_batch(&r.masks)).collect::<std::result::Result<_, _>>()?;
+    Ok(CrossFit { estimator: Estimator::TensorRegression(model), out_of_fold, in_sample })
+}

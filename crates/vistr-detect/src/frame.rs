@@ -1,0 +1,140 @@
+//! What goes into a detector stream per frame and what comes out.
+
+use std::fmt;
+
+use vistr_data::Mask;
+
+/// One frame of a live cell: the tracker's mask, the controller's reported
+/// angles and the frame's timestamp.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInput<'a> {
+    /// The foreground mask of the robot.
+    pub mask: &'a Mask,
+    /// The reported joint angles, radians, in the model's joint order.
+    pub reported: &'a [f64],
+    /// Seconds since any fixed origin; must increase from frame to frame.
+    pub time_s: f64,
+}
+
+/// Why a frame could not be tested. No alarm decision is made on it.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Degradation {
+    /// The mask has no foreground pixel (occlusion, tracker loss).
+    EmptyMask,
+    /// The mask's foreground is far outside what the nominal runs had.
+    ImplausibleMask {
+        /// Foreground pixels of this mask.
+        pixels: u64,
+        /// The plausible range.
+        range: (u64, u64),
+    },
+    /// The mask is not the size the model was fitted on.
+    MaskSize {
+        /// This mask's (height, width).
+        got: (usize, usize),
+        /// The model's.
+        expected: (usize, usize),
+    },
+    /// The number of reported angles is not `J`.
+    AngleCount {
+        /// Values given.
+        got: usize,
+        /// `J`.
+        expected: usize,
+    },
+    /// A reported angle is NaN or infinite.
+    NonFiniteAngle {
+        /// Its joint (0-based).
+        joint: usize,
+    },
+    /// The timestamp is not finite or does not increase.
+    BadTimestamp {
+        /// The previous frame's time.
+        previous: f64,
+        /// This frame's.
+        time_s: f64,
+    },
+    /// Frames were lost before this one (the timestamp jumped).
+    TimestampGap {
+        /// Frames missing before this one.
+        missing: u64,
+    },
+    /// The residual model cannot score this phase (should not happen).
+    PastHorizon,
+}
+
+impl Degradation {
+    /// A short machine-readable tag (the CSV's `degraded_reason`).
+    pub fn tag(&self) -> &'static str {
+        match self {
+            Self::EmptyMask => "empty_mask",
+            Self::ImplausibleMask { .. } => "implausible_mask",
+            Self::MaskSize { .. } => "mask_size",
+            Self::AngleCount { .. } => "angle_count",
+            Self::NonFiniteAngle { .. } => "non_finite_angle",
+            Self::BadTimestamp { .. } => "bad_timestamp",
+            Self::TimestampGap { .. } => "timestamp_gap",
+            Self::PastHorizon => "past_horizon",
+        }
+    }
+}
+
+impl fmt::Display for Degradation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::EmptyMask => write!(f, "the mask is empty"),
+            Self::ImplausibleMask { pixels, range } => {
+                write!(f, "the mask has {pixels} foreground pixels, outside the plausible {}..={}", range.0, range.1)
+            }
+            Self::MaskSize { got, expected } => {
+                write!(f, "the mask is {} x {}, the model expects {} x {}", got.0, got.1, expected.0, expected.1)
+            }
+            Self::AngleCount { got, expected } => write!(f, "{got} reported angles, the model has {expected} joints"),
+            Self::NonFiniteAngle { joint } => write!(f, "the reported angle of joint {joint} is not finite"),
+            Self::BadTimestamp { previous, time_s } => {
+                write!(f, "timestamp {time_s} s does not follow the previous {previous} s")
+            }
+            Self::TimestampGap { missing } => write!(f, "{missing} frames are missing before this one"),
+            Self::PastHorizon => write!(f, "the phase is past the residual model's horizon"),
+        }
+    }
+}
+
+/// The detector's verdict on one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameReport {
+    /// The frame's index in the stream (lost frames count, so a gap shows).
+    pub frame: u64,
+    /// The cycle it was assigned to (0-based) when it was reported.
+    pub cycle: u64,
+    /// Frames since that cycle's start.
+    pub phase: u64,
+    /// The vision estimate `â_t` (radians), when the mask was usable.
+    pub estimate: Option<Vec<f64>>,
+    /// `r_t = a_t − â_t` (radians), when both were usable.
+    pub residual: Option<Vec<f64>>,
+    /// The predictive mean `m̂_t` of the residual (radians), when tested.
+    pub predictive_mean: Option<Vec<f64>>,
+    /// `Ω̂_t`: the predictive covariance is `Ω̂_t Σ` ([`crate::Detector::sigma`]).
+    pub omega: Option<f64>,
+    /// The statistic `g_t`, when tested.
+    pub statistic: Option<f64>,
+    /// The threshold in force.
+    pub threshold: f64,
+    /// `g_t > threshold` (never on a degraded frame).
+    pub alarm: bool,
+    /// Each joint's additive share of `g_t`, `e_j (Σ⁻¹ e)_j / Ω̂` (they sum
+    /// to `g_t`; the largest points at the joints that disagree).
+    pub contributions: Option<Vec<f64>>,
+    /// Why the frame was not tested, if it was not.
+    pub degraded: Option<Degradation>,
+}
+
+impl FrameReport {
+    /// The joint contributing most to `g_t`.
+    pub fn top_joint(&self) -> Option<usize> {
+        let c = self.contributions.as_ref()?;
+        (0..c.len()).max_by(|&a, &b| c[a].total_cmp(&c[b]))
+    }
+}

@@ -1,0 +1,39 @@
+#![doc = include_str!("../README.md")]
+//!
+//! # Modules, in reading order
+//!
+//! | concept | module |
+//! | --- | --- |
+//! | the state-estimator trait and cross-fitting | [`estimator`] |
+//! | the residual model (MVGP or i.i.d.) | [`residuals`] |
+//! | thresholds: `χ²` quantile or calibrated | [`threshold`] |
+//! | cycle boundaries from the vision estimate | [`cycle`] |
+//! | fitting a detector on nominal runs | [`fit`] |
+//! | a frame in, a report out | [`frame`] |
+//! | the detector and its online stream | [`detector`] |
+//! | model files | [`store`] |
+//! | false-alarm rate, alarm frequency, delay | [`metrics`] |
+#![forbid(unsafe_code)]
+
+pub mod cycle;
+pub mod detector;
+pub mod error;
+pub mod estimator;
+pub mod fit;
+pub mod frame;
+pub mod metrics;
+mod recent;
+pub mod residuals;
+pub mod store;
+pub mod threshold;
+
+pub use cycle::CycleModel;
+pub use detector::{Detector, DetectorParts, DetectorStream, ModelInfo};
+pub use error::{DetectError, Result};
+pub use estimator::{CrossFit, Estimator, EstimatorSettings, StateEstimator, TrainingRun};
+pub use fit::{DetectorSettings, FitStage, FitSummary};
+pub use frame::{Degradation, FrameInput, FrameReport};
+pub use metrics::{AttackSummary, RunTally, false_alarm_rate};
+pub use residuals::{ResidualKind, Residuals};
+pub use store::{MODEL_KIND, MODEL_VERSION};
+pub use threshold::{Calibration, Threshold, ThresholdRule};

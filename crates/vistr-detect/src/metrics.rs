@@ -1,0 +1,191 @@
+//! Detection metrics per run, and aggregated per attack type and severity.
+//!
+//! - **False-alarm rate**: the share of clean tested frames (every frame of a
+//!   nominal run, the frames before the onset of an attack run) that alarm.
+//! - **Alarm frequency after onset**: the share of tested frames from the
+//!   onset on that alarm.
+//! - **Alarm frequency where the data are false**: the same over the attacked
+//!   frames whose reported angles differ from the executed ones (`truth.csv`)
+//!   by more than nominal encoder error; a detector is only better than
+//!   chance if this clearly exceeds its false-alarm rate.
+//! - **Detection delay**: frames from the onset to the first alarm at or
+//!   after it; a run without one is undetected and its delay is censored at
+//!   its number of attacked frames.
+//!
+//! Degraded frames are not tested, so they count in none of the rates.
+
+use serde::{Deserialize, Serialize};
+
+use crate::frame::FrameReport;
+
+/// One run's tally.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunTally {
+    /// The run.
+    pub run: String,
+    /// The attack's onset frame, for attack runs.
+    pub onset: Option<u64>,
+    /// Frames seen.
+    pub frames: u64,
+    /// Frames not tested.
+    pub degraded: u64,
+    /// Tested frames before the onset (all, for nominal runs), and their alarms.
+    pub clean: (u64, u64),
+    /// Tested frames from the onset on, and their alarms.
+    pub attacked: (u64, u64),
+    /// Tested attacked frames whose data are false, and their alarms.
+    pub deviating: (u64, u64),
+    /// The first alarm anywhere.
+    pub first_alarm: Option<u64>,
+    /// The first alarm at or after the onset.
+    pub first_alarm_after_onset: Option<u64>,
+}
+
+impl RunTally {
+    /// An empty tally; `onset` for attack runs.
+    pub fn new(run: impl Into<String>, onset: Option<u64>) -> Self {
+        Self {
+            run: run.into(),
+            onset,
+            frames: 0,
+            degraded: 0,
+            clean: (0, 0),
+            attacked: (0, 0),
+            deviating: (0, 0),
+            first_alarm: None,
+            first_alarm_after_onset: None,
+        }
+    }
+
+    /// Adds the report of the run's frame `frame`; `deviating` if its data
+    /// are known to be false.
+    pub fn add(&mut self, frame: u64, report: &FrameReport, deviating: bool) {
+        self.frames += 1;
+        if report.degraded.is_some() {
+            self.degraded += 1;
+            return;
+        }
+        let alarm = u64::from(report.alarm);
+        if report.alarm && self.first_alarm.is_none() {
+            self.first_alarm = Some(frame);
+        }
+        match self.onset {
+            Some(onset) if frame >= onset => {
+                self.attacked.0 += 1;
+                self.attacked.1 += alarm;
+                if deviating {
+                    self.deviating.0 += 1;
+                    self.deviating.1 += alarm;
+                }
+                if report.alarm && self.first_alarm_after_onset.is_none() {
+                    self.first_alarm_after_onset = Some(frame);
+                }
+            }
+            _ => {
+                self.clean.0 += 1;
+                self.clean.1 += alarm;
+            }
+        }
+    }
+
+    /// Frames from the onset to the first alarm after it, or `None` if undetected.
+    pub fn delay(&self) -> Option<u64> {
+        Some(self.first_alarm_after_onset? - self.onset?)
+    }
+
+    /// The delay, censored at the number of attacked frames when undetected.
+    pub fn censored_delay(&self) -> Option<u64> {
+        self.onset?;
+        Some(self.delay().unwrap_or(self.frames.saturating_sub(self.onset.unwrap_or(0))))
+    }
+}
+
+/// Alarms over tested frames, `None` when there were none.
+pub fn rate((frames, alarms): (u64, u64)) -> Option<f64> {
+    (frames > 0).then(|| alarms as f64 / frames as f64)
+}
+
+/// An attack group's summary.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AttackSummary {
+    /// `replay`, `injection`, ...
+    pub kind: String,
+    /// The manifest's severity, if any.
+    pub severity_cm: Option<f64>,
+    /// Runs in the group.
+    pub runs: usize,
+    /// Runs with an alarm at or after the onset.
+    pub detected_runs: usize,
+    /// Mean over runs of the alarm frequency after onset.
+    pub alarm_frequency: Option<f64>,
+    /// Mean over runs of the alarm frequency on frames whose data are false.
+    pub deviating_alarm_frequency: Option<f64>,
+    /// Mean over runs of the censored detection delay, frames.
+    pub detection_delay_frames: Option<f64>,
+    /// Tested frames whose data are false, summed over runs.
+    pub deviating_frames: u64,
+}
+
+impl AttackSummary {
+    /// Summarises the tallies of one group's runs.
+    pub fn from_runs(kind: impl Into<String>, severity_cm: Option<f64>, runs: &[&RunTally]) -> Self {
+        let mean = |values: Vec<f64>| (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64);
+        Self {
+            kind: kind.into(),
+            severity_cm,
+            runs: runs.len(),
+            detected_runs: runs.iter().filter(|r| r.delay().is_some()).count(),
+            alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.attacked)).collect()),
+            deviating_alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.deviating)).collect()),
+            detection_delay_frames: mean(runs.iter().filter_map(|r| r.censored_delay()).map(|d| d as f64).collect()),
+            deviating_frames: runs.iter().map(|r| r.deviating.0).sum(),
+        }
+    }
+}
+
+/// The false-alarm rate over the clean frames of `runs`.
+pub fn false_alarm_rate<'a>(runs: impl IntoIterator<Item = &'a RunTally>) -> Option<f64> {
+    rate(runs.into_iter().fold((0, 0), |acc, r| (acc.0 + r.clean.0, acc.1 + r.clean.1)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(alarm: bool, degraded: bool) -> FrameReport {
+        FrameReport {
+            frame: 0,
+            cycle: 0,
+            phase: 0,
+            estimate: None,
+            residual: None,
+            predictive_mean: None,
+            omega: None,
+            statistic: Some(0.0),
+            threshold: 1.0,
+            alarm,
+            contributions: None,
+            degraded: degraded.then_some(crate::Degradation::EmptyMask),
+        }
+    }
+
+    #[test]
+    fn tallies_split_at_the_onset_and_censor_undetected_runs() {
+        let mut hit = RunTally::new("a", Some(5));
+        let mut miss = RunTally::new("b", Some(5));
+        for k in 0..10u64 {
+            hit.add(k, &report(k == 2 || k == 7 || k == 8, k == 9), k >= 6);
+            miss.add(k, &report(false, false), false);
+        }
+        assert_eq!(hit.clean, (5, 1));
+        assert_eq!(hit.attacked, (4, 2));
+        assert_eq!(hit.deviating, (3, 2));
+        assert_eq!((hit.first_alarm, hit.delay()), (Some(2), Some(2)));
+        assert_eq!((miss.delay(), miss.censored_delay()), (None, Some(5)));
+        let s = AttackSummary::from_runs("replay", Some(1.0), &[&hit, &miss]);
+        assert_eq!((s.runs, s.detected_runs), (2, 1));
+        assert!((s.detection_delay_frames.unwrap() - 3.5).abs() < 1e-12);
+        assert!((s.alarm_frequency.unwrap() - 0.25).abs() < 1e-12);
+        assert!((false_alarm_rate([&hit, &miss]).unwrap() - 0.1).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,118 @@
+//! The residual model: the MVGP of the paper or the i.i.d. Gaussian baseline,
+//! behind `vistr-gp`'s one-step predictive interface.
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor, ResidualModel};
+
+use crate::error::Result;
+
+/// Which residual model to fit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ResidualKind {
+    /// The matrix-variate Gaussian process (ViSTR-GP).
+    #[default]
+    Mvgp,
+    /// One Gaussian for every frame (the paper's baselines).
+    Iid,
+}
+
+impl ResidualKind {
+    /// As `vistr fit --residuals` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Mvgp => "mvgp",
+            Self::Iid => "iid",
+        }
+    }
+}
+
+/// A fitted residual model with the one-step configuration it is used with.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub enum Residuals {
+    /// The MVGP and how its one-step predictor conditions.
+    Mvgp {
+        /// The fitted process.
+        model: Mvgp,
+        /// Window, mean uncertainty, frames allowed past the grid.
+        config: OneStepConfig,
+    },
+    /// The i.i.d. baseline.
+    Iid(IidGaussian),
+}
+
+impl Residuals {
+    /// Fits `kind` to replications on one grid (`T x J` each).
+    ///
+    /// # Errors
+    /// As [`MvgpSettings::fit`] and [`IidGaussian::fit`].
+    pub fn fit(
+        kind: ResidualKind,
+        replications: &[Mat<f64>],
+        settings: &MvgpSettings,
+        config: OneStepConfig,
+    ) -> Result<Self> {
+        Ok(match kind {
+            ResidualKind::Mvgp => Self::Mvgp { model: settings.check()?.fit(replications)?, config },
+            ResidualKind::Iid => Self::Iid(IidGaussian::fit(replications)?),
+        })
+    }
+
+    /// Which kind this is.
+    pub fn kind(&self) -> ResidualKind {
+        match self {
+            Self::Mvgp { .. } => ResidualKind::Mvgp,
+            Self::Iid(_) => ResidualKind::Iid,
+        }
+    }
+
+    /// The number of joints `J`.
+    pub fn joints(&self) -> usize {
+        match self {
+            Self::Mvgp { model, .. } => model.joints(),
+            Self::Iid(m) => ResidualModel::joints(m),
+        }
+    }
+
+    /// `Σ` (MVGP) or `Σ_1` (i.i.d.): the predictive covariance is `Ω̂ Σ`.
+    pub fn sigma(&self) -> Mat<f64> {
+        match self {
+            Self::Mvgp { model, .. } => model.sigma(),
+            Self::Iid(m) => m.sigma(),
+        }
+    }
+
+    /// A one-step predictor for a new cycle.
+    ///
+    /// # Errors
+    /// Numerical failure while precomputing the predictive weights.
+    pub fn predictor(&self) -> Result<Box<dyn OneStepPredictor>> {
+        Ok(match self {
+            Self::Mvgp { model, config } => model.predictor(config)?,
+            Self::Iid(m) => m.predictor(&OneStepConfig::default())?,
+        })
+    }
+
+    /// One line on what was fitted (angles in degrees).
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Mvgp { model, config } => {
+                let h = model.hyperparameters();
+                let window = match config.window {
+                    vistr_gp::Window::All => "all earlier frames of the cycle".to_string(),
+                    vistr_gp::Window::Last(w) => format!("the last {w} frames"),
+                };
+                format!(
+                    "MVGP ({:?} kernel): length scale {:.2} frames, noise variance {:.4} (signal variance 1), \
+                     {} replications of {} frames, conditioning on {window}",
+                    model.family(),
+                    h.length_scale / model.grid().step,
+                    h.noise_variance,
+                    model.replications(),
+                    model.frames()
+                )
+            }
+            Self::Iid(m) => format!("i.i.d. Gaussian from {} frames", m.samples()),
+        }
+    }
+}

@@ -1,0 +1,36 @@
+//! Saving and loading a detector: one model file (`vistr_data::model_file`)
+//! holds everything needed to detect.
+
+use std::path::Path;
+
+use vistr_data::model_file;
+
+use crate::detector::{Detector, DetectorParts};
+use crate::error::{DetectError, Result};
+
+/// The model kind recorded in the file.
+pub const MODEL_KIND: &str = "vistr-detect/detector";
+/// The payload version.
+pub const MODEL_VERSION: u32 = 1;
+
+impl Detector {
+    /// Saves the detector (a temporary file renamed into place, so a failed
+    /// write leaves any old file as it was).
+    ///
+    /// # Errors
+    /// [`DetectError::Data`] if the write fails.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        Ok(model_file::save(path, MODEL_KIND, MODEL_VERSION, self.parts())?)
+    }
+
+    /// Loads a detector saved by [`Detector::save`].
+    ///
+    /// # Errors
+    /// [`DetectError::Data`] for a missing, damaged or foreign file;
+    /// [`DetectError::CorruptModel`] if its parts disagree.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let parts: DetectorParts = model_file::load(path, MODEL_KIND, MODEL_VERSION)?;
+        Self::try_from(parts).map_err(|reason| DetectError::CorruptModel { path: path.to_path_buf(), reason })
+    }
+}
