@@ -56,7 +56,7 @@ impl CycleModel {
             )));
         }
         let nominal_length = (lengths.iter().sum::<usize>() as f64 / lengths.len() as f64).round() as usize;
-        let template_length = (shortest / 10).clamp(3, shortest / 2);
+        let template_length = (shortest / 5).clamp(3, shortest / 2);
         // Cycles vary by a few frames; search at least 2% of T either side,
         // and never so far that two boundaries could overlap.
         let search = ((0.02 * nominal_length as f64).round() as usize).max(2).max(longest - shortest).min(shortest / 4);
@@ -194,9 +194,9 @@ mod tests {
         let (a, b) = (cycle(100), cycle(104));
         let m = CycleModel::fit(&[&a, &b], 1).unwrap();
         assert_eq!(m.nominal_length, 102);
-        assert_eq!(m.template_length(), 10);
+        assert_eq!(m.template_length(), 20);
         assert!(m.search >= 4);
-        assert!((m.template[9] - 0.0).abs() < 1e-12 && (m.template[0] - 9.0 / 20.0).abs() < 1e-12);
+        assert!((m.template[19] - 0.0).abs() < 1e-12 && (m.template[0] - 19.0 / 20.0).abs() < 1e-12);
         assert!(CycleModel::fit(&[&a], 1).is_err());
     }
 

@@ -166,6 +166,26 @@ impl DetectorStream<'_> {
         self.next_index
     }
 
+    /// Moves the stream's state onto `detector`, which must be the same model
+    /// (e.g. reloaded from its file after a restart of the process that owns it).
+    ///
+    /// # Errors
+    /// [`DetectError::InvalidData`] if `detector` is visibly another model.
+    pub fn continue_on(self, detector: &Detector) -> Result<DetectorStream<'_>> {
+        let (a, b) = (&self.detector.parts, &detector.parts);
+        if a.info != b.info || a.threshold != b.threshold || a.cycle != b.cycle || a.summary != b.summary {
+            return Err(DetectError::InvalidData("a stream can only continue on the model it started with".into()));
+        }
+        Ok(DetectorStream {
+            detector,
+            predictor: self.predictor,
+            tracker: self.tracker,
+            recent: self.recent,
+            next_index: self.next_index,
+            last_time: self.last_time,
+        })
+    }
+
     /// Tests one frame.
     pub fn push(&mut self, input: FrameInput<'_>) -> FrameReport {
         let d = self.detector;
@@ -251,6 +271,8 @@ impl DetectorStream<'_> {
         };
         let dt = time_s - previous;
         if !(time_s.is_finite() && dt > 0.0) {
+            // The frame still took its slot in time: assume the nominal spacing.
+            self.last_time = Some(previous + 1.0 / self.detector.parts.info.fps);
             return Some(Degradation::BadTimestamp { previous, time_s });
         }
         self.last_time = Some(time_s);

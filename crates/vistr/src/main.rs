@@ -10,6 +10,9 @@ use clap::{Args, Parser, Subcommand};
 use vistr_data::CacheLocation;
 
 mod check;
+mod detect;
+mod fit;
+mod inspect;
 mod simulate;
 
 #[derive(Parser)]
@@ -25,6 +28,78 @@ enum Command {
     Check(CheckArgs),
     /// Simulate a six-axis arm's work-cell (nominal cycles and attacks) into a dataset.
     Simulate(SimulateArgs),
+    /// Fit a detector on a dataset's nominal fit runs and save it to a model file.
+    Fit(FitArgs),
+    /// Stream runs through a fitted detector: one CSV row per frame, and a summary.
+    Detect(DetectArgs),
+    /// Print what a model file holds.
+    Inspect(InspectArgs),
+}
+
+#[derive(Args)]
+struct FitArgs {
+    /// The dataset folder (holding `dataset.json`).
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// The model file to write.
+    #[arg(long, value_name = "MODEL")]
+    out: PathBuf,
+    /// The vision state estimator.
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Tr)]
+    estimator: EstimatorArg,
+    /// The residual model: the matrix-variate GP (ViSTR-GP) or the i.i.d. baseline.
+    #[arg(long, value_enum, default_value_t = ResidualsArg::Mvgp)]
+    residuals: ResidualsArg,
+    /// Target false-alarm rate per frame.
+    #[arg(long, default_value_t = 0.005)]
+    alpha: f64,
+    /// The chi2_J quantile, or the empirical quantile of leave-run-out nominal statistics.
+    #[arg(long, value_enum, default_value_t = ThresholdArg::Calibrated)]
+    threshold: ThresholdArg,
+    #[command(flatten)]
+    cache: CacheArgs,
+}
+
+#[derive(Args)]
+struct DetectArgs {
+    /// The model file (`vistr fit --out`).
+    #[arg(long, value_name = "MODEL")]
+    model: PathBuf,
+    /// The dataset folder.
+    #[arg(long, value_name = "DIR")]
+    data: PathBuf,
+    /// Only these runs (repeatable; default: every run the model was not fitted on).
+    #[arg(long = "run", value_name = "ID")]
+    runs: Vec<String>,
+    /// The CSV file to write.
+    #[arg(long, value_name = "FILE.csv")]
+    out: PathBuf,
+    #[command(flatten)]
+    cache: CacheArgs,
+}
+
+#[derive(Args)]
+struct InspectArgs {
+    /// The model file.
+    model: PathBuf,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum EstimatorArg {
+    /// Tensor regression (the paper's method).
+    Tr,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum ResidualsArg {
+    Mvgp,
+    Iid,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum ThresholdArg {
+    Chi2,
+    Calibrated,
 }
 
 /// Where the packed mask cache goes.
@@ -90,5 +165,25 @@ fn main() -> ExitCode {
             };
             simulate::run(&args.out, preset, args.seed, args.preview.as_deref())
         }
+        Command::Fit(args) => {
+            let settings = vistr_detect::DetectorSettings {
+                estimator: match args.estimator {
+                    EstimatorArg::Tr => vistr_detect::EstimatorSettings::default(),
+                },
+                residuals: match args.residuals {
+                    ResidualsArg::Mvgp => vistr_detect::ResidualKind::Mvgp,
+                    ResidualsArg::Iid => vistr_detect::ResidualKind::Iid,
+                },
+                threshold: match args.threshold {
+                    ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
+                    ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
+                },
+                alpha: args.alpha,
+                ..Default::default()
+            };
+            fit::run(&args.data, &args.out, &settings, args.cache.location())
+        }
+        Command::Detect(args) => detect::run(&args.model, &args.data, &args.runs, &args.out, args.cache.location()),
+        Command::Inspect(args) => inspect::run(&args.model),
     }
 }

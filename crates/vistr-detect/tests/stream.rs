@@ -1,0 +1,230 @@
+//! The online stream: reproducible across a save/load, honest about bad
+//! frames, and pointing at the joint whose data are false.
+
+use vistr_data::Mask;
+use vistr_detect::{
+    Detector, DetectorSettings, FrameInput, FrameReport, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
+};
+use vistr_tr::SyntheticArm;
+
+const JOINTS: usize = 3;
+
+fn arm(cycle_length: usize) -> SyntheticArm {
+    SyntheticArm { height: 48, width: 64, joints: JOINTS, cycle_length, seed: 11 }
+}
+
+fn info() -> ModelInfo {
+    ModelInfo {
+        robot: "synthetic".into(),
+        joints: vec!["a".into(), "b".into(), "c".into()],
+        fps: 30.0,
+        height: 48,
+        width: 64,
+    }
+}
+
+/// One cycle of run `run`: the arm holds its first pose for `hold` frames
+/// (hold times vary from cycle to cycle, as a controller waits on I/O), then
+/// moves for 60 frames.
+fn cycle(run: usize, hold: usize) -> (Vec<Mask>, Vec<f64>) {
+    let (moving, angles) = arm(60).run(run);
+    let mut masks = vec![moving[0].clone(); hold];
+    let mut reported: Vec<f64> = (0..hold).flat_map(|_| angles[..JOINTS].to_vec()).collect();
+    masks.extend(moving);
+    reported.extend(angles);
+    // Encoder noise, deterministic.
+    let mut state = 0x2545_F491_4F6C_DD1Du64 ^ run as u64;
+    for a in &mut reported {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        *a += 2e-3 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+    }
+    (masks, reported)
+}
+
+/// Six nominal cycles whose holds differ.
+fn detector_with(threshold: ThresholdRule, residuals: ResidualKind) -> Detector {
+    let runs: Vec<TrainingRun> = [2, 3, 1, 2, 4, 2]
+        .iter()
+        .enumerate()
+        .map(|(k, &hold)| {
+            let (masks, reported) = cycle(k, hold);
+            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+        })
+        .collect();
+    let settings = DetectorSettings { alpha: 0.02, threshold, residuals, ..DetectorSettings::default() };
+    settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")
+}
+
+fn detector(threshold: ThresholdRule) -> Detector {
+    detector_with(threshold, ResidualKind::Mvgp)
+}
+
+/// Back-to-back cycles of runs the detector has not seen, with these holds.
+fn recording(holds: &[usize]) -> (Vec<Mask>, Vec<f64>) {
+    let (mut masks, mut angles) = (Vec::new(), Vec::new());
+    for (k, &hold) in holds.iter().enumerate() {
+        let (m, a) = cycle(20 + k, hold);
+        masks.extend(m);
+        angles.extend(a);
+    }
+    (masks, angles)
+}
+
+fn input<'a>(masks: &'a [Mask], angles: &'a [f64], t: usize) -> FrameInput<'a> {
+    FrameInput { mask: &masks[t], reported: &angles[t * JOINTS..(t + 1) * JOINTS], time_s: t as f64 / 30.0 }
+}
+
+#[test]
+fn a_stream_cut_into_pieces_across_a_save_and_load_gives_identical_reports() {
+    let detector = detector(ThresholdRule::Calibrated);
+    let (masks, angles) = recording(&[2, 4, 0, 3]);
+    let mut whole = detector.stream().unwrap();
+    let expected: Vec<FrameReport> = (0..masks.len()).map(|t| whole.push(input(&masks, &angles, t))).collect();
+
+    let folder = tempfile::tempdir().unwrap();
+    let path = folder.path().join("detector.vmodel");
+    let mut got = Vec::new();
+    let mut stream = detector.stream().unwrap();
+    for t in 0..97 {
+        got.push(stream.push(input(&masks, &angles, t)));
+    }
+    detector.save(&path).unwrap();
+    let reloaded = Detector::load(&path).unwrap();
+    let mut stream = stream.continue_on(&reloaded).unwrap();
+    for t in 97..150 {
+        got.push(stream.push(input(&masks, &angles, t)));
+    }
+    detector.save(&path).unwrap();
+    let again = Detector::load(&path).unwrap();
+    let mut stream = stream.continue_on(&again).unwrap();
+    for t in 150..masks.len() {
+        got.push(stream.push(input(&masks, &angles, t)));
+    }
+    assert_eq!(got.len(), expected.len());
+    for (a, b) in got.iter().zip(&expected) {
+        assert_eq!(a, b, "frame {}", b.frame);
+    }
+    // A fresh stream on the reloaded model is the same stream.
+    let mut fresh = again.stream().unwrap();
+    for (t, b) in expected.iter().enumerate() {
+        assert_eq!(&fresh.push(input(&masks, &angles, t)), b);
+    }
+    assert!(expected.iter().all(|r| r.degraded.is_none()), "clean frames are all tested");
+}
+
+#[test]
+fn a_stream_refuses_to_continue_on_another_model() {
+    let a = detector(ThresholdRule::Calibrated);
+    let b = detector(ThresholdRule::Chi2);
+    assert!(a.stream().unwrap().continue_on(&b).is_err());
+}
+
+#[test]
+fn bad_frames_are_reported_as_degraded_and_the_stream_goes_on() {
+    let detector = detector(ThresholdRule::Calibrated);
+    let (masks, angles) = recording(&[2, 2]);
+    let mut stream = detector.stream().unwrap();
+    let empty = Mask::new(48, 64);
+    let wrong_size = Mask::new(24, 32);
+    let mut tags = Vec::new();
+    for t in 0..100 {
+        let mut frame = input(&masks, &angles, t);
+        let nan = [f64::NAN, 0.0, 0.0];
+        match t {
+            10 => frame.mask = &empty,
+            20 => frame.mask = &wrong_size,
+            30 => frame.reported = &nan,
+            40 => frame.reported = &angles[..2],
+            50 => frame.time_s = f64::NAN,
+            60 => frame.time_s = 0.0,
+            _ => {}
+        }
+        if t >= 70 {
+            // Three frames lost after frame 69: timestamps jump.
+            frame.time_s = (t + 3) as f64 / 30.0;
+        }
+        let report = stream.push(frame);
+        if let Some(reason) = &report.degraded {
+            assert!(!report.alarm && report.statistic.is_none(), "frame {t}: {reason}");
+            assert!(!reason.to_string().is_empty());
+            tags.push((t, reason.tag()));
+        } else {
+            assert!(report.statistic.is_some_and(f64::is_finite), "frame {t}");
+        }
+        if t >= 70 {
+            assert_eq!(report.frame, t as u64 + 3, "lost frames count in the stream's frame index");
+        }
+    }
+    assert_eq!(
+        tags,
+        vec![
+            (10, "empty_mask"),
+            (20, "mask_size"),
+            (30, "non_finite_angle"),
+            (40, "angle_count"),
+            (50, "bad_timestamp"),
+            (60, "bad_timestamp"),
+            (70, "timestamp_gap"),
+        ]
+    );
+    assert_eq!(stream.frames(), 103);
+}
+
+#[test]
+fn falsified_angles_raise_alarms_that_point_at_the_joint() {
+    let (masks, mut angles) = recording(&[2, 2, 2]);
+    let onset = 70;
+    for t in onset..masks.len() {
+        angles[t * JOINTS + 1] += 0.5;
+    }
+    for residuals in [ResidualKind::Iid, ResidualKind::Mvgp] {
+        let detector = detector_with(ThresholdRule::Calibrated, residuals);
+        let mut stream = detector.stream().unwrap();
+        let reports: Vec<FrameReport> = (0..masks.len()).map(|t| stream.push(input(&masks, &angles, t))).collect();
+        for r in &reports {
+            let c: f64 = r.contributions.as_ref().unwrap().iter().sum();
+            assert!((c - r.statistic.unwrap()).abs() < 1e-6 * r.statistic.unwrap().max(1.0));
+        }
+        let onset_report = &reports[onset];
+        assert!(onset_report.alarm && onset_report.top_joint() == Some(1), "{residuals:?}: {onset_report:?}");
+        if residuals == ResidualKind::Iid {
+            // The i.i.d. predictive does not follow the falsified data.
+            let after = &reports[onset..];
+            let alarms = after.iter().filter(|r| r.alarm).count();
+            assert!(alarms as f64 > 0.9 * after.len() as f64, "{alarms} of {} attacked frames alarm", after.len());
+            let pointing = after.iter().filter(|r| r.alarm && r.top_joint() == Some(1)).count();
+            assert!(pointing as f64 > 0.9 * alarms as f64, "{pointing} of {alarms} alarms point at joint 1");
+        }
+    }
+}
+
+#[test]
+fn cycle_boundaries_come_from_the_camera() {
+    let detector = detector(ThresholdRule::Calibrated);
+    let holds = [2, 5, 0, 3, 2];
+    let (masks, angles) = recording(&holds);
+    // The controller's stream is frozen (a replay of one frame): the
+    // boundaries must not depend on it.
+    let frozen: Vec<f64> = (0..masks.len()).flat_map(|_| angles[..JOINTS].to_vec()).collect();
+    let mut stream = detector.stream().unwrap();
+    let reports: Vec<FrameReport> = (0..masks.len()).map(|t| stream.push(input(&masks, &frozen, t))).collect();
+    let search = detector.parts().cycle.search;
+    let mut start = 0;
+    for (c, &hold) in holds.iter().enumerate() {
+        let n = hold + 60;
+        // Once the boundary is decided (the search window has passed), every
+        // frame of the cycle carries its true phase, to the synthetic arm's
+        // own run-to-run timing variation (a phase shift of up to 2 frames);
+        // the holds vary by 5.
+        // (Past the nominal length less the search, the next cycle has begun provisionally.)
+        let nominal = detector.parts().cycle.nominal_length;
+        for t in (start + search + 1)..(start + n).min(start + nominal - search) {
+            let r = &reports[t];
+            assert_eq!(r.cycle, c as u64, "frame {t}");
+            assert!(r.phase.abs_diff((t - start) as u64) <= 2, "frame {t}: phase {} in cycle {c}", r.phase);
+        }
+        start += n;
+    }
+}

@@ -1,0 +1,256 @@
+//! `vistr detect`: stream runs through a fitted detector, one CSV row per frame.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::process::ExitCode;
+
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use vistr_data::{CacheLocation, Dataset, Run, RunKind, model_file};
+use vistr_detect::{AttackSummary, Detector, FrameInput, RunTally, false_alarm_rate};
+
+use crate::fit::{bar, open_dataset};
+
+/// Runs the command.
+pub fn run(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: CacheLocation) -> ExitCode {
+    match detect(model, data, run_ids, out, cache) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn detect(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: CacheLocation) -> Result<(), String> {
+    if out.is_dir() {
+        return Err(format!("--out {} is a folder; give a file name ending in .csv", out.display()));
+    }
+    let detector = Detector::load(model).map_err(|e| e.to_string())?;
+    let dataset = open_dataset(data, cache)?;
+    check_compatible(&detector, &dataset, data)?;
+    let runs = select_runs(&detector, &dataset, run_ids, data)?;
+    let deviation_deg = nominal_encoder_error(&runs);
+
+    let frames: usize = runs.iter().map(|r| r.len()).sum();
+    let progress = bar(frames as u64, "detecting");
+    let results = runs
+        .par_iter()
+        .map(|run| stream_run(&detector, run, deviation_deg, &progress))
+        .collect::<Result<Vec<_>, String>>()?;
+    progress.finish_and_clear();
+
+    let mut csv = header(&detector);
+    for (rows, _) in &results {
+        csv.push_str(rows);
+    }
+    model_file::write_atomically(out, csv.as_bytes()).map_err(|e| e.to_string())?;
+    let tallies: Vec<&RunTally> = results.iter().map(|(_, t)| t).collect();
+    print_summary(&runs, &tallies, &detector, deviation_deg);
+    println!("wrote {} ({frames} frames)", out.display());
+    Ok(())
+}
+
+fn check_compatible(detector: &Detector, dataset: &Dataset, data: &Path) -> Result<(), String> {
+    let (model, info) = (detector.info(), dataset.info());
+    let manifest = data.join("dataset.json");
+    if model.joints != info.joints {
+        return Err(format!(
+            "{}: joints [{}] differ from the model's [{}]",
+            manifest.display(),
+            info.joints.join(", "),
+            model.joints.join(", ")
+        ));
+    }
+    if (model.height, model.width) != (info.height, info.width) {
+        return Err(format!(
+            "{}: masks are {} x {}, the model was fitted on {} x {}",
+            manifest.display(),
+            info.height,
+            info.width,
+            model.height,
+            model.width
+        ));
+    }
+    Ok(())
+}
+
+/// The runs asked for, or every run the model was not fitted on.
+fn select_runs<'a>(
+    detector: &Detector,
+    dataset: &'a Dataset,
+    run_ids: &[String],
+    data: &Path,
+) -> Result<Vec<&'a Run>, String> {
+    if run_ids.is_empty() {
+        let fitted = &detector.parts().summary.fit_runs;
+        let runs: Vec<&Run> = dataset.runs().iter().filter(|r| !fitted.iter().any(|f| f == r.id())).collect();
+        if runs.is_empty() {
+            return Err(format!("{}: every run was used for fitting; name runs with --run", data.display()));
+        }
+        return Ok(runs);
+    }
+    run_ids
+        .iter()
+        .map(|id| {
+            dataset.run(id).ok_or_else(|| {
+                format!("--run {id}: no such run in {}", data.join("dataset.json").display())
+            })
+        })
+        .collect()
+}
+
+/// The largest `|truth − reported|` (degrees, any joint) over the clean frames
+/// that have a `truth.csv`: attacked frames beyond it carry false data.
+fn nominal_encoder_error(runs: &[&Run]) -> Option<f64> {
+    let mut largest: Option<f64> = None;
+    for run in runs {
+        let Some(truth) = run.truth() else { continue };
+        let clean = run.info().attack().map_or(run.len(), |a| a.onset_frame.min(run.len()));
+        for k in 0..clean {
+            let d = frame_deviation_deg(run, truth, k);
+            largest = Some(largest.map_or(d, |l: f64| l.max(d)));
+        }
+    }
+    largest
+}
+
+fn frame_deviation_deg(run: &Run, truth: &vistr_data::Angles, k: usize) -> f64 {
+    run.reported().frame(k).iter().zip(truth.frame(k)).map(|(a, b)| (a - b).abs().to_degrees()).fold(0.0, f64::max)
+}
+
+fn header(detector: &Detector) -> String {
+    let mut h = String::from("run,frame,time_s,cycle,phase,statistic,threshold,alarm,degraded,degraded_reason,top_joint");
+    for prefix in ["residual_deg", "estimate_deg", "predicted_deg", "predictive_sd_deg"] {
+        for name in &detector.info().joints {
+            let _ = write!(h, ",{prefix}_{name}");
+        }
+    }
+    h.push('\n');
+    h
+}
+
+fn stream_run(
+    detector: &Detector,
+    run: &Run,
+    deviation_deg: Option<f64>,
+    progress: &ProgressBar,
+) -> Result<(String, RunTally), String> {
+    let onset = run.info().attack().map(|a| a.onset_frame as u64);
+    let mut tally = RunTally::new(run.id(), onset);
+    let mut stream = detector.stream().map_err(|e| e.to_string())?;
+    let sigma = detector.sigma();
+    let names = &detector.info().joints;
+    let j = names.len();
+    let mut rows = String::new();
+    for (k, mask) in run.masks().enumerate() {
+        let mask = mask.map_err(|e| e.to_string())?;
+        let time_s = run.times()[k];
+        let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s });
+        let deviating = match (deviation_deg, run.truth(), onset) {
+            (Some(limit), Some(truth), Some(onset)) if k as u64 >= onset => {
+                frame_deviation_deg(run, truth, k) > limit
+            }
+            _ => false,
+        };
+        tally.add(k as u64, &report, deviating);
+        let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
+        let _ = write!(
+            rows,
+            "{},{k},{time_s:.6},{},{},{},{:.6},{},{},{},{}",
+            run.id(),
+            report.cycle,
+            report.phase,
+            opt(report.statistic),
+            report.threshold,
+            u8::from(report.alarm),
+            u8::from(report.degraded.is_some()),
+            report.degraded.as_ref().map_or("", |d| d.tag()),
+            report.top_joint().map_or("", |t| names[t].as_str()),
+        );
+        let degrees = |v: &Option<Vec<f64>>, rows: &mut String| {
+            for c in 0..j {
+                let _ = match v {
+                    Some(v) => write!(rows, ",{:.6}", v[c].to_degrees()),
+                    None => write!(rows, ","),
+                };
+            }
+        };
+        degrees(&report.residual, &mut rows);
+        degrees(&report.estimate, &mut rows);
+        degrees(&report.predictive_mean, &mut rows);
+        let sd = report.omega.map(|o| (0..j).map(|c| (o * sigma[(c, c)]).sqrt()).collect());
+        degrees(&sd, &mut rows);
+        rows.push('\n');
+        progress.inc(1);
+    }
+    Ok((rows, tally))
+}
+
+fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, deviation_deg: Option<f64>) {
+    let rate = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
+    println!("threshold g_t > {:.3} ({})", detector.threshold().value, detector.threshold().rule.name());
+    println!(
+        "{:<22} {:>7} {:>8} {:>12} {:>13} {:>11} {:>7} {:>7}",
+        "run", "frames", "degraded", "clean alarms", "attack alarms", "first alarm", "onset", "delay"
+    );
+    for (run, t) in runs.iter().zip(tallies) {
+        let opt = |v: Option<u64>| v.map_or("-".to_string(), |x| x.to_string());
+        println!(
+            "{:<22} {:>7} {:>8} {:>12} {:>13} {:>11} {:>7} {:>7}",
+            run.id(),
+            t.frames,
+            t.degraded,
+            format!("{}/{}", t.clean.1, t.clean.0),
+            if t.onset.is_some() { format!("{}/{}", t.attacked.1, t.attacked.0) } else { "-".into() },
+            opt(t.first_alarm),
+            opt(t.onset),
+            if t.onset.is_some() { t.delay().map_or("missed".into(), |d| d.to_string()) } else { "-".into() }
+        );
+    }
+    let nominal: Vec<&RunTally> = runs
+        .iter()
+        .zip(tallies)
+        .filter(|(r, _)| matches!(r.info().kind, RunKind::Nominal { .. }))
+        .map(|(_, t)| *t)
+        .collect();
+    println!(
+        "false-alarm rate: {} on the nominal runs, {} on every clean frame (nominal runs and attack runs before onset)",
+        rate(false_alarm_rate(nominal.iter().copied())),
+        rate(false_alarm_rate(tallies.iter().copied()))
+    );
+    let mut groups: BTreeMap<(String, String), Vec<&RunTally>> = BTreeMap::new();
+    let mut severities = BTreeMap::new();
+    for (run, t) in runs.iter().zip(tallies) {
+        if let Some(a) = run.info().attack() {
+            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
+            let key = (format!("{} {profile}", a.kind.as_str()), format!("{:08.3}", a.severity_cm.unwrap_or(-1.0)));
+            severities.insert(key.clone(), a.severity_cm);
+            groups.entry(key).or_default().push(t);
+        }
+    }
+    if groups.is_empty() {
+        return;
+    }
+    if let Some(limit) = deviation_deg {
+        println!("frames with false data: attacked frames whose reported angles differ from truth.csv by more than {limit:.4} deg (the most on any clean frame)");
+    }
+    println!(
+        "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
+        "attack", "severity", "runs", "detected", "alarm freq", "freq false data", "delay (mean)"
+    );
+    for (key, group) in &groups {
+        let s = AttackSummary::from_runs(key.0.clone(), severities[key], group);
+        println!(
+            "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
+            s.kind,
+            s.severity_cm.map_or("-".into(), |c| format!("{c} cm")),
+            s.runs,
+            s.detected_runs,
+            rate(s.alarm_frequency),
+            format!("{} ({})", rate(s.deviating_alarm_frequency), s.deviating_frames),
+            s.detection_delay_frames.map_or("-".into(), |d| format!("{d:.1}"))
+        );
+    }
+}

@@ -1,0 +1,100 @@
+//! `vistr fit`: fit a detector on a dataset's nominal fit runs and save it.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
+use vistr_detect::{DetectorSettings, FitStage, ModelInfo, TrainingRun};
+
+/// Runs the command.
+pub fn run(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> ExitCode {
+    match fit(data, out, settings, cache) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Opens a dataset, printing every problem the reader found.
+pub fn open_dataset(data: &Path, cache: CacheLocation) -> Result<Dataset, String> {
+    Dataset::load(data, &OpenOptions { cache }).map_err(|errors| {
+        let list: Vec<String> = errors.iter().map(|e| format!("  {e}")).collect();
+        format!("{} problem(s) in the dataset {}:\n{}", errors.len(), data.display(), list.join("\n"))
+    })
+}
+
+/// A bar on standard error (hidden when it is not a terminal).
+pub fn bar(length: u64, what: &str) -> ProgressBar {
+    let template = format!("{what:<28} {{bar:40}} {{pos}}/{{len}} ({{elapsed}}, {{eta}} left)");
+    ProgressBar::new(length).with_style(ProgressStyle::with_template(&template).expect("a valid progress template"))
+}
+
+fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> Result<(), String> {
+    let dataset = open_dataset(data, cache)?;
+    let info = dataset.info();
+    let fit_runs: Vec<&Run> = dataset.fit_runs().collect();
+    if fit_runs.is_empty() {
+        return Err(format!("{}: no nominal run has split \"fit\"", data.join("dataset.json").display()));
+    }
+    let frames: usize = fit_runs.iter().map(|r| r.len()).sum();
+    let reading = bar(frames as u64, "reading fit masks");
+    let mut runs = Vec::with_capacity(fit_runs.len());
+    for run in &fit_runs {
+        let mut masks = Vec::with_capacity(run.len());
+        for mask in run.masks() {
+            masks.push(mask.map_err(|e| e.to_string())?);
+            reading.inc(1);
+        }
+        runs.push(TrainingRun { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() });
+    }
+    reading.finish_and_clear();
+    println!(
+        "fitting on {} nominal runs ({frames} frames of {} x {}, {} joints), residuals {}, threshold {} at alpha = {}",
+        runs.len(),
+        info.height,
+        info.width,
+        info.joint_count(),
+        settings.residuals.name(),
+        settings.threshold.name(),
+        settings.alpha
+    );
+    let model_info = ModelInfo {
+        robot: info.robot.clone(),
+        joints: info.joints.clone(),
+        fps: info.fps,
+        height: info.height,
+        width: info.width,
+    };
+    let bars: Mutex<Option<(FitStage, ProgressBar)>> = Mutex::new(None);
+    let progress = |stage: FitStage, done: usize, total: usize| {
+        let Ok(mut current) = bars.lock() else { return };
+        if current.as_ref().is_none_or(|(s, _)| *s != stage) {
+            if let Some((_, old)) = current.take() {
+                old.finish_and_clear();
+            }
+            let what = match stage {
+                FitStage::Estimator => "estimator (cross-fit folds)",
+                FitStage::ResidualModel => "residual model",
+                FitStage::Calibration => "calibration (leave-run-out)",
+            };
+            *current = Some((stage, bar(total as u64, what)));
+        }
+        if let Some((_, b)) = current.as_ref() {
+            b.set_position(done as u64);
+        }
+    };
+    let detector = settings.fit(model_info, &runs, &progress).map_err(|e| e.to_string())?;
+    if let Ok(mut current) = bars.lock()
+        && let Some((_, b)) = current.take()
+    {
+        b.finish_and_clear();
+    }
+    print!("{}", crate::inspect::describe(&detector));
+    detector.save(out).map_err(|e| e.to_string())?;
+    println!("saved {}", out.display());
+    Ok(())
+}

@@ -1,0 +1,114 @@
+//! `vistr inspect`: what a model file holds, in words.
+
+use std::fmt::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use vistr_detect::{Detector, Residuals};
+
+/// Runs the command.
+pub fn run(model: &Path) -> ExitCode {
+    match Detector::load(model) {
+        Ok(detector) => {
+            println!("model {}", model.display());
+            print!("{}", describe(&detector));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// A human-readable description of everything the detector holds.
+pub fn describe(detector: &Detector) -> String {
+    let p = detector.parts();
+    let s = &p.summary;
+    let names = &p.info.joints;
+    let mut out = String::new();
+    let joined = |v: &[f64]| v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(" ");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let _ = writeln!(
+        out,
+        "cell: {} with joints {} at {} fps, {} x {} masks",
+        p.info.robot,
+        names.join(", "),
+        p.info.fps,
+        p.info.height,
+        p.info.width
+    );
+    let _ = writeln!(out, "fitted on {} runs ({} frames): {}", s.fit_runs.len(), s.frames, s.fit_runs.join(", "));
+    let _ = writeln!(out, "estimator: {}", s.estimator);
+    let _ = writeln!(out, "  per joint ({}), degrees:", names.join(" "));
+    let _ = writeln!(
+        out,
+        "  out-of-fold RMSE {} (mean {:.3}), MAE {} (mean {:.3})",
+        joined(&s.out_of_fold_rmse_deg),
+        mean(&s.out_of_fold_rmse_deg),
+        joined(&s.out_of_fold_mae_deg),
+        mean(&s.out_of_fold_mae_deg)
+    );
+    let _ = writeln!(
+        out,
+        "  in-sample   RMSE {} (mean {:.3}), MAE {} (mean {:.3})",
+        joined(&s.in_sample_rmse_deg),
+        mean(&s.in_sample_rmse_deg),
+        joined(&s.in_sample_mae_deg),
+        mean(&s.in_sample_mae_deg)
+    );
+    let _ = writeln!(out, "residual model: {}", s.residuals);
+    if let Residuals::Mvgp { model, config } = &p.residuals {
+        let _ = writeln!(
+            out,
+            "  grid of {} frames (+{} allowed past it), mean uncertainty {:?}",
+            model.frames(),
+            config.extra_frames,
+            config.mean_uncertainty
+        );
+        if let Some(r) = model.report() {
+            let _ = writeln!(
+                out,
+                "  L-BFGS: {} iterations, {} evaluations, {}{}",
+                r.iterations,
+                r.evaluations,
+                r.termination,
+                if r.jitter > 0.0 { format!(", jitter {:.1e} added", r.jitter) } else { String::new() }
+            );
+        }
+    }
+    let _ = writeln!(out, "  Sigma (deg^2):");
+    for (name, row) in names.iter().zip(&s.sigma_deg2) {
+        let _ = writeln!(out, "    {name:>6} {}", row.iter().map(|x| format!("{x:>10.4}")).collect::<String>());
+    }
+    let t = &p.threshold;
+    let _ = writeln!(
+        out,
+        "threshold: g_t > {:.3} ({} at alpha = {}; the chi2_{} quantile is {:.3})",
+        t.value,
+        t.rule.name(),
+        t.alpha,
+        names.len(),
+        t.chi2
+    );
+    let _ = writeln!(
+        out,
+        "  calibration: {} leave-run-out nominal frames, empirical quantile {:.3}, {:.4} of them above the chi2 quantile",
+        t.calibration.frames, t.calibration.quantile, t.calibration.rate_above_chi2
+    );
+    let _ = writeln!(
+        out,
+        "cycles: nominal length {} frames, boundary searched within +-{} frames with a {}-frame end template",
+        p.cycle.nominal_length,
+        p.cycle.search,
+        p.cycle.template_length()
+    );
+    let _ =
+        writeln!(out, "plausible masks: {}..={} foreground pixels", p.plausible_pixels.0, p.plausible_pixels.1);
+    let _ = writeln!(
+        out,
+        "fit time: estimator {:.1} s, residual model {:.1} s, calibration {:.1} s",
+        s.seconds[0], s.seconds[1], s.seconds[2]
+    );
+    out
+}
