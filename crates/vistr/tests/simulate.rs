@@ -1,5 +1,5 @@
 //! `vistr simulate` writes a dataset that `vistr check` accepts, and refuses
-//! to overwrite one.
+//! to overwrite one; `vistr fit`, `inspect` and `detect` run on it.
 
 use std::process::Command;
 
@@ -13,7 +13,7 @@ fn vistr(args: &[&str]) -> (i32, String, String) {
 }
 
 #[test]
-fn small_preset_simulates_and_checks() {
+fn small_preset_simulates_checks_fits_and_detects() {
     let folder = tempfile::tempdir().unwrap();
     let out = folder.path().join("cell");
     let preview = folder.path().join("preview.png");
@@ -41,4 +41,59 @@ fn small_preset_simulates_and_checks() {
     let (code, _, stderr) = vistr(&["simulate", "--preset", "small", "--out", out_arg]);
     assert_eq!(code, 1);
     assert!(stderr.contains("already exists and is not empty"), "{stderr}");
+
+    fit_inspect_and_detect(folder.path(), out_arg);
+}
+
+/// The detector commands on the simulated cell, and their refusals.
+fn fit_inspect_and_detect(folder: &std::path::Path, data: &str) {
+    let model = folder.join("cell.vmodel");
+    let model_arg = model.to_str().unwrap();
+    let (code, stdout, stderr) = vistr(&["fit", "--data", data, "--out", model_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    for expected in ["tensor regression: P = ", "out-of-fold RMSE", "MVGP", "threshold: g_t > ", "saved"] {
+        assert!(stdout.contains(expected), "{expected:?} missing from\n{stdout}");
+    }
+    let (code, inspected, stderr) = vistr(&["inspect", model_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(inspected.contains("calibration:") && inspected.contains("cycles: nominal length"), "{inspected}");
+
+    let csv = folder.join("detect.csv");
+    let csv_arg = csv.to_str().unwrap();
+    let (code, stdout, stderr) = vistr(&["detect", "--model", model_arg, "--data", data, "--out", csv_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("false-alarm rate"), "{stdout}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for column in ["run", "frame", "cycle", "phase", "statistic", "threshold", "alarm", "degraded", "residual_deg_s"] {
+        assert!(header.contains(&column), "{column} missing from {header:?}");
+    }
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    assert!(!rows.iter().any(|r| r[0].starts_with("nominal-")), "fit runs are not streamed by default");
+    // The 0.5 deg step injection is seen on almost every attacked frame.
+    let step: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "injection-step-r1").collect();
+    let alarms = step.iter().filter(|r| r[7] == "1").count();
+    assert!(alarms as f64 > 0.5 * step.len() as f64, "{alarms} alarms in {} frames", step.len());
+
+    // Refusals: a clear message, exit 1, nothing written.
+    let none = folder.join("none.csv");
+    let none_arg = none.to_str().unwrap();
+    let (code, _, stderr) = vistr(&["detect", "--model", model_arg, "--data", data, "--run", "nope", "--out", none_arg]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("--run nope: no such run"), "{stderr}");
+    let missing = folder.join("missing.vmodel");
+    let (code, _, stderr) =
+        vistr(&["detect", "--model", missing.to_str().unwrap(), "--data", data, "--out", none_arg]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("missing.vmodel"), "{stderr}");
+    let (code, _, stderr) = vistr(&["inspect", csv_arg]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("detect.csv"), "{stderr}");
+    let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/tiny");
+    let (code, _, stderr) = vistr(&["fit", "--data", tiny, "--out", folder.join("tiny.vmodel").to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("at least 3 nominal fit runs"), "{stderr}");
+    assert!(!none.exists() && !folder.join("tiny.vmodel").exists());
 }
