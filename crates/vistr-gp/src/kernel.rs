@@ -156,12 +156,6 @@ impl NoisyKernel {
     }
 }
 
-/// The symmetric Toeplitz matrix whose first column is `col`.
-pub(crate) fn toeplitz(col: &[f64]) -> Mat<f64> {
-    let n = col.len();
-    Mat::from_fn(n, n, |i, j| col[i.abs_diff(j)])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -212,8 +206,6 @@ mod tests {
         let g = nk.gram(&[0.0, 1.0, 2.0]);
         assert!((g[(0, 0)] - 1.95).abs() < 1e-15);
         assert!((g[(0, 1)] - kernels()[0].at_distance(1.0)).abs() < 1e-15);
-        let t = toeplitz(&[1.0, 0.5, 0.25]);
-        assert!((t[(2, 0)] - 0.25).abs() < 1e-15 && (t[(1, 2)] - 0.5).abs() < 1e-15);
     }
 
     #[test]

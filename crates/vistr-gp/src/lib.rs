@@ -9,6 +9,7 @@
 //! | the matrix normal `MN(M, V, U)` | [`matrix_normal`] |
 //! | the time grid, length unification | [`grid`], [`unify`] |
 //! | replications centred on the prior mean | [`data`] |
+//! | Levinson–Durbin for the Toeplitz `K'` (private) | `toeplitz` |
 //! | profiled log-likelihood, gradient, scale convention | [`likelihood`] |
 //! | maximum-likelihood fit (L-BFGS) | [`fit`] |
 //! | the fitted MVGP | [`model`] |
@@ -33,6 +34,7 @@ pub mod metrics;
 pub mod model;
 pub mod one_step;
 pub mod predictive;
+mod toeplitz;
 pub mod unify;
 
 pub use cholesky::{JitterPolicy, JitteredCholesky};
@@ -43,7 +45,9 @@ pub use fit::{CheckedMvgpSettings, MvgpSettings, SigmaEstimate};
 pub use grid::TimeGrid;
 pub use iid::{IidGaussian, IidPredictor};
 pub use kernel::{Kernel, KernelFamily, NoisyKernel};
-pub use likelihood::{Hyperparameters, ProfiledLikelihood, profiled_log_likelihood};
+pub use likelihood::{
+    Hyperparameters, LikelihoodMethod, ProfiledLikelihood, profiled_log_likelihood, profiled_log_likelihood_with,
+};
 pub use matrix_normal::MatrixNormal;
 pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp};

@@ -22,12 +22,14 @@
 //! `σ_s²` corresponds to `(1, σ²/σ_s², σ_s² Σ)` here.
 
 use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat};
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::{Accum, Mat, MatRef, Par};
 
 use crate::cholesky::{JitterPolicy, JitteredCholesky};
 use crate::data::Centered;
 use crate::error::{GpError, Result};
-use crate::kernel::{Kernel, KernelFamily, NoisyKernel, toeplitz};
+use crate::kernel::{Kernel, KernelFamily, NoisyKernel};
+use crate::toeplitz::{Durbin, Unstable, lower_diagonal_sums, toeplitz, trace_with_toeplitz};
 
 /// The free kernel parameters under the scale convention (signal variance 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +62,23 @@ impl Hyperparameters {
     }
 }
 
+/// How `K'` is factorised in [`profiled_log_likelihood_with`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub enum LikelihoodMethod {
+    /// Levinson–Durbin, falling back to [`LikelihoodMethod::Dense`] when the
+    /// recursion is not trusted (a reflection coefficient within `1e-6` of
+    /// ±1 in `1 − κ²`, or a backward error of the last prediction filter
+    /// above `1e-13`): `O(T² NJ)` per evaluation instead of `O(T³)`.
+    #[default]
+    Auto,
+    /// The jittered dense Cholesky and explicit inverse of `K'`: the
+    /// reference, `O(T³)`.
+    Dense,
+    /// Levinson–Durbin only; an untrusted recursion is an error.
+    Levinson,
+}
+
 /// The profiled log-likelihood at one point.
 #[derive(Debug, Clone)]
 pub struct ProfiledLikelihood {
@@ -69,11 +88,16 @@ pub struct ProfiledLikelihood {
     pub sigma: Mat<f64>,
     /// `(∂L/∂log ℓ, ∂L/∂log σ²)`.
     pub gradient: [f64; 2],
-    /// Jitter the Cholesky of `K'` had to add (zero if none).
+    /// Jitter the Cholesky of `K'` had to add (zero if none, and always zero
+    /// on the Levinson path).
     pub jitter: f64,
+    /// The path that was taken: [`LikelihoodMethod::Dense`] or
+    /// [`LikelihoodMethod::Levinson`], never `Auto`.
+    pub method: LikelihoodMethod,
 }
 
-/// Evaluates the profiled log-likelihood and its gradient.
+/// Evaluates the profiled log-likelihood and its gradient
+/// ([`LikelihoodMethod::Auto`]).
 ///
 /// `step` is the grid spacing (frames are `step` apart).
 ///
@@ -88,6 +112,58 @@ pub fn profiled_log_likelihood(
     params: Hyperparameters,
     jitter: &JitterPolicy,
 ) -> Result<ProfiledLikelihood> {
+    profiled_log_likelihood_with(data, family, step, params, jitter, LikelihoodMethod::Auto)
+}
+
+/// `K'⁻¹` as the likelihood needs it: `log|K'|`, `A = K'⁻¹ D` and the
+/// diagonal sums of `K'⁻¹`.
+struct Solved {
+    log_det: f64,
+    a: Mat<f64>,
+    inverse_sums: Vec<f64>,
+    jitter: f64,
+    method: LikelihoodMethod,
+}
+
+fn solve_dense(col: &[f64], d: MatRef<'_, f64>, jitter: &JitterPolicy, par: Par) -> Result<Solved> {
+    let chol = JitteredCholesky::factor(toeplitz(col).as_ref(), "K'", jitter)?;
+    let inverse = chol.inverse();
+    let mut a = Mat::<f64>::zeros(d.nrows(), d.ncols());
+    matmul(a.as_mut(), Accum::Replace, inverse.as_ref(), d, 1.0, par);
+    Ok(Solved {
+        log_det: chol.log_det(),
+        a,
+        inverse_sums: lower_diagonal_sums(inverse.as_ref()),
+        jitter: chol.jitter(),
+        method: LikelihoodMethod::Dense,
+    })
+}
+
+fn solve_levinson(col: &[f64], d: MatRef<'_, f64>, par: Par) -> std::result::Result<Solved, Unstable> {
+    let durbin = Durbin::factor(col)?;
+    let a = durbin.unwhiten(durbin.whiten(d, par).as_ref(), par);
+    Ok(Solved {
+        log_det: durbin.log_det(),
+        a,
+        inverse_sums: durbin.inverse_diagonal_sums(),
+        jitter: 0.0,
+        method: LikelihoodMethod::Levinson,
+    })
+}
+
+/// [`profiled_log_likelihood`] with a chosen factorisation of `K'`.
+///
+/// # Errors
+/// As [`profiled_log_likelihood`]; with [`LikelihoodMethod::Levinson`] also
+/// [`GpError::NotPositiveDefinite`] when the recursion is not trusted.
+pub fn profiled_log_likelihood_with(
+    data: &Centered,
+    family: KernelFamily,
+    step: f64,
+    params: Hyperparameters,
+    jitter: &JitterPolicy,
+    method: LikelihoodMethod,
+) -> Result<ProfiledLikelihood> {
     for (what, v) in [("length scale", params.length_scale), ("noise variance", params.noise_variance)] {
         if !(v.is_finite() && v > 0.0) {
             return Err(GpError::NonFinite { what, value: v });
@@ -99,30 +175,39 @@ pub fn profiled_log_likelihood(
     let par = faer::get_global_parallelism();
     let kernel = Kernel::new(family, params.length_scale, 1.0);
 
-    // K' and ∂K'/∂log ℓ are symmetric Toeplitz on a regular grid.
-    let col: Vec<f64> = (0..t).map(|k| kernel.at_distance(k as f64 * step)).collect();
+    // K' and ∂K'/∂log ℓ are symmetric Toeplitz on a regular grid. Kernel
+    // values below 1e-30 (far below the rounding of K') are set to zero:
+    // left in, the squared exponential's tail makes the factorisations run
+    // on subnormal numbers, several times slower.
+    let mut col: Vec<f64> = (0..t)
+        .map(|k| kernel.at_distance(k as f64 * step))
+        .map(|v| if v.abs() < NEGLIGIBLE_CORRELATION { 0.0 } else { v })
+        .collect();
+    col[0] += params.noise_variance;
     let dcol: Vec<f64> = (0..t).map(|k| kernel.d_log_length_scale(k as f64 * step)).collect();
-    let mut kp = toeplitz(&col);
-    for i in 0..t {
-        kp[(i, i)] += params.noise_variance;
-    }
-    let chol = JitteredCholesky::factor(kp.as_ref(), "K'", jitter)?;
-    let log_det_k = chol.log_det();
-    let mut x = chol.inverse();
+    let d = data.stacked.as_ref();
+    let solved = match method {
+        LikelihoodMethod::Dense => solve_dense(&col, d, jitter, par)?,
+        LikelihoodMethod::Levinson => solve_levinson(&col, d, par).map_err(|why| GpError::NotPositiveDefinite {
+            what: "K' (Levinson-Durbin)",
+            dim: t,
+            pivot: match why {
+                Unstable::Reflection { order } => order,
+                Unstable::Residual(_) => t,
+            },
+            jitter: 0.0,
+        })?,
+        LikelihoodMethod::Auto => match solve_levinson(&col, d, par) {
+            Ok(solved) => solved,
+            Err(_) => solve_dense(&col, d, jitter, par)?,
+        },
+    };
+    let a = solved.a;
 
-    // A = K'⁻¹ D (T × NJ) and S = Σ_i D_iᵀ A_i.
-    let mut a = Mat::<f64>::zeros(t, n * j);
-    matmul(a.as_mut(), Accum::Replace, x.as_ref(), data.stacked.as_ref(), 1.0, par);
+    // S = Σ_i D_iᵀ A_i.
     let mut s = Mat::<f64>::zeros(j, j);
     for i in 0..n {
-        matmul(
-            s.as_mut(),
-            Accum::Add,
-            data.stacked.subcols(i * j, j).transpose(),
-            a.subcols(i * j, j),
-            1.0,
-            faer::Par::Seq,
-        );
+        matmul(s.as_mut(), Accum::Add, d.subcols(i * j, j).transpose(), a.subcols(i * j, j), 1.0, Par::Seq);
     }
     let nt = (n * t) as f64;
     let sigma = Mat::from_fn(j, j, |r, c| 0.5 * (s[(r, c)] + s[(c, r)]) / nt);
@@ -131,34 +216,50 @@ pub fn profiled_log_likelihood(
     let (nf, tf, jf) = (n as f64, t as f64, j as f64);
     let log_likelihood = -0.5 * nf * tf * jf * ((2.0 * std::f64::consts::PI).ln() + 1.0)
         - 0.5 * nf * tf * log_det_sigma
-        - 0.5 * nf * jf * log_det_k;
+        - 0.5 * nf * jf * solved.log_det;
 
-    // B_iᵀ = L_Σ⁻¹ A_iᵀ, so Σ_i A_i Σ̂⁻¹ A_iᵀ = B Bᵀ; X = NJ K'⁻¹ − B Bᵀ.
+    // B_iᵀ = L_Σ⁻¹ A_iᵀ, so Σ_i A_i Σ̂⁻¹ A_iᵀ = B Bᵀ, and with
+    // X = NJ K'⁻¹ − B Bᵀ the gradient is −½ tr(X ∂K'/∂p). Only the diagonal
+    // sums of X are needed, so only the lower triangle of B Bᵀ is formed.
     let mut bt = a.transpose().to_owned();
     for i in 0..n {
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(
             sigma_chol.l(),
             bt.subrows_mut(i * j, j),
-            faer::Par::Seq,
+            Par::Seq,
         );
     }
-    x *= faer::Scale(nf * jf);
-    matmul(x.as_mut(), Accum::Add, bt.transpose(), bt.as_ref(), -1.0, par);
-    // tr(X T(c)) for a symmetric Toeplitz T(c) is Σ_k c_k s_k(X), s_k the sum
-    // of both k-th diagonals (the main diagonal once).
-    let mut g_len = 0.0;
-    let mut trace = 0.0;
-    for c in 0..t {
-        let colx = x.col(c);
-        trace += colx[c];
-        g_len += dcol[0] * colx[c];
-        for r in (c + 1)..t {
-            g_len += 2.0 * dcol[r - c] * colx[r];
-        }
-    }
-    let g_noise = params.noise_variance * trace;
-    Ok(ProfiledLikelihood { log_likelihood, sigma, gradient: [-0.5 * g_len, -0.5 * g_noise], jitter: chol.jitter() })
+    let mut bbt = Mat::<f64>::zeros(t, t);
+    triangular::matmul(
+        bbt.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Replace,
+        bt.transpose(),
+        BlockStructure::Rectangular,
+        bt.as_ref(),
+        BlockStructure::Rectangular,
+        1.0,
+        par,
+    );
+    let x_sums: Vec<f64> = solved
+        .inverse_sums
+        .iter()
+        .zip(lower_diagonal_sums(bbt.as_ref()))
+        .map(|(k_inv, b)| nf * jf * k_inv - b)
+        .collect();
+    let g_len = trace_with_toeplitz(&x_sums, &dcol);
+    let g_noise = params.noise_variance * x_sums[0];
+    Ok(ProfiledLikelihood {
+        log_likelihood,
+        sigma,
+        gradient: [-0.5 * g_len, -0.5 * g_noise],
+        jitter: solved.jitter,
+        method: solved.method,
+    })
 }
+
+/// Correlations below this are dropped from `K'` (signal variance one).
+const NEGLIGIBLE_CORRELATION: f64 = 1e-30;
 
 /// A covariance estimate must be positive definite as it stands.
 pub(crate) const NO_JITTER: JitterPolicy = JitterPolicy { initial_relative: 1e-12, growth: 10.0, max_attempts: 0 };

@@ -8,9 +8,10 @@ use crate::dense::RowMajor;
 use crate::error::{GpError, Result};
 use crate::fit::SigmaEstimate;
 use crate::grid::TimeGrid;
-use crate::kernel::{KernelFamily, NoisyKernel, toeplitz};
+use crate::kernel::{KernelFamily, NoisyKernel};
 use crate::likelihood::{Hyperparameters, NO_JITTER, profiled_log_likelihood};
 use crate::matrix_normal::MatrixNormal;
+use crate::toeplitz::toeplitz;
 
 /// How the fit went.
 #[derive(Debug, Clone, PartialEq)]

@@ -22,11 +22,11 @@ use faer::Mat;
 use crate::cholesky::{JitterPolicy, JitteredCholesky};
 use crate::data::MeanSource;
 use crate::error::{GpError, Result};
-use crate::kernel::toeplitz;
 use crate::model::Mvgp;
 use crate::predictive::{
     FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor, Window,
 };
+use crate::toeplitz::toeplitz;
 
 /// Precomputed predictive weights `β_k` and variances `Ω̂_k`, `k = 0..=w`.
 #[derive(Debug, Clone)]
