@@ -16,8 +16,8 @@ use crate::cholesky::JitterPolicy;
 use crate::data::{Centered, MeanSource};
 use crate::error::{GpError, Result};
 use crate::grid::TimeGrid;
-use crate::kernel::KernelFamily;
-use crate::likelihood::{Hyperparameters, ProfiledLikelihood, profiled_log_likelihood};
+use crate::kernel::{Kernel, KernelFamily};
+use crate::likelihood::{Hyperparameters, LikelihoodMethod, ProfiledLikelihood, profiled_log_likelihood_with};
 use crate::model::{FitReport, Mvgp};
 
 /// Which estimate of `Σ` the fitted model keeps.
@@ -50,7 +50,11 @@ pub struct MvgpSettings {
     pub initial: Option<Hyperparameters>,
     /// Maximum L-BFGS iterations.
     pub max_iters: u64,
-    /// Stop when the gradient norm of the per-entry objective is below this.
+    /// Stop when the gradient norm of the per-entry objective, in the
+    /// optimiser's information-scaled coordinates, is below this. There
+    /// `½ ‖g‖²` estimates the per-entry objective still to gain and `‖g‖`
+    /// the distance to the optimum, in units where the standard error of the
+    /// estimate is about `1/√(NTJ)` (5e-3 at the paper's size).
     pub gradient_tolerance: f64,
     /// Stop when the per-entry objective changes by less than this.
     pub cost_tolerance: f64,
@@ -58,6 +62,9 @@ pub struct MvgpSettings {
     pub memory: usize,
     /// Jitter policy for the Cholesky of `K'`.
     pub jitter: JitterPolicy,
+    /// How `K'` is factorised (Levinson–Durbin with a dense fallback by
+    /// default).
+    pub method: LikelihoodMethod,
 }
 
 impl Default for MvgpSettings {
@@ -68,10 +75,11 @@ impl Default for MvgpSettings {
             sigma_estimate: SigmaEstimate::MaximumLikelihood,
             initial: None,
             max_iters: 100,
-            gradient_tolerance: 1e-7,
+            gradient_tolerance: 1e-6,
             cost_tolerance: 1e-12,
             memory: 7,
             jitter: JitterPolicy::default(),
+            method: LikelihoodMethod::Auto,
         }
     }
 }
@@ -135,17 +143,21 @@ impl CheckedMvgpSettings {
     pub fn fit_centered(&self, data: &Centered) -> Result<Mvgp> {
         let s = &self.0;
         let start = s.initial.unwrap_or_else(|| initial_guess(data, s.family, s.step));
+        let origin = start.to_log();
         let objective = Objective {
             data,
             family: s.family,
             step: s.step,
             jitter: s.jitter,
+            method: s.method,
             scale: 1.0 / (data.replications() * data.frames() * data.joints()) as f64,
+            origin,
+            metric: Metric::at(s.family, s.step, start, data.frames()),
             cache: Mutex::new(None),
             evaluations: Mutex::new(0),
         };
         // The starting point must be usable: report its error as is.
-        objective.evaluate(&start.to_log())?;
+        objective.evaluate(&origin)?;
 
         let linesearch = MoreThuenteLineSearch::new();
         let solver = LBFGS::new(linesearch, s.memory)
@@ -153,7 +165,7 @@ impl CheckedMvgpSettings {
             .and_then(|l| l.with_tolerance_cost(s.cost_tolerance))
             .map_err(|e| GpError::Optimiser(e.to_string()))?;
         let result = Executor::new(&objective, solver)
-            .configure(|state| state.param(start.to_log().to_vec()).max_iters(s.max_iters))
+            .configure(|state| state.param(vec![0.0, 0.0]).max_iters(s.max_iters))
             .run()
             .map_err(|e| GpError::Optimiser(e.to_string()))?;
         let state = result.state();
@@ -161,7 +173,7 @@ impl CheckedMvgpSettings {
             state.get_best_param().cloned().ok_or_else(|| GpError::Optimiser("no parameter was evaluated".into()))?;
         let iterations = state.get_iter();
         let termination = state.get_termination_status().to_string();
-        let theta = [best[0], best[1]];
+        let theta = objective.theta(&Objective::coordinates(&best).map_err(|e| GpError::Optimiser(e.to_string()))?);
         let at_best = objective.evaluate(&theta)?;
         let hyper = Hyperparameters::from_log(theta);
         let n = data.replications() as f64;
@@ -194,60 +206,187 @@ impl CheckedMvgpSettings {
     }
 }
 
-/// A starting point from the pooled autocorrelation of the centred residuals.
+/// A starting point from the pooled autocorrelation of the centred residuals
+/// (a method-of-moments fit to the correlogram).
 ///
-/// With unit signal variance, lag-one correlation `ρ(1) ≈ 1 / (1 + σ²)` gives
-/// the noise; the length scale is the lag where `ρ(k) / ρ(1)` falls below
-/// 0.55 (every family here is near 0.5–0.6 at `τ = ℓ`).
-pub(crate) fn initial_guess(data: &Centered, _family: KernelFamily, step: f64) -> Hyperparameters {
+/// The noise only enters lag zero, so `ρ(k) / ρ(1) = k(kΔ) / k(Δ)` for
+/// `k ≥ 1`: find the (interpolated) lag `τ` where the ratio falls to 0.55 and
+/// the length scale at which the family's correlation has that ratio there.
+/// With unit signal variance, `ρ(1) = k(Δ) / (1 + σ²)` then gives the noise.
+pub(crate) fn initial_guess(data: &Centered, family: KernelFamily, step: f64) -> Hyperparameters {
     let d = &data.stacked;
     let t = d.nrows();
     let max_lag = (t / 2).max(2);
-    let mut acf = vec![0.0; max_lag + 1];
-    for c in 0..d.ncols() {
-        let col = d.col(c);
-        for (k, a) in acf.iter_mut().enumerate() {
-            let mut s = 0.0;
-            for i in 0..t - k {
-                s += col[i] * col[i + k];
-            }
-            *a += s / (t - k) as f64;
+    // Pooled autocovariance at lag k, computed only as far as it is needed.
+    let acf = |k: usize| -> f64 {
+        let mut total = 0.0;
+        for c in 0..d.ncols() {
+            let col = d.col(c);
+            let col = col.try_as_col_major().expect("centred data is column-major").as_slice();
+            total += col[..t - k].iter().zip(&col[k..]).map(|(a, b)| a * b).sum::<f64>() / (t - k) as f64;
         }
-    }
-    if acf[0] <= 0.0 {
+        total
+    };
+    let (acf0, acf1) = (acf(0), acf(1));
+    if acf0 <= 0.0 {
         return Hyperparameters { length_scale: step, noise_variance: 1.0 };
     }
-    let rho1 = acf[1] / acf[0];
+    let rho1 = acf1 / acf0;
     if rho1 <= 0.05 {
         return Hyperparameters { length_scale: step, noise_variance: 10.0 };
     }
-    let noise_variance = (1.0 / rho1 - 1.0).clamp(1e-4, 10.0);
-    let mut lag = max_lag as f64;
+    let mut crossing = None;
+    let mut prev = 1.0;
     for k in 2..=max_lag {
-        let r = acf[k] / acf[1];
-        if r < 0.55 {
-            let prev = acf[k - 1] / acf[1];
+        let r = acf(k) / acf1;
+        if r < HALF_CORRELATION {
             // Linear interpolation between lags k − 1 and k.
-            lag = (k - 1) as f64 + (prev - 0.55) / (prev - r);
+            crossing = Some((k - 1) as f64 + (prev - HALF_CORRELATION) / (prev - r));
             break;
         }
+        prev = r;
     }
-    Hyperparameters { length_scale: lag.max(1.0) * step, noise_variance }
+    let length_scale = match crossing {
+        Some(lag) => length_scale_with_ratio(family, step, lag * step),
+        None => max_lag as f64 * step,
+    };
+    let correlation_1 = Kernel::new(family, length_scale, 1.0).at_distance(step);
+    let noise_variance = (correlation_1 / rho1 - 1.0).clamp(1e-4, 10.0);
+    Hyperparameters { length_scale, noise_variance }
 }
 
-/// The argmin problem: per-entry negative profiled log-likelihood.
+/// The correlogram ratio `ρ(k) / ρ(1)` at which [`initial_guess`] reads the
+/// length scale (every family here is near 0.5–0.6 at `τ = ℓ`).
+const HALF_CORRELATION: f64 = 0.55;
+
+/// The `ℓ` with `k(τ) / k(Δ) = HALF_CORRELATION`, by bisection on `log ℓ`
+/// (the ratio grows with `ℓ`); `τ` itself where the ratio cannot be matched.
+fn length_scale_with_ratio(family: KernelFamily, step: f64, tau: f64) -> f64 {
+    let ratio = |l: f64| {
+        let k = Kernel::new(family, l, 1.0);
+        k.at_distance(tau) / k.at_distance(step)
+    };
+    let (mut lo, mut hi) = ((0.01 * tau).ln(), (100.0 * tau).ln());
+    if !(ratio(lo.exp()) < HALF_CORRELATION && ratio(hi.exp()) > HALF_CORRELATION) {
+        return tau.max(step);
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if ratio(mid.exp()) < HALF_CORRELATION {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (0.5 * (lo + hi)).exp().max(step)
+}
+
+/// The optimiser's coordinates `z`, with `θ = θ₀ + R⁻¹ z` and `RᵀR` the
+/// Whittle approximation of the per-entry Fisher information at the start
+/// `θ₀`.
+///
+/// In `θ` the problem is badly scaled (the noise direction is far flatter
+/// than the length-scale one, and the two are correlated), which costs
+/// L-BFGS several iterations to learn; in `z` the Hessian is near the
+/// identity at the optimum, so the first step is a Fisher-scoring step and
+/// the rest converge superlinearly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Metric {
+    /// Upper triangular `R`, row-major.
+    r: [[f64; 2]; 2],
+}
+
+impl Metric {
+    const IDENTITY: Self = Self { r: [[1.0, 0.0], [0.0, 1.0]] };
+
+    /// `R` from the Whittle information, or the identity where the
+    /// approximation breaks down (a non-positive spectral density, a singular
+    /// information).
+    ///
+    /// For a stationary series with spectral density `f(ω; θ)` and an unknown
+    /// scale (which `Σ̂` absorbs), the per-entry information is half the
+    /// covariance over the Fourier frequencies of `∂ log f / ∂θ`; `f` is the
+    /// cosine transform of the kernel's column.
+    fn at(family: KernelFamily, step: f64, h: Hyperparameters, frames: usize) -> Self {
+        let kernel = Kernel::new(family, h.length_scale, 1.0);
+        // Lags past which the correlation is negligible do not change f.
+        let lags = (0..frames)
+            .take_while(|&k| k < 2 || kernel.at_distance(k as f64 * step).abs() > 1e-30)
+            .map(|k| (kernel.at_distance(k as f64 * step), kernel.d_log_length_scale(k as f64 * step)))
+            .collect::<Vec<_>>();
+        let cos: Vec<f64> =
+            (0..frames).map(|i| (2.0 * std::f64::consts::PI * i as f64 / frames as f64).cos()).collect();
+        let (mut m_len, mut m_noise, mut m_ll, mut m_ln, mut m_nn) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for j in 0..frames {
+            let (mut f, mut f_len) = (h.noise_variance, 0.0);
+            for (k, (c, dc)) in lags.iter().enumerate() {
+                let w = if k == 0 { 1.0 } else { 2.0 * cos[(j * k) % frames] };
+                f += w * c;
+                f_len += w * dc;
+            }
+            if !(f.is_finite() && f > 0.0) {
+                return Self::IDENTITY;
+            }
+            let (g_len, g_noise) = (f_len / f, h.noise_variance / f);
+            m_len += g_len;
+            m_noise += g_noise;
+            m_ll += g_len * g_len;
+            m_ln += g_len * g_noise;
+            m_nn += g_noise * g_noise;
+        }
+        let n = frames as f64;
+        let (m_len, m_noise) = (m_len / n, m_noise / n);
+        let ll = 0.5 * (m_ll / n - m_len * m_len);
+        let ln = 0.5 * (m_ln / n - m_len * m_noise);
+        let nn = 0.5 * (m_nn / n - m_noise * m_noise);
+        // Cholesky of [[ll, ln], [ln, nn]] = RᵀR.
+        let r00 = ll.sqrt();
+        let r01 = ln / r00;
+        let r11 = (nn - r01 * r01).sqrt();
+        if !(r00.is_finite() && r11.is_finite() && r00 > 0.0 && r11 > 1e-8 * r00) {
+            return Self::IDENTITY;
+        }
+        Self { r: [[r00, r01], [0.0, r11]] }
+    }
+
+    /// `R⁻¹ z`.
+    fn step(&self, z: [f64; 2]) -> [f64; 2] {
+        let [[r00, r01], [_, r11]] = self.r;
+        let b = z[1] / r11;
+        [(z[0] - r01 * b) / r00, b]
+    }
+
+    /// `R⁻ᵀ g`, the gradient in `z` from the gradient in `θ`.
+    fn gradient(&self, g: [f64; 2]) -> [f64; 2] {
+        let [[r00, r01], [_, r11]] = self.r;
+        let a = g[0] / r00;
+        [a, (g[1] - r01 * a) / r11]
+    }
+}
+
+/// The argmin problem: per-entry negative profiled log-likelihood, in the
+/// coordinates `z` of [`Metric`].
 struct Objective<'a> {
     data: &'a Centered,
     family: KernelFamily,
     step: f64,
     jitter: JitterPolicy,
+    method: LikelihoodMethod,
     scale: f64,
+    origin: [f64; 2],
+    metric: Metric,
     /// Cost and gradient are asked for separately at the same point.
     cache: Mutex<Option<([f64; 2], ProfiledLikelihood)>>,
     evaluations: Mutex<usize>,
 }
 
 impl Objective<'_> {
+    /// `θ = θ₀ + R⁻¹ z`.
+    fn theta(&self, z: &[f64; 2]) -> [f64; 2] {
+        let d = self.metric.step(*z);
+        [self.origin[0] + d[0], self.origin[1] + d[1]]
+    }
+
     fn evaluate(&self, theta: &[f64; 2]) -> Result<ProfiledLikelihood> {
         if let Ok(cache) = self.cache.lock()
             && let Some((at, value)) = cache.as_ref()
@@ -261,12 +400,13 @@ impl Objective<'_> {
                 value: theta[0].abs().max(theta[1].abs()),
             });
         }
-        let value = profiled_log_likelihood(
+        let value = profiled_log_likelihood_with(
             self.data,
             self.family,
             self.step,
             Hyperparameters::from_log(*theta),
             &self.jitter,
+            self.method,
         )?;
         if let Ok(mut n) = self.evaluations.lock() {
             *n += 1;
@@ -277,7 +417,7 @@ impl Objective<'_> {
         Ok(value)
     }
 
-    fn theta(p: &[f64]) -> std::result::Result<[f64; 2], argmin::core::Error> {
+    fn coordinates(p: &[f64]) -> std::result::Result<[f64; 2], argmin::core::Error> {
         match p {
             [a, b] => Ok([*a, *b]),
             _ => Err(argmin::core::Error::msg(format!("expected 2 parameters, got {}", p.len()))),
@@ -290,7 +430,7 @@ impl CostFunction for &Objective<'_> {
     type Output = f64;
 
     fn cost(&self, p: &Self::Param) -> std::result::Result<f64, argmin::core::Error> {
-        let v = self.evaluate(&Objective::theta(p)?)?;
+        let v = self.evaluate(&self.theta(&Objective::coordinates(p)?))?;
         Ok(-v.log_likelihood * self.scale)
     }
 }
@@ -300,7 +440,8 @@ impl Gradient for &Objective<'_> {
     type Gradient = Vec<f64>;
 
     fn gradient(&self, p: &Self::Param) -> std::result::Result<Vec<f64>, argmin::core::Error> {
-        let v = self.evaluate(&Objective::theta(p)?)?;
-        Ok(v.gradient.iter().map(|g| -g * self.scale).collect())
+        let v = self.evaluate(&self.theta(&Objective::coordinates(p)?))?;
+        let g = [-v.gradient[0] * self.scale, -v.gradient[1] * self.scale];
+        Ok(self.metric.gradient(g).to_vec())
     }
 }
