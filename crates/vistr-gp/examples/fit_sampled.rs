@@ -44,8 +44,8 @@ fn main() -> vistr_gp::Result<()> {
 
     println!("fit of N = {n}, T = {t}, J = {j} in {:.3} s", elapsed.as_secs_f64());
     println!(
-        "  {} L-BFGS iterations, {} likelihood evaluations, {}; jitter {:e}",
-        report.iterations, report.evaluations, report.termination, report.jitter
+        "  {} L-BFGS iterations, {} likelihood evaluations ({:?} path at the optimum), {}; jitter {:e}",
+        report.iterations, report.evaluations, report.method, report.termination, report.jitter
     );
     println!("  start            ℓ = {:8.4}  σ² = {:.5}", report.initial.length_scale, report.initial.noise_variance);
     println!("  true             ℓ = {:8.4}  σ² = {:.5}", true_hyper.length_scale, true_hyper.noise_variance);

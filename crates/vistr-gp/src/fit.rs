@@ -1,9 +1,11 @@
 //! Maximum-likelihood fit of the MVGP: settings, checking, L-BFGS.
 //!
-//! The optimiser works on `θ = (log ℓ, log σ²)` and minimises the profiled
-//! negative log-likelihood divided by `NTJ` (a per-entry value of order one,
-//! so tolerances and the first step do not depend on the data size). `Σ` is
-//! recovered in closed form at the optimum.
+//! The optimiser minimises the profiled negative log-likelihood divided by
+//! `NTJ` (a per-entry value of order one, so tolerances do not depend on the
+//! data size) over `θ = (log ℓ, log σ²)`, in coordinates scaled by the
+//! approximate Fisher information at a moment-based start, so that its
+//! first step is a Fisher-scoring step. `Σ` is recovered in closed form at
+//! the optimum.
 
 use std::sync::Mutex;
 
@@ -191,6 +193,7 @@ impl CheckedMvgpSettings {
             evaluations,
             termination,
             jitter: at_best.jitter,
+            method: at_best.method,
             gradient: at_best.gradient,
         };
         Mvgp::from_fit(
@@ -443,5 +446,77 @@ impl Gradient for &Objective<'_> {
         let v = self.evaluate(&self.theta(&Objective::coordinates(p)?))?;
         let g = [-v.gradient[0] * self.scale, -v.gradient[1] * self.scale];
         Ok(self.metric.gradient(g).to_vec())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    fn sampled(family: KernelFamily, h: Hyperparameters, t: usize) -> Centered {
+        let sigma = Mat::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 0.3 });
+        let truth = Mvgp::new(family, h, 1.0, Mat::zeros(t, 2), sigma).unwrap();
+        let dist = truth.distribution().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let reps: Vec<Mat<f64>> = (0..8).map(|_| dist.sample(&mut rng)).collect();
+        Centered::empirical(&reps).unwrap()
+    }
+
+    #[test]
+    fn the_metric_maps_steps_and_gradients_dually() {
+        let m =
+            Metric::at(KernelFamily::Matern32, 1.0, Hyperparameters { length_scale: 7.0, noise_variance: 0.1 }, 300);
+        assert_ne!(m, Metric::IDENTITY);
+        // ⟨R⁻ᵀ g, z⟩ = ⟨g, R⁻¹ z⟩ for any g, z.
+        let (g, z) = ([0.3, -1.2], [2.0, 0.7]);
+        let (gz, sz) = (m.gradient(g), m.step(z));
+        let lhs = gz[0] * z[0] + gz[1] * z[1];
+        let rhs = g[0] * sz[0] + g[1] * sz[1];
+        assert!((lhs - rhs).abs() < 1e-12, "{lhs} vs {rhs}");
+    }
+
+    #[test]
+    fn the_whittle_information_approximates_the_observed_one() {
+        // At the optimum the per-entry Hessian of the objective in z is near
+        // the identity; checked by central differences of the gradient.
+        for family in [KernelFamily::SquaredExponential, KernelFamily::Matern52] {
+            let h = Hyperparameters { length_scale: 10.0, noise_variance: 0.05 };
+            let data = sampled(family, h, 400);
+            let model = MvgpSettings { family, ..Default::default() }.check().unwrap().fit_centered(&data).unwrap();
+            let at = model.hyperparameters();
+            let objective = Objective {
+                data: &data,
+                family,
+                step: 1.0,
+                jitter: JitterPolicy::default(),
+                method: LikelihoodMethod::Auto,
+                scale: 1.0 / (data.replications() * data.frames() * data.joints()) as f64,
+                origin: at.to_log(),
+                metric: Metric::at(family, 1.0, at, data.frames()),
+                cache: Mutex::new(None),
+                evaluations: Mutex::new(0),
+            };
+            let grad = |z: [f64; 2]| (&objective).gradient(&z.to_vec()).unwrap();
+            let eps = 1e-4;
+            for (p, unit) in [[1.0, 0.0], [0.0, 1.0]].into_iter().enumerate() {
+                let up = grad([eps * unit[0], eps * unit[1]]);
+                let down = grad([-eps * unit[0], -eps * unit[1]]);
+                let column: Vec<f64> = up.iter().zip(&down).map(|(u, d)| (u - d) / (2.0 * eps)).collect();
+                assert!((column[p] - 1.0).abs() < 0.1, "{family:?}: Hessian[{p}][{p}] = {} in z", column[p]);
+                assert!(column[1 - p].abs() < 0.1, "{family:?}: Hessian[{p}][{}] = {} in z", 1 - p, column[1 - p]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_moment_start_is_near_the_truth() {
+        for family in [KernelFamily::SquaredExponential, KernelFamily::Matern32, KernelFamily::Matern52] {
+            let h = Hyperparameters { length_scale: 12.0, noise_variance: 0.05 };
+            let start = initial_guess(&sampled(family, h, 600), family, 1.0);
+            assert!((start.length_scale / 12.0 - 1.0).abs() < 0.15, "{family:?}: {start:?}");
+            assert!((start.noise_variance / 0.05 - 1.0).abs() < 0.5, "{family:?}: {start:?}");
+        }
     }
 }

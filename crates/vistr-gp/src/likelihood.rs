@@ -14,6 +14,12 @@
 //!
 //! `∂L/∂p = −½ tr( (NJ K'⁻¹ − Σ_i A_i Σ̂⁻¹ A_iᵀ) ∂K'/∂p )`.
 //!
+//! On the regular grid `K'` is symmetric Toeplitz. By default
+//! ([`LikelihoodMethod::Auto`]) `log|K'|`, `A_i` and the diagonal sums of
+//! `K'⁻¹` come from the Levinson–Durbin recursion in `O(T² NJ)`, with the
+//! dense jittered Cholesky as the reference and the fallback when the
+//! recursion is not trusted.
+//!
 //! # Scale convention
 //! `(K', Σ)` and `(c K', Σ / c)` give the same distribution, so one scale must
 //! be fixed. Here **the kernel's signal variance is one**: `K' = K_corr(ℓ) +

@@ -21,7 +21,8 @@ pub struct FitReport {
     pub initial: Hyperparameters,
     /// L-BFGS iterations.
     pub iterations: u64,
-    /// Likelihood evaluations (each one Cholesky and inverse of `K'`).
+    /// Likelihood evaluations (each one factorisation of `K'`, see
+    /// [`crate::LikelihoodMethod`]).
     pub evaluations: usize,
     /// argmin's termination status, as text.
     pub termination: String,
@@ -29,6 +30,11 @@ pub struct FitReport {
     pub jitter: f64,
     /// `(∂L/∂log ℓ, ∂L/∂log σ²)` at the optimum.
     pub gradient: [f64; 2],
+    /// The likelihood path taken at the optimum (`Levinson`, or `Dense` for
+    /// the reference or a fallback); `Auto` in reports saved before it was
+    /// recorded.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub method: crate::LikelihoodMethod,
 }
 
 /// A matrix-variate GP on a regular grid of `T` frames with `J` outputs:

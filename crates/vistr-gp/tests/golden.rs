@@ -5,8 +5,8 @@
 use faer::Mat;
 use serde_json::Value;
 use vistr_gp::{
-    Centered, Hyperparameters, IidGaussian, KernelFamily, MatrixNormal, Mvgp, OneStepConfig, OneStepPredictor, Window,
-    chi2_threshold, profiled_log_likelihood,
+    Centered, Hyperparameters, IidGaussian, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, OneStepConfig,
+    OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood_with,
 };
 
 fn golden() -> Value {
@@ -52,10 +52,18 @@ fn profiled_likelihood_sigma_and_gradient_match_numpy() {
     let g = golden();
     let reps: Vec<Mat<f64>> = g["replications"].as_array().unwrap().iter().map(mat).collect();
     let data = Centered::empirical(&reps).unwrap();
-    for name in ["se", "m32", "m52"] {
+    // Both the Levinson path (the default) and the dense reference.
+    for (name, method) in ["se", "m32", "m52"]
+        .into_iter()
+        .flat_map(|name| [(name, LikelihoodMethod::Auto), (name, LikelihoodMethod::Dense)])
+    {
         let want = &g["likelihood"][name];
-        let got = profiled_log_likelihood(&data, family(name), 1.0, hyper(&g), &Default::default()).unwrap();
+        let got =
+            profiled_log_likelihood_with(&data, family(name), 1.0, hyper(&g), &Default::default(), method).unwrap();
         assert!(got.jitter <= 0.0, "jitter {} added", got.jitter);
+        if method == LikelihoodMethod::Auto {
+            assert_eq!(got.method, LikelihoodMethod::Levinson);
+        }
         close(got.log_likelihood, want["log_likelihood"].as_f64().unwrap(), name);
         let sigma = mat(&want["sigma"]);
         for i in 0..3 {

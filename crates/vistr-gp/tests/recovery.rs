@@ -54,7 +54,7 @@ fn recovers_parameters_small() {
     recover(10, 200, 3, 5);
 }
 
-/// The paper's size (N = 10, T = 634, J = 6): about 2 s in the dev profile.
+/// The paper's size (N = 10, T = 634, J = 6).
 #[test]
 fn recovers_parameters_paper_size() {
     recover(10, 634, 6, 6);
