@@ -1,6 +1,7 @@
 //! The maximum-likelihood fit at the paper's size (N = 10, T = 634, J = 6),
-//! and one profiled-likelihood evaluation (one Cholesky and inverse of the
-//! 634 × 634 `K'`), on data sampled from a known MVGP with a fixed seed.
+//! and one profiled-likelihood evaluation (the default Levinson–Durbin path
+//! and the dense Cholesky reference for the 634 × 634 `K'`), on data sampled
+//! from a known MVGP with a fixed seed.
 //!
 //! `RAYON_NUM_THREADS=2 cargo bench -p vistr-gp --bench fit`
 
@@ -8,7 +9,9 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{Centered, Hyperparameters, KernelFamily, Mvgp, MvgpSettings, profiled_log_likelihood};
+use vistr_gp::{
+    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, Mvgp, MvgpSettings, profiled_log_likelihood_with,
+};
 
 fn sampled(n: usize, t: usize, j: usize) -> Vec<Mat<f64>> {
     let sigma = Mat::from_fn(j, j, |r, c| if r == c { 1.0 } else { 0.2 });
@@ -38,12 +41,18 @@ fn bench_fit(c: &mut Criterion) {
         });
         let data = Centered::empirical(&reps).expect("data");
         let at = Hyperparameters { length_scale: 12.0, noise_variance: 0.1 };
-        group.bench_with_input(BenchmarkId::new("likelihood_and_gradient", &id), &data, |b, data| {
-            b.iter(|| {
-                profiled_log_likelihood(data, KernelFamily::SquaredExponential, 1.0, at, &Default::default())
-                    .expect("likelihood")
-            })
-        });
+        for (name, method) in [
+            ("likelihood_and_gradient", LikelihoodMethod::Auto),
+            ("likelihood_and_gradient_dense", LikelihoodMethod::Dense),
+        ] {
+            group.bench_with_input(BenchmarkId::new(name, &id), &data, |b, data| {
+                b.iter(|| {
+                    let family = KernelFamily::SquaredExponential;
+                    profiled_log_likelihood_with(data, family, 1.0, at, &Default::default(), method)
+                        .expect("likelihood")
+                })
+            });
+        }
     }
     group.finish();
 }
