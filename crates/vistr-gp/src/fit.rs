@@ -511,6 +511,24 @@ mod tests {
     }
 
     #[test]
+    fn far_starts_reach_the_same_optimum() {
+        let family = KernelFamily::SquaredExponential;
+        let data = sampled(family, Hyperparameters { length_scale: 10.0, noise_variance: 0.05 }, 300);
+        let fit = |initial| {
+            let model = MvgpSettings { initial, ..Default::default() }.check().unwrap().fit_centered(&data).unwrap();
+            model.hyperparameters().to_log()
+        };
+        let best = fit(None);
+        for far in [(2.0, 1.0), (80.0, 1e-3), (10.0, 3.0)] {
+            let got = fit(Some(Hyperparameters { length_scale: far.0, noise_variance: far.1 }));
+            assert!(
+                (got[0] - best[0]).abs() < 1e-4 && (got[1] - best[1]).abs() < 1e-4,
+                "from {far:?}: {got:?} vs {best:?}"
+            );
+        }
+    }
+
+    #[test]
     fn the_moment_start_is_near_the_truth() {
         for family in [KernelFamily::SquaredExponential, KernelFamily::Matern32, KernelFamily::Matern52] {
             let h = Hyperparameters { length_scale: 12.0, noise_variance: 0.05 };
