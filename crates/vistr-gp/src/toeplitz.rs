@@ -19,8 +19,9 @@ use faer::linalg::matmul::triangular::{BlockStructure, matmul};
 use faer::{Accum, Mat, MatRef};
 
 /// Refuse once `1 − κ_m²` (the factor by which the prediction error shrinks)
-/// falls below this: `e_m` then carries a relative error of about
-/// `ε / (1 − κ_m²)`, more than the `1e-9` the fast path promises.
+/// falls below this. `e_m` carries a relative error of about `ε / (1 − κ_m²)`
+/// (2e-10 here); a smaller gap means `K'` is numerically singular, which is
+/// the jittered Cholesky's job.
 pub(crate) const MIN_REFLECTION_GAP: f64 = 1e-6;
 
 /// Refuse when the last filter `w` solves `K' w = e_{T−1} u_{T−1}` with a
