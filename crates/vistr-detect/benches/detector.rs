@@ -1,1 +1,48 @@
-fn main() {}
+//! The detector's per-frame cost on 480 x 640 masks, excluding PNG decoding:
+//! vision estimate, residual, one-step predictive, statistic, contributions,
+//! cycle tracking.
+//!
+//! `cargo xtask bench -p vistr-detect` (or `RAYON_NUM_THREADS=2 cargo bench -p vistr-detect`).
+//! The stream itself runs on one thread.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use vistr_detect::{DetectorSettings, FrameInput, ModelInfo, TrainingRun};
+use vistr_tr::SyntheticArm;
+
+fn bench_stream(c: &mut Criterion) {
+    let arm = SyntheticArm::paper_scale();
+    let runs: Vec<TrainingRun> = (0..3)
+        .map(|k| {
+            let (masks, reported) = arm.run(k);
+            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+        })
+        .collect();
+    let info = ModelInfo {
+        robot: "synthetic".into(),
+        joints: (1..=arm.joints).map(|j| format!("j{j}")).collect(),
+        fps: 30.0,
+        height: arm.height,
+        width: arm.width,
+    };
+    let detector = DetectorSettings::default().fit(info, &runs, &|_, _, _| {}).expect("fit");
+    let (masks, angles) = arm.run(7);
+    let j = arm.joints;
+    let mut group = c.benchmark_group("detector");
+    group.throughput(Throughput::Elements(masks.len() as u64));
+    group.bench_function("stream_cycle/480x640", |b| {
+        b.iter(|| {
+            let mut stream = detector.stream().expect("stream");
+            let mut alarms = 0usize;
+            for (t, mask) in masks.iter().enumerate() {
+                let report =
+                    stream.push(FrameInput { mask, reported: &angles[t * j..(t + 1) * j], time_s: t as f64 / 30.0 });
+                alarms += usize::from(report.alarm);
+            }
+            alarms
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_stream);
+criterion_main!(benches);

@@ -1,7 +1,7 @@
 //! The fitted detector and its online stream.
 
-use serde::{Deserialize, Serialize};
 use faer::linalg::solvers::DenseSolveCore;
+use serde::{Deserialize, Serialize};
 use vistr_gp::OneStepPredictor;
 
 use crate::cycle::{CycleModel, CycleTracker};
@@ -81,7 +81,7 @@ impl TryFrom<DetectorParts> for Detector {
         if !(parts.info.fps.is_finite() && parts.info.fps > 0.0) {
             return Err(format!("frame rate {} is not positive", parts.info.fps));
         }
-        if !parts.threshold.value.is_finite() || parts.cycle.template.len() % j != 0 {
+        if !parts.threshold.value.is_finite() || !parts.cycle.template.len().is_multiple_of(j) {
             return Err("the threshold or the cycle template is malformed".into());
         }
         let sigma = parts.residuals.sigma();
@@ -319,7 +319,8 @@ impl DetectorStream<'_> {
         self.recent.push(index, estimate, residual);
         let model: &CycleModel = &self.detector.parts.cycle;
         let recent = &self.recent;
-        let boundary = self.tracker.observe(model, index, || model.cost(recent.last_estimates(model.template_length())));
+        let boundary =
+            self.tracker.observe(model, index, || model.cost(recent.last_estimates(model.template_length())));
         if boundary.restart {
             self.predictor.reset();
             for k in 0..self.recent.len() {

@@ -201,7 +201,7 @@ impl DetectorSettings {
             });
         }
         let (lo, hi) = self.plausible_pixels;
-        if !(lo >= 0.0 && lo <= 1.0 && hi >= 1.0 && hi.is_finite()) {
+        if !((0.0..=1.0).contains(&lo) && hi >= 1.0 && hi.is_finite()) {
             return Err(DetectError::InvalidSetting {
                 name: "plausible_pixels",
                 value: format!("{lo}..{hi}"),

@@ -220,8 +220,8 @@ fn cycle_boundaries_come_from_the_camera() {
         // the holds vary by 5.
         // (Past the nominal length less the search, the next cycle has begun provisionally.)
         let nominal = detector.parts().cycle.nominal_length;
-        for t in (start + search + 1)..(start + n).min(start + nominal - search) {
-            let r = &reports[t];
+        let (from, to) = (start + search + 1, (start + n).min(start + nominal - search));
+        for (t, r) in reports.iter().enumerate().take(to).skip(from) {
             assert_eq!(r.cycle, c as u64, "frame {t}");
             assert!(r.phase.abs_diff((t - start) as u64) <= 2, "frame {t}: phase {} in cycle {c}", r.phase);
         }

@@ -94,9 +94,7 @@ fn select_runs<'a>(
     run_ids
         .iter()
         .map(|id| {
-            dataset.run(id).ok_or_else(|| {
-                format!("--run {id}: no such run in {}", data.join("dataset.json").display())
-            })
+            dataset.run(id).ok_or_else(|| format!("--run {id}: no such run in {}", data.join("dataset.json").display()))
         })
         .collect()
 }
@@ -121,7 +119,8 @@ fn frame_deviation_deg(run: &Run, truth: &vistr_data::Angles, k: usize) -> f64 {
 }
 
 fn header(detector: &Detector) -> String {
-    let mut h = String::from("run,frame,time_s,cycle,phase,statistic,threshold,alarm,degraded,degraded_reason,top_joint");
+    let mut h =
+        String::from("run,frame,time_s,cycle,phase,statistic,threshold,alarm,degraded,degraded_reason,top_joint");
     for prefix in ["residual_deg", "estimate_deg", "predicted_deg", "predictive_sd_deg"] {
         for name in &detector.info().joints {
             let _ = write!(h, ",{prefix}_{name}");
@@ -149,9 +148,7 @@ fn stream_run(
         let time_s = run.times()[k];
         let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s });
         let deviating = match (deviation_deg, run.truth(), onset) {
-            (Some(limit), Some(truth), Some(onset)) if k as u64 >= onset => {
-                frame_deviation_deg(run, truth, k) > limit
-            }
+            (Some(limit), Some(truth), Some(onset)) if k as u64 >= onset => frame_deviation_deg(run, truth, k) > limit,
             _ => false,
         };
         tally.add(k as u64, &report, deviating);
@@ -234,7 +231,9 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         return;
     }
     if let Some(limit) = deviation_deg {
-        println!("frames with false data: attacked frames whose reported angles differ from truth.csv by more than {limit:.4} deg (the most on any clean frame)");
+        println!(
+            "frames with false data: attacked frames whose reported angles differ from truth.csv by more than {limit:.4} deg (the most on any clean frame)"
+        );
     }
     println!(
         "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",

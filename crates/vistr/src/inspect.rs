@@ -103,8 +103,7 @@ pub fn describe(detector: &Detector) -> String {
         p.cycle.search,
         p.cycle.template_length()
     );
-    let _ =
-        writeln!(out, "plausible masks: {}..={} foreground pixels", p.plausible_pixels.0, p.plausible_pixels.1);
+    let _ = writeln!(out, "plausible masks: {}..={} foreground pixels", p.plausible_pixels.0, p.plausible_pixels.1);
     let _ = writeln!(
         out,
         "fit time: estimator {:.1} s, residual model {:.1} s, calibration {:.1} s",

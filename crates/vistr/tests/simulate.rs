@@ -80,12 +80,12 @@ fn fit_inspect_and_detect(folder: &std::path::Path, data: &str) {
     // Refusals: a clear message, exit 1, nothing written.
     let none = folder.join("none.csv");
     let none_arg = none.to_str().unwrap();
-    let (code, _, stderr) = vistr(&["detect", "--model", model_arg, "--data", data, "--run", "nope", "--out", none_arg]);
+    let (code, _, stderr) =
+        vistr(&["detect", "--model", model_arg, "--data", data, "--run", "nope", "--out", none_arg]);
     assert_eq!(code, 1);
     assert!(stderr.contains("--run nope: no such run"), "{stderr}");
     let missing = folder.join("missing.vmodel");
-    let (code, _, stderr) =
-        vistr(&["detect", "--model", missing.to_str().unwrap(), "--data", data, "--out", none_arg]);
+    let (code, _, stderr) = vistr(&["detect", "--model", missing.to_str().unwrap(), "--data", data, "--out", none_arg]);
     assert_eq!(code, 1);
     assert!(stderr.contains("missing.vmodel"), "{stderr}");
     let (code, _, stderr) = vistr(&["inspect", csv_arg]);
