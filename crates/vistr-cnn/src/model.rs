@@ -52,6 +52,10 @@ impl Standardizer {
 
 /// A trained CNN state estimator: masks in, joint angles out (in the unit
 /// of the training angles).
+///
+/// Serialisable with serde (for embedding in a larger model file); the network
+/// is checked for shapes and finite values on deserialisation.
+#[derive(Clone)]
 pub struct CnnModel {
     network: Network,
     stored: Stored,
@@ -67,6 +71,19 @@ struct Stored {
     standardizer: Standardizer,
     history: Vec<(usize, f32, f32)>,
     best_epoch: usize,
+}
+
+impl Serialize for CnnModel {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> std::result::Result<S::Ok, S::Error> {
+        self.stored.serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for CnnModel {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> std::result::Result<Self, D::Error> {
+        let stored = Stored::deserialize(deserializer)?;
+        Self::from_stored(stored).map_err(serde::de::Error::custom)
+    }
 }
 
 impl std::fmt::Debug for CnnModel {

@@ -20,7 +20,8 @@ pub(crate) struct StoredTensor {
     pub data: Vec<f32>,
 }
 
-/// The trainable network.
+/// The trainable network (clones share the parameter storage).
+#[derive(Clone)]
 pub(crate) struct Network {
     convs: Vec<Conv2d>,
     head: Linear,

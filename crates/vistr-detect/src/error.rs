@@ -27,6 +27,9 @@ pub enum DetectError {
     /// The state estimator failed.
     #[error("state estimator: {0}")]
     Estimator(#[from] vistr_tr::TrError),
+    /// The CNN estimator failed.
+    #[error("CNN estimator: {0}")]
+    Cnn(String),
     /// The residual model failed.
     #[error("residual model: {0}")]
     Residuals(#[from] vistr_gp::GpError),

@@ -33,6 +33,9 @@ pub trait StateEstimator: Send + Sync {
 pub enum Estimator {
     /// The paper's bilinear tensor regression (`vistr-tr`).
     TensorRegression(TensorRegression),
+    /// The paper's CNN baseline (`vistr-cnn`, feature `cnn`).
+    #[cfg(feature = "cnn")]
+    Cnn(vistr_cnn::CnnModel),
 }
 
 impl Estimator {
@@ -40,6 +43,8 @@ impl Estimator {
     pub fn name(&self) -> &'static str {
         match self {
             Self::TensorRegression(_) => "tr",
+            #[cfg(feature = "cnn")]
+            Self::Cnn(_) => "cnn",
         }
     }
 
@@ -61,6 +66,21 @@ impl Estimator {
                     r.frames
                 )
             }
+            #[cfg(feature = "cnn")]
+            Self::Cnn(m) => {
+                let (h, w) = m.mask_size();
+                let history = m.history();
+                let best = history.iter().find(|e| e.epoch == m.best_epoch());
+                format!(
+                    "CNN: {h} x {w} masks downsampled by {} ({} x {} input), weights of epoch {} of {}{}",
+                    m.downsample(),
+                    h.div_ceil(m.downsample()),
+                    w.div_ceil(m.downsample()),
+                    m.best_epoch(),
+                    history.len(),
+                    best.map_or(String::new(), |e| format!(", validation loss {:.4} (standardised)", e.validation_loss))
+                )
+            }
         }
     }
 }
@@ -69,18 +89,31 @@ impl StateEstimator for Estimator {
     fn joints(&self) -> usize {
         match self {
             Self::TensorRegression(m) => m.joints(),
+            #[cfg(feature = "cnn")]
+            Self::Cnn(m) => m.joints(),
         }
     }
 
     fn mask_size(&self) -> (usize, usize) {
         match self {
             Self::TensorRegression(m) => (m.height(), m.width()),
+            #[cfg(feature = "cnn")]
+            Self::Cnn(m) => m.mask_size(),
         }
     }
 
     fn estimate_into(&self, mask: &Mask, out: &mut [f64]) -> Result<()> {
         match self {
             Self::TensorRegression(m) => Ok(m.predict_into(mask, out)?),
+            #[cfg(feature = "cnn")]
+            Self::Cnn(m) => {
+                let estimate = m.predict(mask).map_err(|e| DetectError::Cnn(e.to_string()))?;
+                if estimate.len() != out.len() {
+                    return Err(DetectError::Cnn(format!("{} estimates for {} joints", estimate.len(), out.len())));
+                }
+                out.copy_from_slice(&estimate);
+                Ok(())
+            }
         }
     }
 }
@@ -121,6 +154,9 @@ pub struct CrossFit {
 pub enum EstimatorSettings {
     /// The tensor regression with these settings.
     TensorRegression(TrSettings),
+    /// The CNN baseline with these settings.
+    #[cfg(feature = "cnn")]
+    Cnn(vistr_cnn::CnnSettings),
 }
 
 impl Default for EstimatorSettings {
@@ -130,21 +166,41 @@ impl Default for EstimatorSettings {
 }
 
 impl EstimatorSettings {
-    /// Fits on all `runs` and cross-fits: leaves each run out in turn.
-    /// `progress(done, total)` is called after each of the `runs.len() + 1` fits.
+    /// Fits on all `runs` and cross-fits with `folds` folds (run `i` is in
+    /// fold `i mod folds`; `folds = runs.len()` leaves each run out in turn).
+    /// `progress(done, total)` is called after each of the `folds + 1` fits.
     ///
     /// # Errors
-    /// Fewer than 2 runs, runs whose masks or angles disagree, or a failing fit
-    /// (the message names the fold).
+    /// Fewer than 2 runs or folds, runs whose masks or angles disagree, or a
+    /// failing fit (the message names the fold).
     pub fn cross_fit(
         &self,
         runs: &[TrainingRun],
         joints: usize,
+        folds: usize,
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> Result<CrossFit> {
         check_runs(runs, joints)?;
+        if !(2..=runs.len()).contains(&folds) {
+            return Err(DetectError::InvalidSetting {
+                name: "folds",
+                value: folds.to_string(),
+                reason: "cross-fitting needs between 2 and the number of fit runs folds",
+            });
+        }
         match self {
-            Self::TensorRegression(settings) => cross_fit_tr(settings, runs, joints, progress),
+            Self::TensorRegression(settings) => cross_fit_tr(settings, runs, joints, folds, progress),
+            #[cfg(feature = "cnn")]
+            Self::Cnn(settings) => cross_fit_cnn(settings, runs, joints, folds, progress),
+        }
+    }
+
+    /// Short name, as `vistr fit --estimator` spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::TensorRegression(_) => "tr",
+            #[cfg(feature = "cnn")]
+            Self::Cnn(_) => "cnn",
         }
     }
 }
@@ -179,6 +235,7 @@ fn cross_fit_tr(
     settings: &TrSettings,
     runs: &[TrainingRun],
     joints: usize,
+    folds: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CrossFit> {
     let (height, width) = (runs[0].masks[0].height(), runs[0].masks[0].width());
@@ -186,7 +243,7 @@ fn cross_fit_tr(
         .iter()
         .map(|r| GramAccumulator::from_masks(height, width, &r.masks))
         .collect::<std::result::Result<_, _>>()?;
-    let total = runs.len() + 1;
+    let total = folds + 1;
     let done = std::sync::atomic::AtomicUsize::new(0);
     let fit_on = |train: &[usize]| -> Result<TensorRegression> {
         let mut gram = grams[train[0]].clone();
@@ -204,18 +261,70 @@ fn cross_fit_tr(
         progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         Ok(model)
     };
-    let out_of_fold = (0..runs.len())
-        .into_par_iter()
-        .map(|left_out| {
-            let train: Vec<usize> = (0..runs.len()).filter(|&k| k != left_out).collect();
-            let model = fit_on(&train).map_err(|e| {
-                DetectError::InvalidData(format!("cross-fit fold without run {}: {e}", runs[left_out].id))
-            })?;
-            Ok(model.predict_batch(&runs[left_out].masks)?)
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let out_of_fold = out_of_fold(runs, folds, |train, test| {
+        let model = fit_on(train)?;
+        test.iter().map(|&k| Ok(model.predict_batch(&runs[k].masks)?)).collect()
+    })?;
     let all: Vec<usize> = (0..runs.len()).collect();
     let model = fit_on(&all)?;
     let in_sample = runs.iter().map(|r| model.predict_batch(&r.masks)).collect::<std::result::Result<_, _>>()?;
     Ok(CrossFit { estimator: Estimator::TensorRegression(model), out_of_fold, in_sample })
+}
+
+/// Each run's estimates from the model of the fold that holds it out.
+/// `fit_and_predict(train, test)` fits on `train` and returns the estimates
+/// of each run in `test`; folds run in parallel.
+fn out_of_fold(
+    runs: &[TrainingRun],
+    folds: usize,
+    fit_and_predict: impl Fn(&[usize], &[usize]) -> Result<Vec<Vec<f64>>> + Sync,
+) -> Result<Vec<Vec<f64>>> {
+    let per_fold = (0..folds)
+        .into_par_iter()
+        .map(|fold| {
+            let (test, train): (Vec<usize>, Vec<usize>) = (0..runs.len()).partition(|k| k % folds == fold);
+            let names: Vec<&str> = test.iter().map(|&k| runs[k].id.as_str()).collect();
+            let estimates = fit_and_predict(&train, &test).map_err(|e| {
+                DetectError::InvalidData(format!("cross-fit fold without run(s) {}: {e}", names.join(", ")))
+            })?;
+            Ok(test.into_iter().zip(estimates).collect::<Vec<_>>())
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let mut estimates = vec![Vec::new(); runs.len()];
+    for (k, e) in per_fold.into_iter().flatten() {
+        estimates[k] = e;
+    }
+    Ok(estimates)
+}
+
+#[cfg(feature = "cnn")]
+fn cross_fit_cnn(
+    settings: &vistr_cnn::CnnSettings,
+    runs: &[TrainingRun],
+    joints: usize,
+    folds: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<CrossFit> {
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let fit_on = |train: &[usize]| -> Result<vistr_cnn::CnnModel> {
+        let frames = train.iter().flat_map(|&k| {
+            let run = &runs[k];
+            run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
+        });
+        let model = settings.fit(frames, joints, |_| {}).map_err(|e| DetectError::Cnn(e.to_string()))?;
+        progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, folds + 1);
+        Ok(model)
+    };
+    let predict = |model: &vistr_cnn::CnnModel, k: usize| -> Result<Vec<f64>> {
+        let rows = model.predict_batch(&runs[k].masks).map_err(|e| DetectError::Cnn(e.to_string()))?;
+        Ok(rows.concat())
+    };
+    let out_of_fold = out_of_fold(runs, folds, |train, test| {
+        let model = fit_on(train)?;
+        test.iter().map(|&k| predict(&model, k)).collect()
+    })?;
+    let all: Vec<usize> = (0..runs.len()).collect();
+    let model = fit_on(&all)?;
+    let in_sample = (0..runs.len()).map(|k| predict(&model, k)).collect::<Result<_>>()?;
+    Ok(CrossFit { estimator: Estimator::Cnn(model), out_of_fold, in_sample })
 }

@@ -37,6 +37,8 @@ use crate::threshold::{Threshold, ThresholdRule};
 pub struct DetectorSettings {
     /// The state estimator and its settings.
     pub estimator: EstimatorSettings,
+    /// Cross-fitting folds; `None` leaves each fit run out in turn.
+    pub folds: Option<usize>,
     /// MVGP (the method) or i.i.d. (the baseline).
     pub residuals: ResidualKind,
     /// The MVGP's maximum-likelihood fit.
@@ -60,6 +62,7 @@ impl Default for DetectorSettings {
     fn default() -> Self {
         Self {
             estimator: EstimatorSettings::default(),
+            folds: None,
             residuals: ResidualKind::Mvgp,
             mvgp: MvgpSettings::default(),
             window: Window::All,
@@ -75,7 +78,7 @@ impl Default for DetectorSettings {
 /// A long step of the fit, for progress bars.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FitStage {
-    /// Estimator fits: `runs + 1` of them (one per left-out run, then all).
+    /// Estimator fits: `folds + 1` of them (one per fold, then on all runs).
     Estimator,
     /// The residual model on all runs.
     ResidualModel,
@@ -127,7 +130,9 @@ impl DetectorSettings {
         let j = info.joints.len();
         self.check(&info, runs)?;
         let started = Instant::now();
-        let cross = self.estimator.cross_fit(runs, j, &|done, total| progress(FitStage::Estimator, done, total))?;
+        let folds = self.folds.unwrap_or(runs.len());
+        let cross =
+            self.estimator.cross_fit(runs, j, folds, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
 
         let residuals: Vec<Mat<f64>> = runs

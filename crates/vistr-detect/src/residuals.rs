@@ -45,7 +45,7 @@ impl Residuals {
     /// Fits `kind` to replications on one grid (`T x J` each).
     ///
     /// # Errors
-    /// As [`MvgpSettings::fit`] and [`IidGaussian::fit`].
+    /// As [`vistr_gp::CheckedMvgpSettings::fit`] and [`IidGaussian::fit`].
     pub fn fit(
         kind: ResidualKind,
         replications: &[Mat<f64>],

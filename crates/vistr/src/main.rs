@@ -50,6 +50,9 @@ struct FitArgs {
     /// The residual model: the matrix-variate GP (ViSTR-GP) or the i.i.d. baseline.
     #[arg(long, value_enum, default_value_t = ResidualsArg::Mvgp)]
     residuals: ResidualsArg,
+    /// Cross-fitting folds for the honest residuals (default: leave each fit run out in turn).
+    #[arg(long, value_name = "K")]
+    folds: Option<usize>,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -88,6 +91,8 @@ struct InspectArgs {
 enum EstimatorArg {
     /// Tensor regression (the paper's method).
     Tr,
+    /// The paper's CNN baseline (trained on downsampled masks; see docs/cnn.md).
+    Cnn,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy)]
@@ -169,7 +174,9 @@ fn main() -> ExitCode {
             let settings = vistr_detect::DetectorSettings {
                 estimator: match args.estimator {
                     EstimatorArg::Tr => vistr_detect::EstimatorSettings::default(),
+                    EstimatorArg::Cnn => vistr_detect::EstimatorSettings::Cnn(vistr_cnn::CnnSettings::default()),
                 },
+                folds: args.folds,
                 residuals: match args.residuals {
                     ResidualsArg::Mvgp => vistr_detect::ResidualKind::Mvgp,
                     ResidualsArg::Iid => vistr_detect::ResidualKind::Iid,
