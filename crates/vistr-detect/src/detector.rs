@@ -2,6 +2,7 @@
 
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
+use vistr_data::Mask;
 use vistr_gp::OneStepPredictor;
 
 use crate::cycle::{CycleModel, CycleTracker};
@@ -188,6 +189,28 @@ impl DetectorStream<'_> {
 
     /// Tests one frame.
     pub fn push(&mut self, input: FrameInput<'_>) -> FrameReport {
+        let estimator = &self.detector.parts.estimator;
+        self.push_with(input, |mask, out| estimator.estimate_into(mask, out).is_ok())
+    }
+
+    /// Tests one frame whose vision estimate (radians, `J` values) was
+    /// computed by the caller with this detector's estimator, e.g. in a batch
+    /// shared by several detectors. The mask is still checked.
+    pub fn push_estimated(&mut self, input: FrameInput<'_>, estimate: &[f64]) -> FrameReport {
+        self.push_with(input, |_, out| {
+            let fits = estimate.len() == out.len();
+            if fits {
+                out.copy_from_slice(estimate);
+            }
+            fits
+        })
+    }
+
+    fn push_with(
+        &mut self,
+        input: FrameInput<'_>,
+        estimate_into: impl FnOnce(&Mask, &mut [f64]) -> bool,
+    ) -> FrameReport {
         let d = self.detector;
         let j = d.joints();
         let mut degraded = self.check_time(input.time_s);
@@ -195,7 +218,7 @@ impl DetectorStream<'_> {
         let estimate = match self.usable_mask(input) {
             Ok(()) => {
                 let mut e = vec![0.0; j];
-                d.parts.estimator.estimate_into(input.mask, &mut e).ok().map(|()| e)
+                estimate_into(input.mask, &mut e).then_some(e)
             }
             Err(reason) => {
                 degraded.get_or_insert(reason);

@@ -78,7 +78,10 @@ impl Estimator {
                     w.div_ceil(m.downsample()),
                     m.best_epoch(),
                     history.len(),
-                    best.map_or(String::new(), |e| format!(", validation loss {:.4} (standardised)", e.validation_loss))
+                    best.map_or(String::new(), |e| format!(
+                        ", validation loss {:.4} (standardised)",
+                        e.validation_loss
+                    ))
                 )
             }
         }

@@ -28,7 +28,7 @@ use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Wind
 use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo};
 use crate::error::{DetectError, Result};
-use crate::estimator::{EstimatorSettings, TrainingRun};
+use crate::estimator::{CrossFit, EstimatorSettings, TrainingRun};
 use crate::residuals::{ResidualKind, Residuals};
 use crate::threshold::{Threshold, ThresholdRule};
 
@@ -134,6 +134,30 @@ impl DetectorSettings {
         let cross =
             self.estimator.cross_fit(runs, j, folds, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
+        self.fit_cross_fitted(info, runs, cross, estimated, progress)
+    }
+
+    /// Fits the residual model and the threshold on an estimator already
+    /// cross-fitted on `runs` (so several residual models can share one
+    /// estimator fit); `estimator_seconds` is recorded in the summary.
+    ///
+    /// # Errors
+    /// As [`DetectorSettings::fit`], and estimates that do not match the runs.
+    pub fn fit_cross_fitted(
+        &self,
+        info: ModelInfo,
+        runs: &[TrainingRun],
+        cross: CrossFit,
+        estimated: f64,
+        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
+    ) -> Result<Detector> {
+        let j = info.joints.len();
+        self.check(&info, runs)?;
+        let consistent =
+            |e: &[Vec<f64>]| e.len() == runs.len() && e.iter().zip(runs).all(|(e, r)| e.len() == r.reported.len());
+        if !consistent(&cross.out_of_fold) || !consistent(&cross.in_sample) {
+            return Err(DetectError::InvalidData("the cross-fitted estimates do not match the fit runs".into()));
+        }
 
         let residuals: Vec<Mat<f64>> = runs
             .iter()

@@ -18,6 +18,36 @@ use serde::{Deserialize, Serialize};
 
 use crate::frame::FrameReport;
 
+/// The largest `|truth − reported|` (degrees, any joint) over the clean
+/// frames of `runs` that have a `truth.csv` (nominal runs, attack runs before
+/// the onset): attacked frames beyond it carry false data. `None` without truth.
+pub fn false_data_limit_deg(runs: &[&vistr_data::Run]) -> Option<f64> {
+    let mut largest: Option<f64> = None;
+    for run in runs {
+        let Some(truth) = run.truth() else { continue };
+        let clean = run.info().attack().map_or(run.len(), |a| a.onset_frame.min(run.len()));
+        for k in 0..clean {
+            let d = false_data_deg(run, truth, k);
+            largest = Some(largest.map_or(d, |l: f64| l.max(d)));
+        }
+    }
+    largest
+}
+
+/// `max_j |reported_j − truth_j|` of frame `k`, degrees.
+pub fn false_data_deg(run: &vistr_data::Run, truth: &vistr_data::Angles, k: usize) -> f64 {
+    run.reported().frame(k).iter().zip(truth.frame(k)).map(|(a, b)| (a - b).abs().to_degrees()).fold(0.0, f64::max)
+}
+
+/// Whether frame `k` of `run` is an attacked frame with false data, given
+/// [`false_data_limit_deg`].
+pub fn is_false_data(run: &vistr_data::Run, k: usize, limit_deg: Option<f64>) -> bool {
+    match (limit_deg, run.truth(), run.info().attack()) {
+        (Some(limit), Some(truth), Some(attack)) if k >= attack.onset_frame => false_data_deg(run, truth, k) > limit,
+        _ => false,
+    }
+}
+
 /// One run's tally.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunTally {

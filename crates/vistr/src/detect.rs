@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use vistr_data::{CacheLocation, Dataset, Run, RunKind, model_file};
-use vistr_detect::{AttackSummary, Detector, FrameInput, RunTally, false_alarm_rate};
+use vistr_detect::{AttackSummary, Detector, FrameInput, RunTally, false_alarm_rate, metrics};
 
 use crate::fit::{bar, open_dataset};
 
@@ -31,7 +31,7 @@ fn detect(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: Cach
     let dataset = open_dataset(data, cache)?;
     check_compatible(&detector, &dataset, data)?;
     let runs = select_runs(&detector, &dataset, run_ids, data)?;
-    let deviation_deg = nominal_encoder_error(&runs);
+    let deviation_deg = metrics::false_data_limit_deg(&runs);
 
     let frames: usize = runs.iter().map(|r| r.len()).sum();
     let progress = bar(frames as u64, "detecting");
@@ -99,25 +99,6 @@ fn select_runs<'a>(
         .collect()
 }
 
-/// The largest `|truth − reported|` (degrees, any joint) over the clean frames
-/// that have a `truth.csv`: attacked frames beyond it carry false data.
-fn nominal_encoder_error(runs: &[&Run]) -> Option<f64> {
-    let mut largest: Option<f64> = None;
-    for run in runs {
-        let Some(truth) = run.truth() else { continue };
-        let clean = run.info().attack().map_or(run.len(), |a| a.onset_frame.min(run.len()));
-        for k in 0..clean {
-            let d = frame_deviation_deg(run, truth, k);
-            largest = Some(largest.map_or(d, |l: f64| l.max(d)));
-        }
-    }
-    largest
-}
-
-fn frame_deviation_deg(run: &Run, truth: &vistr_data::Angles, k: usize) -> f64 {
-    run.reported().frame(k).iter().zip(truth.frame(k)).map(|(a, b)| (a - b).abs().to_degrees()).fold(0.0, f64::max)
-}
-
 fn header(detector: &Detector) -> String {
     let mut h =
         String::from("run,frame,time_s,cycle,phase,statistic,threshold,alarm,degraded,degraded_reason,top_joint");
@@ -147,10 +128,7 @@ fn stream_run(
         let mask = mask.map_err(|e| e.to_string())?;
         let time_s = run.times()[k];
         let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s });
-        let deviating = match (deviation_deg, run.truth(), onset) {
-            (Some(limit), Some(truth), Some(onset)) if k as u64 >= onset => frame_deviation_deg(run, truth, k) > limit,
-            _ => false,
-        };
+        let deviating = metrics::is_false_data(run, k, deviation_deg);
         tally.add(k as u64, &report, deviating);
         let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
         let _ = write!(

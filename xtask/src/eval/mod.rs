@@ -1,0 +1,278 @@
+//! `cargo xtask eval`: the paper's evaluation end to end.
+//!
+//! Simulates (or opens) a dataset, cross-fits the two state estimators (TR
+//! and CNN) on the `fit` runs, fits the four methods (each estimator with the
+//! MVGP and with i.i.d. residuals) on the same cross-fitted residuals, streams
+//! every other run through all four detectors at once, and writes
+//! `report.json` and `report.md`.
+
+mod figures;
+mod report;
+mod score;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use vistr_cnn::CnnSettings;
+use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
+use vistr_detect::{
+    CrossFit, Detector, DetectorSettings, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
+};
+
+pub use report::Report;
+
+/// What `cargo xtask eval` was asked for.
+pub struct EvalOptions {
+    /// A dataset to evaluate; `None` simulates the preset.
+    pub data: Option<PathBuf>,
+    /// Where the report goes.
+    pub out: PathBuf,
+    /// The small preset and a shorter CNN training.
+    pub quick: bool,
+    /// The threshold rule of every method.
+    pub threshold: ThresholdRule,
+    /// The simulation seed.
+    pub seed: u64,
+    /// Cross-fitting folds of the CNN (TR leaves each run out).
+    pub cnn_folds: usize,
+}
+
+/// One of the four methods.
+pub struct Method {
+    /// `vistr-gp`, `tr-iid`, `cnn-mvgp`, `cnn-iid`.
+    pub name: &'static str,
+    /// 0 for TR, 1 for the CNN.
+    pub estimator: usize,
+    /// The fitted detector.
+    pub detector: Detector,
+}
+
+/// The CNN's settings for the evaluation: inputs of about 30 x 40 cells
+/// whatever the mask size (candle's CPU training is the evaluation's
+/// bottleneck; see docs/cnn.md), fewer epochs with `--quick`.
+pub fn cnn_settings(quick: bool, width: usize) -> CnnSettings {
+    CnnSettings {
+        downsample: (width / 40).max(1),
+        max_epochs: if quick { 12 } else { 30 },
+        ..CnnSettings::default()
+    }
+}
+
+/// A bar on standard error (hidden when it is not a terminal).
+fn bar(length: u64, what: &str) -> ProgressBar {
+    let template = format!("{what:<26} {{bar:40}} {{pos}}/{{len}} ({{elapsed}}, {{eta}} left)");
+    ProgressBar::new(length).with_style(ProgressStyle::with_template(&template).expect("a valid progress template"))
+}
+
+/// Runs the evaluation.
+pub fn run(options: &EvalOptions) -> Result<(), String> {
+    let started = Instant::now();
+    let mut timings = Vec::new();
+    let data = match &options.data {
+        Some(dir) => dir.clone(),
+        None => simulated(options.quick, options.seed)?,
+    };
+    timings.push(("data", started.elapsed().as_secs_f64()));
+    let dataset = Dataset::load(&data, &OpenOptions { cache: CacheLocation::BesideDataset }).map_err(|errors| {
+        let list: Vec<String> = errors.iter().map(|e| format!("  {e}")).collect();
+        format!("{} problem(s) in {}:\n{}", errors.len(), data.display(), list.join("\n"))
+    })?;
+    let t = Instant::now();
+    let runs = load_fit_runs(&dataset)?;
+    timings.push(("read_fit_masks", t.elapsed().as_secs_f64()));
+    let info = dataset.info();
+    let j = info.joint_count();
+    let model_info = ModelInfo {
+        robot: info.robot.clone(),
+        joints: info.joints.clone(),
+        fps: info.fps,
+        height: info.height,
+        width: info.width,
+    };
+    println!(
+        "evaluating {} ({} fit runs, {} x {} masks, {j} joints, T = {})",
+        data.display(),
+        runs.len(),
+        info.height,
+        info.width,
+        info.cycle_length
+    );
+
+    let t = Instant::now();
+    let tr = cross_fit("TR cross-fit", &EstimatorSettings::default(), &runs, j, runs.len())?;
+    let tr_seconds = t.elapsed().as_secs_f64();
+    timings.push(("tr_cross_fit", tr_seconds));
+    let t = Instant::now();
+    let cnn_folds = options.cnn_folds.clamp(2, runs.len());
+    let cnn = cross_fit("CNN cross-fit", &EstimatorSettings::Cnn(cnn_settings(options.quick, info.width)), &runs, j, cnn_folds)?;
+    let cnn_seconds = t.elapsed().as_secs_f64();
+    timings.push(("cnn_cross_fit", cnn_seconds));
+
+    let t = Instant::now();
+    let mut methods = Vec::new();
+    for (name, estimator, residuals) in [
+        ("vistr-gp", 0, ResidualKind::Mvgp),
+        ("tr-iid", 0, ResidualKind::Iid),
+        ("cnn-mvgp", 1, ResidualKind::Mvgp),
+        ("cnn-iid", 1, ResidualKind::Iid),
+    ] {
+        let (cross, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
+        let settings = DetectorSettings { residuals, threshold: options.threshold, ..DetectorSettings::default() };
+        let detector = settings
+            .fit_cross_fitted(model_info.clone(), &runs, cross.clone(), seconds, &|_, _, _| {})
+            .map_err(|e| format!("{name}: {e}"))?;
+        methods.push(Method { name, estimator, detector });
+    }
+    timings.push(("residual_models", t.elapsed().as_secs_f64()));
+
+    let t = Instant::now();
+    let eval_runs: Vec<&Run> = dataset.runs().iter().filter(|r| !r.info().is_fit()).collect();
+    let scores = score::score_runs(&eval_runs, &methods)?;
+    timings.push(("detection", t.elapsed().as_secs_f64()));
+    timings.push(("total", started.elapsed().as_secs_f64()));
+
+    let mut report =
+        Report::new(&dataset, &runs, [&tr, &cnn], cnn_folds, &methods, &eval_runs, &scores, options, timings);
+    std::fs::create_dir_all(&options.out).map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+    let figures = draw_figures(&options.out, &runs, [&tr, &cnn], &methods, &eval_runs, &scores, &info.joints)?;
+    report.add_figures(&figures);
+    report.write(&options.out)?;
+    print!("{}", report.markdown());
+    println!("wrote {}", options.out.display());
+    Ok(())
+}
+
+fn cross_fit(
+    what: &str,
+    settings: &EstimatorSettings,
+    runs: &[TrainingRun],
+    j: usize,
+    folds: usize,
+) -> Result<CrossFit, String> {
+    let progress = bar(folds as u64 + 1, what);
+    let cross = settings.cross_fit(runs, j, folds, &|done, _| progress.set_position(done as u64));
+    progress.finish_and_clear();
+    cross.map_err(|e| format!("{what}: {e}"))
+}
+
+/// The preset simulated once into `target/eval-data/<preset>-seed<seed>`, reused after.
+fn simulated(quick: bool, seed: u64) -> Result<PathBuf, String> {
+    let (preset, name) = if quick { (vistr_sim::Preset::Small, "small") } else { (vistr_sim::Preset::Paper, "paper") };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/eval-data").join(format!("{name}-seed{seed}"));
+    if root.join("dataset.json").is_file() {
+        return Ok(root);
+    }
+    if root.exists() {
+        std::fs::remove_dir_all(&root).map_err(|e| format!("cannot clear {}: {e}", root.display()))?;
+    }
+    let progress = bar(0, &format!("simulating the {name} preset"));
+    let result = vistr_sim::simulate(vistr_sim::SimConfig::preset(preset), seed, &root, |p| {
+        progress.set_length(p.frames_total as u64);
+        progress.set_position(p.frames_done as u64);
+    });
+    progress.finish_and_clear();
+    result.map_err(|e| format!("simulation into {} failed: {e}", root.display()))?;
+    Ok(root)
+}
+
+fn load_fit_runs(dataset: &Dataset) -> Result<Vec<TrainingRun>, String> {
+    let fit: Vec<&Run> = dataset.fit_runs().collect();
+    let frames: usize = fit.iter().map(|r| r.len()).sum();
+    let progress = bar(frames as u64, "reading fit masks");
+    let mut runs = Vec::new();
+    for run in fit {
+        let mut masks = Vec::with_capacity(run.len());
+        for mask in run.masks() {
+            masks.push(mask.map_err(|e| e.to_string())?);
+            progress.inc(1);
+        }
+        runs.push(TrainingRun { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() });
+    }
+    progress.finish_and_clear();
+    Ok(runs)
+}
+
+/// The first run of each constant-profile replay severity, by severity.
+fn replay_groups<'a>(runs: &[&'a Run]) -> Vec<(f64, Vec<usize>)> {
+    let mut groups: Vec<(f64, Vec<usize>)> = Vec::new();
+    for (k, run) in runs.iter().enumerate() {
+        let Some(a) = run.info().attack() else { continue };
+        let constant = a.extra.get("profile").and_then(|v| v.as_str()).is_none_or(|p| p == "constant");
+        if a.kind != vistr_data::AttackKind::Replay || !constant {
+            continue;
+        }
+        let Some(severity) = a.severity_cm else { continue };
+        match groups.iter_mut().find(|(s, _)| (s - severity).abs() < 1e-9) {
+            Some((_, members)) => members.push(k),
+            None => groups.push((severity, vec![k])),
+        }
+    }
+    groups.sort_by(|a, b| a.0.total_cmp(&b.0));
+    groups
+}
+
+fn draw_figures(
+    out: &Path,
+    runs: &[TrainingRun],
+    cross: [&CrossFit; 2],
+    methods: &[Method],
+    eval_runs: &[&Run],
+    scores: &[score::RunScores],
+    names: &[String],
+) -> Result<Vec<String>, String> {
+    let mut files = vec![figures::angles(out, runs, cross, names)?];
+    let groups = replay_groups(eval_runs);
+    let tr_methods: Vec<(usize, &Method)> = methods.iter().enumerate().filter(|(_, m)| m.estimator == 0).collect();
+    for (severity, members) in &groups {
+        let k = members[0];
+        let name = format!("residuals-replay-{severity}cm.png");
+        files.push(figures::residuals(out, eval_runs[k], &scores[k], &tr_methods, names, &name)?);
+    }
+    let method_names: Vec<&str> = methods.iter().map(|m| m.name).collect();
+    let mean = |v: Vec<f64>| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+    let frequency: Vec<Vec<f64>> = (0..methods.len())
+        .map(|m| {
+            groups
+                .iter()
+                .map(|(_, ks)| {
+                    mean(
+                        ks.iter()
+                            .filter_map(|&k| vistr_detect::metrics::rate(scores[k].methods[m].tally.deviating))
+                            .collect(),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let delay: Vec<Vec<f64>> = (0..methods.len())
+        .map(|m| {
+            groups
+                .iter()
+                .map(|(_, ks)| {
+                    mean(
+                        ks.iter()
+                            .filter_map(|&k| scores[k].methods[m].tally.censored_delay())
+                            .map(|d| d as f64)
+                            .collect(),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let false_alarm: Vec<f64> = (0..methods.len())
+        .map(|m| {
+            let nominal = eval_runs
+                .iter()
+                .zip(scores)
+                .filter(|(r, _)| matches!(r.info().kind, vistr_data::RunKind::Nominal { .. }))
+                .map(|(_, s)| &s.methods[m].tally);
+            vistr_detect::false_alarm_rate(nominal).unwrap_or(0.0)
+        })
+        .collect();
+    let severities: Vec<f64> = groups.iter().map(|g| g.0).collect();
+    if !severities.is_empty() {
+        files.push(figures::alarms(out, &severities, &frequency, &delay, &false_alarm, &method_names)?);
+    }
+    Ok(files.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect())
+}

@@ -1,0 +1,296 @@
+//! `report.json` (schema `vistr-eval/1`) and `report.md`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde_json::{Value, json};
+use vistr_data::{Dataset, Run, RunKind, Split, model_file};
+use vistr_detect::{AttackSummary, CrossFit, RunTally, TrainingRun, false_alarm_rate};
+
+use super::score::RunScores;
+use super::{EvalOptions, Method, cnn_settings};
+
+/// The paper's published figures (its Tables 2 and 3), for comparison.
+const PAPER_ESTIMATORS: [(&str, f64, f64); 2] = [("tr", 2.79, 2.09), ("cnn", 6.19, 4.99)];
+const PAPER_METHODS: [(&str, f64, f64); 4] =
+    [("vistr-gp", 4.67, -9.85), ("tr-iid", 4.75, -3.76), ("cnn-mvgp", 6.50, -3.92), ("cnn-iid", 10.14, 1.63)];
+
+/// The evaluation's results.
+pub struct Report {
+    json: Value,
+    markdown: String,
+}
+
+impl Report {
+    /// Assembles the report.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        dataset: &Dataset,
+        fit_runs: &[TrainingRun],
+        cross: [&CrossFit; 2],
+        cnn_folds: usize,
+        methods: &[Method],
+        eval_runs: &[&Run],
+        scores: &[RunScores],
+        options: &EvalOptions,
+        timings: Vec<(&str, f64)>,
+    ) -> Self {
+        let info = dataset.info();
+        let j = info.joint_count();
+        let count = |f: &dyn Fn(&Run) -> bool| dataset.runs().iter().filter(|r| f(r)).count();
+        let holdout = count(&|r| r.info().kind == RunKind::Nominal { split: Split::Holdout });
+        let attacks = count(&|r| r.info().attack().is_some());
+        let mut estimators = serde_json::Map::new();
+        for (e, name) in ["tr", "cnn"].iter().enumerate() {
+            let (rmse, mae) = errors_deg(fit_runs, &cross[e].out_of_fold, j);
+            let (in_rmse, in_mae) = errors_deg(fit_runs, &cross[e].in_sample, j);
+            let folds = if e == 0 { fit_runs.len() } else { cnn_folds };
+            estimators.insert(
+                name.to_string(),
+                json!({
+                    "rmse_deg": rmse, "mae_deg": mae, "rmse_deg_mean": mean(&rmse), "mae_deg_mean": mean(&mae),
+                    "in_sample_rmse_deg_mean": mean(&in_rmse), "in_sample_mae_deg_mean": mean(&in_mae),
+                    "in_sample_rmse_deg": in_rmse, "in_sample_mae_deg": in_mae,
+                    "out_of_sample": if folds == fit_runs.len() { "leave-one-run-out".to_string() } else { format!("{folds}-fold by run") },
+                    "description": cross[e].estimator.describe(),
+                }),
+            );
+        }
+        let mut method_values = serde_json::Map::new();
+        for (m, method) in methods.iter().enumerate() {
+            let tallies: Vec<&RunTally> = scores.iter().map(|s| &s.methods[m].tally).collect();
+            let nominal: Vec<&RunTally> = eval_runs
+                .iter()
+                .zip(&tallies)
+                .filter(|(r, _)| matches!(r.info().kind, RunKind::Nominal { .. }))
+                .map(|(_, t)| *t)
+                .collect();
+            let tested: u64 = scores.iter().map(|s| s.methods[m].tested).sum();
+            let nll = scores.iter().map(|s| s.methods[m].nll).sum::<f64>() / tested.max(1) as f64;
+            let log_vol = scores.iter().map(|s| s.methods[m].log_vol).sum::<f64>() / tested.max(1) as f64;
+            let parts = method.detector.parts();
+            method_values.insert(
+                method.name.to_string(),
+                json!({
+                    "estimator": if method.estimator == 0 { "tr" } else { "cnn" },
+                    "residuals": parts.residuals.kind().name(),
+                    "nll": nll, "log_vol": log_vol, "nll_frames": tested,
+                    "threshold": parts.threshold.value, "chi2_threshold": parts.threshold.chi2,
+                    "false_alarm_rate": false_alarm_rate(nominal.iter().copied()),
+                    "false_alarm_rate_all_clean_frames": false_alarm_rate(tallies.iter().copied()),
+                    "attacks": attack_groups(eval_runs, &tallies),
+                    "residual_model": parts.residuals.describe(),
+                }),
+            );
+        }
+        let settings = cnn_settings(options.quick, info.width);
+        let json = json!({
+            "schema": "vistr-eval/1",
+            "dataset": {
+                "robot": info.robot, "joints": info.joints, "height": info.height, "width": info.width,
+                "cycle_length": info.cycle_length, "fit_runs": fit_runs.len(), "holdout_runs": holdout,
+                "attack_runs": attacks, "path": dataset.root().display().to_string(),
+                "simulated_seed": options.data.is_none().then_some(options.seed),
+            },
+            "alpha": methods[0].detector.threshold().alpha,
+            "threshold_rule": options.threshold.name(),
+            "cnn_settings": {
+                "downsample": settings.downsample, "frame_stride": settings.frame_stride,
+                "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
+                "max_epochs": settings.max_epochs, "patience": settings.patience, "cross_fit_folds": cnn_folds,
+            },
+            "estimators": estimators,
+            "methods": method_values,
+            "timings_s": timings.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
+        });
+        let markdown = markdown(&json);
+        Self { json, markdown }
+    }
+
+    /// Lists the figures in both files.
+    pub fn add_figures(&mut self, files: &[String]) {
+        self.json["figures"] = json!(files);
+        let _ = writeln!(self.markdown, "\n## Figures\n");
+        for f in files {
+            let _ = writeln!(self.markdown, "![{f}]({f})\n");
+        }
+    }
+
+    /// `report.md`.
+    pub fn markdown(&self) -> &str {
+        &self.markdown
+    }
+
+    /// Writes `report.json` and `report.md` into `out` (each atomically).
+    pub fn write(&self, out: &Path) -> Result<(), String> {
+        let text = serde_json::to_string_pretty(&self.json).map_err(|e| e.to_string())?;
+        model_file::write_atomically(&out.join("report.json"), text.as_bytes()).map_err(|e| e.to_string())?;
+        model_file::write_atomically(&out.join("report.md"), self.markdown.as_bytes()).map_err(|e| e.to_string())
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Per-joint RMSE and MAE (degrees) of estimates against the reported angles.
+fn errors_deg(runs: &[TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut sq, mut abs, mut n) = (vec![0.0; j], vec![0.0; j], 0usize);
+    for (run, e) in runs.iter().zip(estimates) {
+        for (k, (a, b)) in run.reported.iter().zip(e).enumerate() {
+            let d = (a - b).to_degrees();
+            sq[k % j] += d * d;
+            abs[k % j] += d.abs();
+        }
+        n += run.frames();
+    }
+    let n = n.max(1) as f64;
+    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
+}
+
+/// Attack runs grouped by type, profile and severity.
+fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
+    let mut groups: BTreeMap<(String, String, String), (Option<f64>, Vec<&RunTally>)> = BTreeMap::new();
+    for (run, tally) in runs.iter().zip(tallies) {
+        if let Some(a) = run.info().attack() {
+            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
+            let severity = a.severity_cm.map_or(String::new(), |s| format!("{s:010.4}"));
+            let entry =
+                groups.entry((a.kind.as_str().to_string(), profile, severity)).or_insert((a.severity_cm, Vec::new()));
+            entry.1.push(tally);
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((kind, profile, _), (severity, group))| {
+            let s = AttackSummary::from_runs(kind.clone(), severity, &group);
+            json!({
+                "type": kind, "profile": profile, "severity_cm": severity, "runs": s.runs,
+                "detected_runs": s.detected_runs, "alarm_frequency": s.alarm_frequency,
+                "false_data_alarm_frequency": s.deviating_alarm_frequency, "false_data_frames": s.deviating_frames,
+                "detection_delay_frames": s.detection_delay_frames,
+            })
+        })
+        .collect()
+}
+
+fn num(v: &Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.3}"))
+}
+
+fn rate(v: &Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.4}"))
+}
+
+fn markdown(r: &Value) -> String {
+    let mut md = String::new();
+    let d = &r["dataset"];
+    let _ = writeln!(md, "# vistr evaluation\n");
+    let _ = writeln!(
+        md,
+        "Dataset `{}`: {}, {} x {} masks, T = {}, {} fit runs, {} holdout runs, {} attack runs. \
+         alpha = {}, thresholds {} (equal empirical false-alarm rate on leave-run-out nominal data when calibrated).\n",
+        d["path"].as_str().unwrap_or(""),
+        d["robot"].as_str().unwrap_or(""),
+        d["height"],
+        d["width"],
+        d["cycle_length"],
+        d["fit_runs"],
+        d["holdout_runs"],
+        d["attack_runs"],
+        r["alpha"],
+        r["threshold_rule"].as_str().unwrap_or("")
+    );
+    let joints: Vec<String> = d["joints"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str()).map(String::from).collect())
+        .unwrap_or_default();
+    let _ = writeln!(md, "## State estimators: joint-angle error (degrees)\n");
+    let _ = writeln!(
+        md,
+        "| estimator | out of sample | {} | mean RMSE | mean MAE | in-sample mean RMSE / MAE | paper (in sample) RMSE / MAE |",
+        joints.iter().map(|j| format!("RMSE {j}")).collect::<Vec<_>>().join(" | ")
+    );
+    let _ = writeln!(md, "|---|---|{}---|---|---|---|", "---|".repeat(joints.len()));
+    for (name, paper_rmse, paper_mae) in PAPER_ESTIMATORS {
+        let e = &r["estimators"][name];
+        let per_joint: Vec<String> = e["rmse_deg"].as_array().map(|a| a.iter().map(num).collect()).unwrap_or_default();
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {} | {} | {} / {} | {paper_rmse} / {paper_mae} |",
+            e["out_of_sample"].as_str().unwrap_or(""),
+            per_joint.join(" | "),
+            num(&e["rmse_deg_mean"]),
+            num(&e["mae_deg_mean"]),
+            num(&e["in_sample_rmse_deg_mean"]),
+            num(&e["in_sample_mae_deg_mean"])
+        );
+    }
+    let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
+    let _ = writeln!(
+        md,
+        "NLL and log-VOL are means over the holdout frames, in degree units (the paper's); the false-alarm rate is the share of holdout frames flagged.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| method | NLL | log-VOL | paper NLL | paper log-VOL | threshold | chi2 quantile | false-alarm rate | incl. clean attack-run frames |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    for (name, paper_nll, paper_vol) in PAPER_METHODS {
+        let m = &r["methods"][name];
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {paper_nll} | {paper_vol} | {} | {} | {} | {} |",
+            num(&m["nll"]),
+            num(&m["log_vol"]),
+            num(&m["threshold"]),
+            num(&m["chi2_threshold"]),
+            rate(&m["false_alarm_rate"]),
+            rate(&m["false_alarm_rate_all_clean_frames"])
+        );
+    }
+    let _ = writeln!(md, "\n## Attacks\n");
+    let _ = writeln!(
+        md,
+        "Alarm frequency after the onset, and over the attacked frames whose reported angles differ from `truth.csv` by more than on any clean frame (\"false data\"); compare both with the false-alarm rate above. A run counts as detected with any alarm after its onset; the delay of an undetected run is censored at its attacked frames.\n"
+    );
+    let _ =
+        writeln!(md, "| attack | severity | runs | method | detected | alarm freq. | on false data | delay (frames) |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    let first = &r["methods"]["vistr-gp"]["attacks"];
+    for (g, group) in first.as_array().into_iter().flatten().enumerate() {
+        for (name, _, _) in PAPER_METHODS {
+            let a = &r["methods"][name]["attacks"][g];
+            let _ = writeln!(
+                md,
+                "| {} {} | {} | {} | {name} | {} | {} | {} | {} |",
+                group["type"].as_str().unwrap_or(""),
+                group["profile"].as_str().unwrap_or(""),
+                group["severity_cm"].as_f64().map_or("-".into(), |s| format!("{s} cm")),
+                group["runs"],
+                a["detected_runs"],
+                rate(&a["alarm_frequency"]),
+                rate(&a["false_data_alarm_frequency"]),
+                a["detection_delay_frames"].as_f64().map_or("-".into(), |x| format!("{x:.1}"))
+            );
+        }
+    }
+    let c = &r["cnn_settings"];
+    let _ = writeln!(
+        md,
+        "\nCNN training: masks downsampled by {} (block average), every {}th frame, batches of {}, Adam lr {}, at most {} epochs with patience {}, cross-fitted in {} folds by run.\n",
+        c["downsample"],
+        c["frame_stride"],
+        c["batch_size"],
+        c["learning_rate"],
+        c["max_epochs"],
+        c["patience"],
+        c["cross_fit_folds"]
+    );
+    let _ = writeln!(md, "## Timings (s, 2 cores)\n");
+    for (k, v) in r["timings_s"].as_object().into_iter().flatten() {
+        let _ = writeln!(md, "- {k}: {}", v.as_f64().map_or("-".into(), |x| format!("{x:.1}")));
+    }
+    md
+}

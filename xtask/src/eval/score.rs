@@ -1,0 +1,182 @@
+//! Streams the evaluation runs through the four detectors at once: masks are
+//! decoded once and each estimator runs once per frame (the CNN in batches).
+
+use faer::Side;
+use rayon::prelude::*;
+use vistr_data::{Mask, Run, RunKind};
+use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
+
+use super::Method;
+
+/// Frames decoded and estimated together.
+const CHUNK: usize = 256;
+
+/// One method's scores on one run.
+#[derive(Clone, Debug)]
+pub struct MethodRun {
+    /// Alarms, delays.
+    pub tally: RunTally,
+    /// Sum over tested frames of the NLL (degree units).
+    pub nll: f64,
+    /// Sum over tested frames of `½ log|Σ̂_t|` (degree units).
+    pub log_vol: f64,
+    /// Tested frames.
+    pub tested: u64,
+    /// Per frame (for figures): statistic, residual, predictive mean, predictive sd (degrees).
+    pub series: Vec<FrameSeries>,
+}
+
+/// What a figure needs of one frame.
+#[derive(Clone, Debug, Default)]
+pub struct FrameSeries {
+    /// `g_t`.
+    pub statistic: Option<f64>,
+    /// Residual, degrees.
+    pub residual: Option<Vec<f64>>,
+    /// Predictive mean, degrees.
+    pub mean: Option<Vec<f64>>,
+    /// Predictive sd per joint, degrees.
+    pub sd: Option<Vec<f64>>,
+}
+
+/// A run's scores under every method, and its estimates (degrees) for the figures.
+#[derive(Clone, Debug)]
+pub struct RunScores {
+    /// Per method, in the order of `methods`.
+    pub methods: Vec<MethodRun>,
+}
+
+/// `½ log|Σ|` of a detector's `Σ` in degrees² (`+ J ln(180/π)` from radians).
+fn half_log_det_deg(detector: &Detector) -> f64 {
+    let sigma = detector.sigma();
+    let j = sigma.nrows();
+    let l = sigma.llt(Side::Lower).map(|c| c.L().to_owned());
+    let half = l.map_or(f64::NAN, |l| (0..j).map(|i| l[(i, i)].ln()).sum::<f64>());
+    half + j as f64 * (180.0 / std::f64::consts::PI).ln()
+}
+
+/// Scores every run (in parallel over runs).
+pub fn score_runs(runs: &[&Run], methods: &[Method]) -> Result<Vec<RunScores>, String> {
+    let limit = metrics::false_data_limit_deg(runs);
+    let frames: usize = runs.iter().map(|r| r.len()).sum();
+    let progress = super::bar(frames as u64, "detecting (4 methods)");
+    let scores = runs.par_iter().map(|run| score_run(run, methods, limit, &progress)).collect();
+    progress.finish_and_clear();
+    scores
+}
+
+fn score_run(
+    run: &Run,
+    methods: &[Method],
+    limit: Option<f64>,
+    progress: &indicatif::ProgressBar,
+) -> Result<RunScores, String> {
+    let onset = run.info().attack().map(|a| a.onset_frame as u64);
+    let nominal = matches!(run.info().kind, RunKind::Nominal { .. });
+    let mut streams =
+        methods.iter().map(|m| m.detector.stream()).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let half_log_det: Vec<f64> = methods.iter().map(|m| half_log_det_deg(&m.detector)).collect();
+    let sigma_diag: Vec<Vec<f64>> = methods
+        .iter()
+        .map(|m| {
+            let s = m.detector.sigma();
+            (0..s.nrows()).map(|c| s[(c, c)]).collect()
+        })
+        .collect();
+    let mut out: Vec<MethodRun> = methods
+        .iter()
+        .map(|_| MethodRun {
+            tally: RunTally::new(run.id(), onset),
+            nll: 0.0,
+            log_vol: 0.0,
+            tested: 0,
+            series: Vec::new(),
+        })
+        .collect();
+    let j = methods[0].detector.joints();
+    let estimators: Vec<&Estimator> = [0, 1]
+        .iter()
+        .map(|&e| {
+            &methods
+                .iter()
+                .find(|m| m.estimator == e)
+                .expect("both estimators are evaluated")
+                .detector
+                .parts()
+                .estimator
+        })
+        .collect();
+    let mut masks = run.masks();
+    let mut k = 0usize;
+    loop {
+        let chunk: Vec<Mask> = masks.by_ref().take(CHUNK).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+        if chunk.is_empty() {
+            break;
+        }
+        let estimates: Vec<Vec<Vec<f64>>> = estimators.iter().map(|e| estimate_batch(e, &chunk, j)).collect();
+        for (i, mask) in chunk.iter().enumerate() {
+            let input = FrameInput { mask, reported: run.reported().frame(k), time_s: run.times()[k] };
+            let deviating = metrics::is_false_data(run, k, limit);
+            for (m, method) in methods.iter().enumerate() {
+                let estimate = &estimates[method.estimator][i];
+                let report = if estimate.is_empty() {
+                    streams[m].push(input)
+                } else {
+                    streams[m].push_estimated(input, estimate)
+                };
+                record(&mut out[m], k, &report, deviating, nominal, half_log_det[m], &sigma_diag[m]);
+            }
+            k += 1;
+        }
+        progress.inc(chunk.len() as u64);
+    }
+    Ok(RunScores { methods: out })
+}
+
+/// Estimates of a chunk of masks (radians); an empty row where the estimator
+/// refused a mask (the stream then reports the frame itself).
+fn estimate_batch(estimator: &Estimator, masks: &[Mask], j: usize) -> Vec<Vec<f64>> {
+    if let Estimator::Cnn(model) = estimator {
+        let (h, w) = model.mask_size();
+        if masks.iter().all(|m| (m.height(), m.width()) == (h, w))
+            && let Ok(rows) = model.predict_batch(masks)
+        {
+            return rows;
+        }
+    }
+    masks
+        .iter()
+        .map(|mask| {
+            let mut e = vec![0.0; j];
+            if estimator.estimate_into(mask, &mut e).is_ok() { e } else { Vec::new() }
+        })
+        .collect()
+}
+
+fn record(
+    out: &mut MethodRun,
+    k: usize,
+    report: &FrameReport,
+    deviating: bool,
+    nominal: bool,
+    half_log_det: f64,
+    sigma_diag: &[f64],
+) {
+    out.tally.add(k as u64, report, deviating);
+    let deg = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>());
+    let j = sigma_diag.len();
+    if let (Some(g), Some(omega)) = (report.statistic, report.omega)
+        && nominal
+    {
+        let half_log_vol = 0.5 * j as f64 * omega.ln() + half_log_det;
+        out.log_vol += half_log_vol;
+        out.nll += 0.5 * j as f64 * (2.0 * std::f64::consts::PI).ln() + half_log_vol + 0.5 * g;
+        out.tested += 1;
+    }
+    out.series.push(FrameSeries {
+        statistic: report.statistic,
+        residual: deg(&report.residual),
+        mean: deg(&report.predictive_mean),
+        sd: report.omega.map(|o| sigma_diag.iter().map(|s| (o * s).sqrt().to_degrees()).collect()),
+    });
+}
