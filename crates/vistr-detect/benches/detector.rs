@@ -41,6 +41,19 @@ fn bench_stream(c: &mut Criterion) {
             alarms
         })
     });
+    // The parts, for comparison: the vision estimate alone, and the mask's
+    // foreground count (the plausibility check).
+    let estimator = &detector.parts().estimator;
+    group.bench_function("estimate_only/480x640", |b| {
+        let mut out = vec![0.0; j];
+        b.iter(|| {
+            for mask in &masks {
+                vistr_detect::StateEstimator::estimate_into(estimator, mask, &mut out).expect("estimate");
+            }
+            out[0]
+        })
+    });
+    group.bench_function("count_ones_only/480x640", |b| b.iter(|| masks.iter().map(|m| m.count_ones()).sum::<usize>()));
     group.finish();
 }
 

@@ -11,7 +11,7 @@ use crate::estimator::{Estimator, StateEstimator};
 use crate::fit::FitSummary;
 use crate::frame::{Degradation, FrameInput, FrameReport};
 use crate::recent::Recent;
-use crate::residuals::Residuals;
+use crate::residuals::{Prototype, Residuals};
 use crate::threshold::Threshold;
 
 /// What the detector was fitted for: the cell's robot, joints and camera.
@@ -56,6 +56,8 @@ pub struct Detector {
     parts: DetectorParts,
     /// `Σ⁻¹`, `J x J` row-major, for the per-joint contributions.
     sigma_inverse: Vec<f64>,
+    /// Cloned into every new stream.
+    prototype: Prototype,
 }
 
 impl TryFrom<DetectorParts> for Detector {
@@ -88,9 +90,9 @@ impl TryFrom<DetectorParts> for Detector {
         let sigma = parts.residuals.sigma();
         let inverse = sigma.llt(faer::Side::Lower).map_err(|_| "Sigma is not positive definite".to_string())?.inverse();
         let sigma_inverse = (0..j * j).map(|k| inverse[(k / j, k % j)]).collect();
-        // A predictor must be constructible (weights precomputed now, not mid-stream).
-        parts.residuals.predictor().map_err(|e| e.to_string())?;
-        Ok(Self { parts, sigma_inverse })
+        // The predictive weights are computed once, here, not per stream.
+        let prototype = parts.residuals.prototype().map_err(|e| e.to_string())?;
+        Ok(Self { parts, sigma_inverse, prototype })
     }
 }
 
@@ -135,7 +137,7 @@ impl Detector {
     pub fn stream(&self) -> Result<DetectorStream<'_>> {
         Ok(DetectorStream {
             detector: self,
-            predictor: self.parts.residuals.predictor()?,
+            predictor: self.prototype.fresh(),
             tracker: CycleTracker::new(),
             recent: Recent::new(self.parts.cycle.memory(), self.joints()),
             next_index: 0,

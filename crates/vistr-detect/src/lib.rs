@@ -34,6 +34,6 @@ pub use estimator::{CrossFit, Estimator, EstimatorSettings, StateEstimator, Trai
 pub use fit::{DetectorSettings, FitStage, FitSummary};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use metrics::{AttackSummary, RunTally, false_alarm_rate};
-pub use residuals::{ResidualKind, Residuals};
+pub use residuals::{Prototype, ResidualKind, Residuals};
 pub use store::{MODEL_KIND, MODEL_VERSION};
 pub use threshold::{Calibration, Threshold, ThresholdRule};

@@ -93,6 +93,18 @@ impl Residuals {
         })
     }
 
+    /// A predictor to clone for every new stream: the MVGP's weights are
+    /// precomputed once (an `O(w³)` step) and shared by the clones.
+    ///
+    /// # Errors
+    /// As [`Residuals::predictor`].
+    pub fn prototype(&self) -> Result<Prototype> {
+        Ok(match self {
+            Self::Mvgp { model, config } => Prototype::Mvgp(model.one_step(config)?),
+            Self::Iid(m) => Prototype::Iid(m.one_step()?),
+        })
+    }
+
     /// One line on what was fitted (angles in degrees).
     pub fn describe(&self) -> String {
         match self {
@@ -114,5 +126,26 @@ impl Residuals {
             }
             Self::Iid(m) => format!("i.i.d. Gaussian from {} frames", m.samples()),
         }
+    }
+}
+
+/// A fresh one-step predictor, cheap to clone.
+#[derive(Clone, Debug)]
+pub enum Prototype {
+    /// The MVGP's (its weight table is shared between clones).
+    Mvgp(vistr_gp::MvgpPredictor),
+    /// The i.i.d. model's.
+    Iid(vistr_gp::IidPredictor),
+}
+
+impl Prototype {
+    /// A predictor at frame 0 of a new cycle.
+    pub fn fresh(&self) -> Box<dyn OneStepPredictor> {
+        let mut p: Box<dyn OneStepPredictor> = match self {
+            Self::Mvgp(p) => Box::new(p.clone()),
+            Self::Iid(p) => Box::new(p.clone()),
+        };
+        p.reset();
+        p
     }
 }

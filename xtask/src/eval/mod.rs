@@ -52,11 +52,7 @@ pub struct Method {
 /// whatever the mask size (candle's CPU training is the evaluation's
 /// bottleneck; see docs/cnn.md), fewer epochs with `--quick`.
 pub fn cnn_settings(quick: bool, width: usize) -> CnnSettings {
-    CnnSettings {
-        downsample: (width / 40).max(1),
-        max_epochs: if quick { 12 } else { 30 },
-        ..CnnSettings::default()
-    }
+    CnnSettings { downsample: (width / 40).max(1), max_epochs: if quick { 12 } else { 30 }, ..CnnSettings::default() }
 }
 
 /// A bar on standard error (hidden when it is not a terminal).
@@ -105,7 +101,13 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     timings.push(("tr_cross_fit", tr_seconds));
     let t = Instant::now();
     let cnn_folds = options.cnn_folds.clamp(2, runs.len());
-    let cnn = cross_fit("CNN cross-fit", &EstimatorSettings::Cnn(cnn_settings(options.quick, info.width)), &runs, j, cnn_folds)?;
+    let cnn = cross_fit(
+        "CNN cross-fit",
+        &EstimatorSettings::Cnn(cnn_settings(options.quick, info.width)),
+        &runs,
+        j,
+        cnn_folds,
+    )?;
     let cnn_seconds = t.elapsed().as_secs_f64();
     timings.push(("cnn_cross_fit", cnn_seconds));
 
@@ -193,8 +195,8 @@ fn load_fit_runs(dataset: &Dataset) -> Result<Vec<TrainingRun>, String> {
     Ok(runs)
 }
 
-/// The first run of each constant-profile replay severity, by severity.
-fn replay_groups<'a>(runs: &[&'a Run]) -> Vec<(f64, Vec<usize>)> {
+/// The constant-profile replay runs, grouped by severity (ascending).
+fn replay_groups(runs: &[&Run]) -> Vec<(f64, Vec<usize>)> {
     let mut groups: Vec<(f64, Vec<usize>)> = Vec::new();
     for (k, run) in runs.iter().enumerate() {
         let Some(a) = run.info().attack() else { continue };

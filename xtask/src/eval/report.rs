@@ -149,9 +149,12 @@ fn errors_deg(runs: &[TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f6
     (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
 }
 
+/// (type, profile, severity as a sortable string) → (severity, the group's tallies).
+type Groups<'a> = BTreeMap<(String, String, String), (Option<f64>, Vec<&'a RunTally>)>;
+
 /// Attack runs grouped by type, profile and severity.
 fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
-    let mut groups: BTreeMap<(String, String, String), (Option<f64>, Vec<&RunTally>)> = BTreeMap::new();
+    let mut groups: Groups<'_> = BTreeMap::new();
     for (run, tally) in runs.iter().zip(tallies) {
         if let Some(a) = run.info().attack() {
             let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
