@@ -242,8 +242,8 @@ impl DetectorStream<'_> {
             frame: index,
             cycle: self.tracker.cycle,
             phase: self.tracker.phase(index),
-            estimate: estimate.clone(),
-            residual: residual.clone(),
+            estimate: None,
+            residual: None,
             predictive_mean: None,
             omega: None,
             statistic: None,
@@ -281,6 +281,8 @@ impl DetectorStream<'_> {
         }
         report.degraded = if scored { None } else { degraded.or(Some(Degradation::PastHorizon)) };
         self.finish_frame(estimate.as_deref(), if scored { residual.as_deref() } else { None });
+        report.estimate = estimate;
+        report.residual = residual;
         report
     }
 

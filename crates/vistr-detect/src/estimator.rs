@@ -133,6 +133,20 @@ pub struct TrainingRun {
 }
 
 impl TrainingRun {
+    /// Reads a dataset run's masks and reported angles, calling `on_frame`
+    /// after each decoded mask (for progress bars).
+    ///
+    /// # Errors
+    /// The first mask that cannot be read.
+    pub fn from_run(run: &vistr_data::Run, mut on_frame: impl FnMut()) -> vistr_data::Result<Self> {
+        let mut masks = Vec::with_capacity(run.len());
+        for mask in run.masks() {
+            masks.push(mask?);
+            on_frame();
+        }
+        Ok(Self { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() })
+    }
+
     /// The number of frames.
     pub fn frames(&self) -> usize {
         self.masks.len()

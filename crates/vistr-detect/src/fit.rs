@@ -29,6 +29,7 @@ use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo};
 use crate::error::{DetectError, Result};
 use crate::estimator::{CrossFit, EstimatorSettings, TrainingRun};
+use crate::metrics::estimate_errors_deg;
 use crate::residuals::{ResidualKind, Residuals};
 use crate::threshold::{Threshold, ThresholdRule};
 
@@ -134,7 +135,7 @@ impl DetectorSettings {
         let cross =
             self.estimator.cross_fit(runs, j, folds, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
-        self.fit_cross_fitted(info, runs, cross, estimated, progress)
+        self.fit_checked(info, runs, cross, estimated, progress)
     }
 
     /// Fits the residual model and the threshold on an estimator already
@@ -151,8 +152,20 @@ impl DetectorSettings {
         estimated: f64,
         progress: &(dyn Fn(FitStage, usize, usize) + Sync),
     ) -> Result<Detector> {
-        let j = info.joints.len();
         self.check(&info, runs)?;
+        self.fit_checked(info, runs, cross, estimated, progress)
+    }
+
+    /// [`DetectorSettings::fit_cross_fitted`] once the settings and runs are checked.
+    fn fit_checked(
+        &self,
+        info: ModelInfo,
+        runs: &[TrainingRun],
+        cross: CrossFit,
+        estimated: f64,
+        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
+    ) -> Result<Detector> {
+        let j = info.joints.len();
         let consistent =
             |e: &[Vec<f64>]| e.len() == runs.len() && e.iter().zip(runs).all(|(e, r)| e.len() == r.reported.len());
         if !consistent(&cross.out_of_fold) || !consistent(&cross.in_sample) {
@@ -194,8 +207,8 @@ impl DetectorSettings {
             (most as f64 * self.plausible_pixels.1).ceil() as u64,
         );
 
-        let (out_rmse, out_mae) = errors_deg(runs, &cross.out_of_fold, j);
-        let (in_rmse, in_mae) = errors_deg(runs, &cross.in_sample, j);
+        let (out_rmse, out_mae) = estimate_errors_deg(runs, &cross.out_of_fold, j);
+        let (in_rmse, in_mae) = estimate_errors_deg(runs, &cross.in_sample, j);
         let sigma = model.sigma();
         let summary = FitSummary {
             fit_runs: runs.iter().map(|r| r.id.clone()).collect(),
@@ -292,19 +305,4 @@ impl DetectorSettings {
             .collect::<Result<Vec<_>>>()?;
         Ok(per_run.concat())
     }
-}
-
-/// Per-joint RMSE and MAE in degrees of `estimates` against the runs' reported angles.
-fn errors_deg(runs: &[TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f64>, Vec<f64>) {
-    let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
-    for (run, estimate) in runs.iter().zip(estimates) {
-        for (k, (a, e)) in run.reported.iter().zip(estimate).enumerate() {
-            let d = (a - e).to_degrees();
-            sq[k % j] += d * d;
-            abs[k % j] += d.abs();
-        }
-        count += run.frames();
-    }
-    let n = count.max(1) as f64;
-    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
 }

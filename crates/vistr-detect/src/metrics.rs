@@ -125,8 +125,8 @@ impl RunTally {
 
     /// The delay, censored at the number of attacked frames when undetected.
     pub fn censored_delay(&self) -> Option<u64> {
-        self.onset?;
-        Some(self.delay().unwrap_or(self.frames.saturating_sub(self.onset.unwrap_or(0))))
+        let onset = self.onset?;
+        Some(self.delay().unwrap_or(self.frames.saturating_sub(onset)))
     }
 }
 
@@ -140,6 +140,8 @@ pub fn rate((frames, alarms): (u64, u64)) -> Option<f64> {
 pub struct AttackSummary {
     /// `replay`, `injection`, ...
     pub kind: String,
+    /// The manifest's `profile` (`constant`, `ramp`, `step`), empty if none.
+    pub profile: String,
     /// The manifest's severity, if any.
     pub severity_cm: Option<f64>,
     /// Runs in the group.
@@ -158,10 +160,16 @@ pub struct AttackSummary {
 
 impl AttackSummary {
     /// Summarises the tallies of one group's runs.
-    pub fn from_runs(kind: impl Into<String>, severity_cm: Option<f64>, runs: &[&RunTally]) -> Self {
+    pub fn from_runs(
+        kind: impl Into<String>,
+        profile: impl Into<String>,
+        severity_cm: Option<f64>,
+        runs: &[&RunTally],
+    ) -> Self {
         let mean = |values: Vec<f64>| (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64);
         Self {
             kind: kind.into(),
+            profile: profile.into(),
             severity_cm,
             runs: runs.len(),
             detected_runs: runs.iter().filter(|r| r.delay().is_some()).count(),
@@ -171,6 +179,41 @@ impl AttackSummary {
             deviating_frames: runs.iter().map(|r| r.deviating.0).sum(),
         }
     }
+}
+
+/// The attack runs among `runs` (with their tallies), grouped by type,
+/// profile and severity, in that order.
+pub fn attack_summaries(runs: &[&vistr_data::Run], tallies: &[&RunTally]) -> Vec<AttackSummary> {
+    type Key = (String, String, Option<u64>);
+    let mut groups: std::collections::BTreeMap<Key, (Option<f64>, Vec<&RunTally>)> = Default::default();
+    for (run, tally) in runs.iter().zip(tallies) {
+        if let Some(a) = run.info().attack() {
+            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
+            // Severities are non-negative, so their bits sort like their values.
+            let key = (a.kind.as_str().to_string(), profile, a.severity_cm.map(f64::to_bits));
+            groups.entry(key).or_insert((a.severity_cm, Vec::new())).1.push(tally);
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((kind, profile, _), (severity, group))| AttackSummary::from_runs(kind, profile, severity, &group))
+        .collect()
+}
+
+/// Per-joint RMSE and MAE in degrees of `estimates` (per run, frames x `j`,
+/// radians) against the runs' reported angles.
+pub fn estimate_errors_deg(runs: &[crate::TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
+    for (run, estimate) in runs.iter().zip(estimates) {
+        for (k, (a, e)) in run.reported.iter().zip(estimate).enumerate() {
+            let d = (a - e).to_degrees();
+            sq[k % j] += d * d;
+            abs[k % j] += d.abs();
+        }
+        count += run.frames();
+    }
+    let n = count.max(1) as f64;
+    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
 }
 
 /// The false-alarm rate over the clean frames of `runs`.
@@ -212,7 +255,7 @@ mod tests {
         assert_eq!(hit.deviating, (3, 2));
         assert_eq!((hit.first_alarm, hit.delay()), (Some(2), Some(2)));
         assert_eq!((miss.delay(), miss.censored_delay()), (None, Some(5)));
-        let s = AttackSummary::from_runs("replay", Some(1.0), &[&hit, &miss]);
+        let s = AttackSummary::from_runs("replay", "constant", Some(1.0), &[&hit, &miss]);
         assert_eq!((s.runs, s.detected_runs), (2, 1));
         assert!((s.detection_delay_frames.unwrap() - 3.5).abs() < 1e-12);
         assert!((s.alarm_frequency.unwrap() - 0.25).abs() < 1e-12);

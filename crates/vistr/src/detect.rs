@@ -1,6 +1,5 @@
 //! `vistr detect`: stream runs through a fitted detector, one CSV row per frame.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::process::ExitCode;
@@ -8,7 +7,7 @@ use std::process::ExitCode;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use vistr_data::{CacheLocation, Dataset, Run, RunKind, model_file};
-use vistr_detect::{AttackSummary, Detector, FrameInput, RunTally, false_alarm_rate, metrics};
+use vistr_detect::{Detector, FrameInput, RunTally, attack_summaries, false_alarm_rate, metrics};
 
 use crate::fit::{bar, open_dataset};
 
@@ -195,17 +194,8 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         rate(false_alarm_rate(nominal.iter().copied())),
         rate(false_alarm_rate(tallies.iter().copied()))
     );
-    let mut groups: BTreeMap<(String, String), Vec<&RunTally>> = BTreeMap::new();
-    let mut severities = BTreeMap::new();
-    for (run, t) in runs.iter().zip(tallies) {
-        if let Some(a) = run.info().attack() {
-            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
-            let key = (format!("{} {profile}", a.kind.as_str()), format!("{:08.3}", a.severity_cm.unwrap_or(-1.0)));
-            severities.insert(key.clone(), a.severity_cm);
-            groups.entry(key).or_default().push(t);
-        }
-    }
-    if groups.is_empty() {
+    let summaries = attack_summaries(runs, tallies);
+    if summaries.is_empty() {
         return;
     }
     if let Some(limit) = deviation_deg {
@@ -217,11 +207,10 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
         "attack", "severity", "runs", "detected", "alarm freq", "freq false data", "delay (mean)"
     );
-    for (key, group) in &groups {
-        let s = AttackSummary::from_runs(key.0.clone(), severities[key], group);
+    for s in &summaries {
         println!(
             "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
-            s.kind,
+            format!("{} {}", s.kind, s.profile),
             s.severity_cm.map_or("-".into(), |c| format!("{c} cm")),
             s.runs,
             s.detected_runs,

@@ -42,15 +42,11 @@ fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocatio
     }
     let frames: usize = fit_runs.iter().map(|r| r.len()).sum();
     let reading = bar(frames as u64, "reading fit masks");
-    let mut runs = Vec::with_capacity(fit_runs.len());
-    for run in &fit_runs {
-        let mut masks = Vec::with_capacity(run.len());
-        for mask in run.masks() {
-            masks.push(mask.map_err(|e| e.to_string())?);
-            reading.inc(1);
-        }
-        runs.push(TrainingRun { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() });
-    }
+    let runs = fit_runs
+        .iter()
+        .map(|run| TrainingRun::from_run(run, || reading.inc(1)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| e.to_string())?;
     reading.finish_and_clear();
     println!(
         "fitting on {} nominal runs ({frames} frames of {} x {}, {} joints), residuals {}, threshold {} at alpha = {}",

@@ -180,19 +180,10 @@ fn simulated(quick: bool, seed: u64) -> Result<PathBuf, String> {
 
 fn load_fit_runs(dataset: &Dataset) -> Result<Vec<TrainingRun>, String> {
     let fit: Vec<&Run> = dataset.fit_runs().collect();
-    let frames: usize = fit.iter().map(|r| r.len()).sum();
-    let progress = bar(frames as u64, "reading fit masks");
-    let mut runs = Vec::new();
-    for run in fit {
-        let mut masks = Vec::with_capacity(run.len());
-        for mask in run.masks() {
-            masks.push(mask.map_err(|e| e.to_string())?);
-            progress.inc(1);
-        }
-        runs.push(TrainingRun { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() });
-    }
+    let progress = bar(fit.iter().map(|r| r.len()).sum::<usize>() as u64, "reading fit masks");
+    let runs = fit.iter().map(|run| TrainingRun::from_run(run, || progress.inc(1))).collect::<Result<Vec<_>, _>>();
     progress.finish_and_clear();
-    Ok(runs)
+    runs.map_err(|e| e.to_string())
 }
 
 /// The constant-profile replay runs, grouped by severity (ascending).
@@ -232,36 +223,23 @@ fn draw_figures(
         files.push(figures::residuals(out, eval_runs[k], &scores[k], &tr_methods, names, &name)?);
     }
     let method_names: Vec<&str> = methods.iter().map(|m| m.name).collect();
-    let mean = |v: Vec<f64>| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
-    let frequency: Vec<Vec<f64>> = (0..methods.len())
+    // Per method and severity: the group's summary (alarm frequency on false data, delay).
+    let summaries: Vec<Vec<vistr_detect::AttackSummary>> = (0..methods.len())
         .map(|m| {
             groups
                 .iter()
-                .map(|(_, ks)| {
-                    mean(
-                        ks.iter()
-                            .filter_map(|&k| vistr_detect::metrics::rate(scores[k].methods[m].tally.deviating))
-                            .collect(),
-                    )
+                .map(|(severity, ks)| {
+                    let tallies: Vec<&vistr_detect::RunTally> =
+                        ks.iter().map(|&k| &scores[k].methods[m].tally).collect();
+                    vistr_detect::AttackSummary::from_runs("replay", "constant", Some(*severity), &tallies)
                 })
                 .collect()
         })
         .collect();
-    let delay: Vec<Vec<f64>> = (0..methods.len())
-        .map(|m| {
-            groups
-                .iter()
-                .map(|(_, ks)| {
-                    mean(
-                        ks.iter()
-                            .filter_map(|&k| scores[k].methods[m].tally.censored_delay())
-                            .map(|d| d as f64)
-                            .collect(),
-                    )
-                })
-                .collect()
-        })
-        .collect();
+    let frequency: Vec<Vec<f64>> =
+        summaries.iter().map(|g| g.iter().map(|s| s.deviating_alarm_frequency.unwrap_or(0.0)).collect()).collect();
+    let delay: Vec<Vec<f64>> =
+        summaries.iter().map(|g| g.iter().map(|s| s.detection_delay_frames.unwrap_or(0.0)).collect()).collect();
     let false_alarm: Vec<f64> = (0..methods.len())
         .map(|m| {
             let nominal = eval_runs

@@ -1,12 +1,12 @@
 //! `report.json` (schema `vistr-eval/1`) and `report.md`.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
-use vistr_detect::{AttackSummary, CrossFit, RunTally, TrainingRun, false_alarm_rate};
+use vistr_detect::metrics::estimate_errors_deg;
+use vistr_detect::{CrossFit, RunTally, TrainingRun, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
 use super::{EvalOptions, Method, cnn_settings};
@@ -43,8 +43,8 @@ impl Report {
         let attacks = count(&|r| r.info().attack().is_some());
         let mut estimators = serde_json::Map::new();
         for (e, name) in ["tr", "cnn"].iter().enumerate() {
-            let (rmse, mae) = errors_deg(fit_runs, &cross[e].out_of_fold, j);
-            let (in_rmse, in_mae) = errors_deg(fit_runs, &cross[e].in_sample, j);
+            let (rmse, mae) = estimate_errors_deg(fit_runs, &cross[e].out_of_fold, j);
+            let (in_rmse, in_mae) = estimate_errors_deg(fit_runs, &cross[e].in_sample, j);
             let folds = if e == 0 { fit_runs.len() } else { cnn_folds };
             estimators.insert(
                 name.to_string(),
@@ -134,42 +134,13 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-/// Per-joint RMSE and MAE (degrees) of estimates against the reported angles.
-fn errors_deg(runs: &[TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f64>, Vec<f64>) {
-    let (mut sq, mut abs, mut n) = (vec![0.0; j], vec![0.0; j], 0usize);
-    for (run, e) in runs.iter().zip(estimates) {
-        for (k, (a, b)) in run.reported.iter().zip(e).enumerate() {
-            let d = (a - b).to_degrees();
-            sq[k % j] += d * d;
-            abs[k % j] += d.abs();
-        }
-        n += run.frames();
-    }
-    let n = n.max(1) as f64;
-    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
-}
-
-/// (type, profile, severity as a sortable string) → (severity, the group's tallies).
-type Groups<'a> = BTreeMap<(String, String, String), (Option<f64>, Vec<&'a RunTally>)>;
-
-/// Attack runs grouped by type, profile and severity.
+/// The attack groups of `runs`, as the schema's `attacks` list.
 fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
-    let mut groups: Groups<'_> = BTreeMap::new();
-    for (run, tally) in runs.iter().zip(tallies) {
-        if let Some(a) = run.info().attack() {
-            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
-            let severity = a.severity_cm.map_or(String::new(), |s| format!("{s:010.4}"));
-            let entry =
-                groups.entry((a.kind.as_str().to_string(), profile, severity)).or_insert((a.severity_cm, Vec::new()));
-            entry.1.push(tally);
-        }
-    }
-    groups
+    attack_summaries(runs, tallies)
         .into_iter()
-        .map(|((kind, profile, _), (severity, group))| {
-            let s = AttackSummary::from_runs(kind.clone(), severity, &group);
+        .map(|s| {
             json!({
-                "type": kind, "profile": profile, "severity_cm": severity, "runs": s.runs,
+                "type": s.kind, "profile": s.profile, "severity_cm": s.severity_cm, "runs": s.runs,
                 "detected_runs": s.detected_runs, "alarm_frequency": s.alarm_frequency,
                 "false_data_alarm_frequency": s.deviating_alarm_frequency, "false_data_frames": s.deviating_frames,
                 "detection_delay_frames": s.detection_delay_frames,

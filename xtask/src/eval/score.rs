@@ -39,7 +39,7 @@ pub struct FrameSeries {
     pub sd: Option<Vec<f64>>,
 }
 
-/// A run's scores under every method, and its estimates (degrees) for the figures.
+/// A run's scores under every method.
 #[derive(Clone, Debug)]
 pub struct RunScores {
     /// Per method, in the order of `methods`.
