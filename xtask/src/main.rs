@@ -3,10 +3,11 @@
 //! Run as `cargo xtask <command>`; see `cargo xtask --help`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod eval;
 
 #[derive(Parser)]
@@ -35,18 +36,36 @@ enum Task {
         /// Seed of the simulated data.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Cross-fitting folds of the CNN (TR leaves each fit run out).
-        #[arg(long, default_value_t = 2)]
-        cnn_folds: usize,
     },
-    /// Run the criterion benchmarks on 2 threads, as CI and users measure them.
+    /// The benchmark suite on 2 threads: criterion benchmarks, end-to-end
+    /// figures, bench.json, and the comparison with a baseline.
     Bench {
-        /// Only this package's benchmarks (default: every package that has some).
+        /// Criterion's quick mode and the small preset's fit (about 5 minutes; what CI runs).
+        #[arg(long)]
+        quick: bool,
+        /// Write the figures to this bench.json.
+        #[arg(long, value_name = "FILE")]
+        save: Option<PathBuf>,
+        /// Compare with this bench.json; exit 1 when a normalised figure is worse by more than --factor.
+        #[arg(long, value_name = "FILE")]
+        compare: Option<PathBuf>,
+        /// The tolerated slowdown of a normalised figure (CI machines are noisy).
+        #[arg(long, default_value_t = 2.0)]
+        factor: f64,
+        /// Only this package's criterion benchmarks (no end-to-end figures).
         #[arg(long, short)]
         package: Option<String>,
-        /// Extra arguments passed to criterion (after `--`).
+        /// Extra arguments passed to criterion (after `--`), e.g. a filter.
         #[arg(last = true)]
         criterion_args: Vec<String>,
+    },
+    /// How cost grows with T, H x W and N: timings at several sizes and their exponents (docs/performance.md).
+    Scaling,
+    /// (internal) The end-to-end fit of `cargo xtask bench`, in its own process.
+    #[command(hide = true)]
+    BenchProbeFit {
+        #[arg(long, value_name = "DIR")]
+        data: PathBuf,
     },
 }
 
@@ -59,12 +78,14 @@ enum ThresholdArg {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let root = workspace_root();
+    // Paths on the command line are relative to where it was typed.
+    let invocation = std::env::current_dir().unwrap_or_else(|_| root.clone());
     if let Err(message) = std::env::set_current_dir(&root) {
         eprintln!("error: cannot enter the workspace root {}: {message}", root.display());
         return ExitCode::FAILURE;
     }
     let result = match cli.command {
-        Task::Eval { data, out, quick, threshold, seed, cnn_folds } => eval::run(&eval::EvalOptions {
+        Task::Eval { data, out, quick, threshold, seed } => eval::run(&eval::EvalOptions {
             data,
             out: if out.is_absolute() { out } else { root.join(out) },
             quick,
@@ -73,9 +94,25 @@ fn main() -> ExitCode {
                 ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
             },
             seed,
-            cnn_folds,
         }),
-        Task::Bench { package, criterion_args } => bench(package.as_deref(), &criterion_args),
+        Task::Bench { quick, save, compare, factor, package, criterion_args } => {
+            let absolute = |p: PathBuf| if p.is_absolute() { p } else { invocation.join(p) };
+            let options = bench::BenchOptions {
+                quick,
+                save: save.map(absolute),
+                compare: compare.map(absolute),
+                factor,
+                package,
+                criterion_args,
+            };
+            match bench::run(&options, &root) {
+                Ok(true) => Ok(()),
+                Ok(false) => return ExitCode::FAILURE,
+                Err(e) => Err(e),
+            }
+        }
+        Task::BenchProbeFit { data } => bench::fit_probe(&data),
+        Task::Scaling => bench::scaling(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -89,18 +126,4 @@ fn main() -> ExitCode {
 /// The workspace root: xtask lives in `<root>/xtask`.
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask sits one level below the workspace root").to_path_buf()
-}
-
-fn bench(package: Option<&str>, criterion_args: &[String]) -> Result<(), String> {
-    let mut command = Command::new(env!("CARGO"));
-    command.arg("bench");
-    match package {
-        Some(package) => command.args(["-p", package]),
-        None => command.arg("--workspace"),
-    };
-    command.arg("--").args(criterion_args);
-    // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
-    command.env("RAYON_NUM_THREADS", "2");
-    let status = command.status().map_err(|e| format!("cannot run cargo bench: {e}"))?;
-    if status.success() { Ok(()) } else { Err(format!("cargo bench failed ({status})")) }
 }

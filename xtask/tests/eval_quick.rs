@@ -1,6 +1,7 @@
 //! `cargo xtask eval --quick` as a smoke test: it runs end to end, the report
 //! has the schema's keys, the figures exist, and the 5 cm replays and the
-//! step injections are detected well above the false-alarm rate by TR + i.i.d.
+//! step injections are detected well above the false-alarm rate by TR + i.i.d.,
+//! and every method's held-out false-alarm rate is near its alpha.
 
 use std::process::Command;
 
@@ -39,6 +40,11 @@ fn quick_evaluation_writes_the_report_and_sees_the_large_attacks() {
         for key in ["estimator", "residuals", "nll", "log_vol", "threshold", "false_alarm_rate", "attacks"] {
             assert!(!m[key].is_null(), "methods.{method}.{key}");
         }
+        // Each residual model describes its deployed estimator: with thresholds
+        // calibrated at alpha = 0.005, held-out nominal frames alarm at about
+        // that rate (about 3,000 frames here: 0.02 is 6 sd above it).
+        let far = m["false_alarm_rate"].as_f64().unwrap();
+        assert!(far <= 0.02, "{method}: false-alarm rate {far} on the holdout runs");
         for a in m["attacks"].as_array().unwrap() {
             for key in ["type", "severity_cm", "runs", "detected_runs", "alarm_frequency", "detection_delay_frames"] {
                 assert!(a.get(key).is_some(), "methods.{method}.attacks[].{key}");

@@ -64,6 +64,16 @@ pub struct EpochReport {
 }
 
 impl CnnSettings {
+    /// The defaults for masks `width` pixels wide: inputs block-averaged to
+    /// 20 cells across (15 x 20 at 480 x 640), every frame, at most 30
+    /// epochs. Chosen by measurement on the simulator's paper preset
+    /// (`docs/cnn.md`, example `defaults_study`): the number of training
+    /// frames mattered far more than the input resolution, and finer inputs
+    /// cost training time in proportion to their cells.
+    pub fn for_width(width: usize) -> Self {
+        Self { downsample: (width / 20).max(1), frame_stride: 1, max_epochs: 30, ..Self::default() }
+    }
+
     fn validate(&self) -> Result<()> {
         let invalid = |name, message: String| Err(CnnError::InvalidSetting { name, message });
         if self.downsample == 0 {

@@ -29,6 +29,19 @@ pub struct ModelInfo {
     pub width: usize,
 }
 
+impl ModelInfo {
+    /// The cell a dataset was recorded in.
+    pub fn of_dataset(info: &vistr_data::DatasetInfo) -> Self {
+        Self {
+            robot: info.robot.clone(),
+            joints: info.joints.clone(),
+            fps: info.fps,
+            height: info.height,
+            width: info.width,
+        }
+    }
+}
+
 /// Everything needed to detect, as one value (what a model file holds).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DetectorParts {

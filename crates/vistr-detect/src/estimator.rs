@@ -1,5 +1,6 @@
 //! The vision state estimator: mask in, joint angles out, behind one trait,
-//! and its cross-fitting.
+//! and how it is fitted so that its residuals are honest (cross-fitting or a
+//! hold-out split).
 //!
 //! The detector only needs [`StateEstimator`]; [`Estimator`] is the closed set
 //! of estimators a model file can hold (the tensor regression now, the CNN
@@ -153,16 +154,83 @@ impl TrainingRun {
     }
 }
 
-/// An estimator fitted on all runs, with every run's estimates from an
-/// estimator fitted *without* that run.
+/// Where the residual model's estimates come from. The residual model must
+/// describe the errors of the estimator the detector deploys, on runs that
+/// estimator has not seen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ResidualSource {
+    /// Cross-fitting: run `i` is in fold `i mod folds` (`None`: one fold per
+    /// run) and its estimates come from a model fitted on the other folds;
+    /// the deployed estimator is refitted on all runs. Right for an estimator
+    /// whose refits agree to well within its error, as the tensor regression's
+    /// (a convex fit on almost the same data).
+    CrossFit {
+        /// The number of folds; `None` leaves each run out in turn.
+        folds: Option<usize>,
+    },
+    /// A hold-out split: the deployed estimator is fitted on the other runs
+    /// and estimates the `runs` held-out ones (spread evenly over the fit
+    /// runs; `None`: half of them), on which the residual model is fitted.
+    /// Right for an estimator whose refits differ by more than its error,
+    /// as the CNN's (a non-convex fit from a random start).
+    HoldOut {
+        /// How many runs to hold out (at least 3); `None`: half, rounded down.
+        runs: Option<usize>,
+    },
+}
+
+impl ResidualSource {
+    /// In words, for summaries and reports.
+    pub fn describe(&self, runs: usize) -> String {
+        match *self {
+            Self::CrossFit { folds: None } => "leave-one-run-out cross-fit".into(),
+            Self::CrossFit { folds: Some(k) } if k == runs => "leave-one-run-out cross-fit".into(),
+            Self::CrossFit { folds: Some(k) } => format!("{k}-fold cross-fit by run"),
+            Self::HoldOut { runs: held } => {
+                let held = held.unwrap_or(runs / 2);
+                format!("hold-out: estimator fitted on {} runs, residuals from the other {held}", runs - held)
+            }
+        }
+    }
+
+    /// The held-out run indices of a [`ResidualSource::HoldOut`] split of
+    /// `runs` runs: `held` of them, evenly spread.
+    fn held_out(held: usize, runs: usize) -> Vec<usize> {
+        (0..held).map(|i| (2 * i + 1) * runs / (2 * held)).collect()
+    }
+}
+
+/// A deployed estimator and the estimates the residual model is fitted on.
 #[derive(Clone, Debug)]
-pub struct CrossFit {
-    /// Fitted on every run: the one the detector uses.
+pub struct EstimatorFit {
+    /// The estimator the detector uses.
     pub estimator: Estimator,
-    /// Per run, frames x `J` (radians): estimates by the fold that left the run out.
-    pub out_of_fold: Vec<Vec<f64>>,
-    /// Per run, frames x `J`: estimates by `estimator` (in sample).
-    pub in_sample: Vec<Vec<f64>>,
+    /// How the estimates were obtained.
+    pub source: ResidualSource,
+    /// Per run, frames x `J` (radians): estimates by a model fitted without
+    /// the run, `None` for the runs the deployed estimator was trained on
+    /// under [`ResidualSource::HoldOut`]. The residual model is fitted on the
+    /// runs that have them.
+    pub out_of_sample: Vec<Option<Vec<f64>>>,
+    /// Per run: estimates by the deployed estimator on the runs it was
+    /// trained on (in sample), `None` for the others.
+    pub in_sample: Vec<Option<Vec<f64>>>,
+}
+
+impl EstimatorFit {
+    /// The runs with out-of-sample estimates, paired with them.
+    pub fn out_of_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a [f64])> {
+        pair(runs, &self.out_of_sample)
+    }
+
+    /// The runs with in-sample estimates, paired with them.
+    pub fn in_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a [f64])> {
+        pair(runs, &self.in_sample)
+    }
+}
+
+fn pair<'a>(runs: &'a [TrainingRun], estimates: &'a [Option<Vec<f64>>]) -> Vec<(&'a TrainingRun, &'a [f64])> {
+    runs.iter().zip(estimates).filter_map(|(r, e)| e.as_deref().map(|e| (r, e))).collect()
 }
 
 /// How to fit a state estimator.
@@ -183,28 +251,108 @@ impl Default for EstimatorSettings {
 }
 
 impl EstimatorSettings {
-    /// Fits on all `runs` and cross-fits with `folds` folds (run `i` is in
-    /// fold `i mod folds`; `folds = runs.len()` leaves each run out in turn).
-    /// `progress(done, total)` is called after each of the `folds + 1` fits.
+    /// The residual source that suits this estimator (see [`ResidualSource`]):
+    /// leave-one-run-out cross-fitting for the tensor regression, a hold-out
+    /// half for the CNN.
+    pub fn default_source(&self) -> ResidualSource {
+        match self {
+            Self::TensorRegression(_) => ResidualSource::CrossFit { folds: None },
+            #[cfg(feature = "cnn")]
+            Self::Cnn(_) => ResidualSource::HoldOut { runs: None },
+        }
+    }
+
+    /// The number of estimator fits `source` takes on `runs` runs (for progress bars).
+    pub fn fits(source: ResidualSource, runs: usize) -> usize {
+        match source {
+            ResidualSource::CrossFit { folds } => folds.unwrap_or(runs) + 1,
+            ResidualSource::HoldOut { .. } => 1,
+        }
+    }
+
+    /// Fits the deployed estimator on `runs` and the estimates for the
+    /// residual model as `source` says. `progress(done, total)` is called
+    /// after each estimator fit.
     ///
     /// # Errors
-    /// Fewer than 2 runs or folds, runs whose masks or angles disagree, or a
-    /// failing fit (the message names the fold).
-    pub fn cross_fit(
+    /// Fewer than 2 runs, a bad fold or hold-out count, runs whose masks or
+    /// angles disagree, or a failing fit (the message names the fold).
+    pub fn fit_for_residuals(
+        &self,
+        runs: &[TrainingRun],
+        joints: usize,
+        source: ResidualSource,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<EstimatorFit> {
+        check_runs(runs, joints)?;
+        match source {
+            ResidualSource::CrossFit { folds } => {
+                let folds = folds.unwrap_or(runs.len());
+                if !(2..=runs.len()).contains(&folds) {
+                    return Err(DetectError::InvalidSetting {
+                        name: "folds",
+                        value: folds.to_string(),
+                        reason: "cross-fitting needs between 2 and the number of fit runs folds",
+                    });
+                }
+                let CrossFitted { estimator, out_of_fold, in_sample } =
+                    self.cross_fit(runs, joints, folds, progress)?;
+                Ok(EstimatorFit {
+                    estimator,
+                    source,
+                    out_of_sample: out_of_fold.into_iter().map(Some).collect(),
+                    in_sample: in_sample.into_iter().map(Some).collect(),
+                })
+            }
+            ResidualSource::HoldOut { runs: held } => {
+                let held = held.unwrap_or(runs.len() / 2);
+                if !(3..runs.len()).contains(&held) {
+                    return Err(DetectError::InvalidSetting {
+                        name: "hold-out runs",
+                        value: held.to_string(),
+                        reason: "needs at least 3 held-out runs (leave-one-run-out calibration) and 1 to train on",
+                    });
+                }
+                let test = ResidualSource::held_out(held, runs.len());
+                let train: Vec<usize> = (0..runs.len()).filter(|k| !test.contains(k)).collect();
+                let estimator = self.fit_on(runs, &train, joints)?;
+                progress(1, 1);
+                let mut out_of_sample = vec![None; runs.len()];
+                let mut in_sample = vec![None; runs.len()];
+                for (k, run) in runs.iter().enumerate() {
+                    let estimates = Some(estimate_run(&estimator, run)?);
+                    if test.contains(&k) {
+                        out_of_sample[k] = estimates;
+                    } else {
+                        in_sample[k] = estimates;
+                    }
+                }
+                Ok(EstimatorFit { estimator, source, out_of_sample, in_sample })
+            }
+        }
+    }
+
+    /// Fits on the runs `train`.
+    fn fit_on(&self, runs: &[TrainingRun], train: &[usize], joints: usize) -> Result<Estimator> {
+        match self {
+            Self::TensorRegression(settings) => {
+                let masks: Vec<Mask> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
+                let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
+                Ok(Estimator::TensorRegression(settings.fit(&masks, &angles, joints)?))
+            }
+            #[cfg(feature = "cnn")]
+            Self::Cnn(settings) => fit_cnn(settings, runs, train, joints).map(Estimator::Cnn),
+        }
+    }
+
+    /// Cross-fits in `folds` folds.
+    fn cross_fit(
         &self,
         runs: &[TrainingRun],
         joints: usize,
         folds: usize,
         progress: &(dyn Fn(usize, usize) + Sync),
-    ) -> Result<CrossFit> {
-        check_runs(runs, joints)?;
-        if !(2..=runs.len()).contains(&folds) {
-            return Err(DetectError::InvalidSetting {
-                name: "folds",
-                value: folds.to_string(),
-                reason: "cross-fitting needs between 2 and the number of fit runs folds",
-            });
-        }
+    ) -> Result<CrossFitted> {
         match self {
             Self::TensorRegression(settings) => cross_fit_tr(settings, runs, joints, folds, progress),
             #[cfg(feature = "cnn")]
@@ -220,6 +368,14 @@ impl EstimatorSettings {
             Self::Cnn(_) => "cnn",
         }
     }
+}
+
+/// A cross-fit: the estimator refitted on all runs, and per run (frames x
+/// `J`) the estimates of the fold model that left it out and of the refit.
+struct CrossFitted {
+    estimator: Estimator,
+    out_of_fold: Vec<Vec<f64>>,
+    in_sample: Vec<Vec<f64>>,
 }
 
 fn check_runs(runs: &[TrainingRun], joints: usize) -> Result<()> {
@@ -254,7 +410,7 @@ fn cross_fit_tr(
     joints: usize,
     folds: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<CrossFit> {
+) -> Result<CrossFitted> {
     let (height, width) = (runs[0].masks[0].height(), runs[0].masks[0].width());
     let grams: Vec<GramAccumulator> = runs
         .iter()
@@ -285,7 +441,7 @@ fn cross_fit_tr(
     let all: Vec<usize> = (0..runs.len()).collect();
     let model = fit_on(&all)?;
     let in_sample = runs.iter().map(|r| model.predict_batch(&r.masks)).collect::<std::result::Result<_, _>>()?;
-    Ok(CrossFit { estimator: Estimator::TensorRegression(model), out_of_fold, in_sample })
+    Ok(CrossFitted { estimator: Estimator::TensorRegression(model), out_of_fold, in_sample })
 }
 
 /// Each run's estimates from the model of the fold that holds it out.
@@ -314,6 +470,32 @@ fn out_of_fold(
     Ok(estimates)
 }
 
+/// The estimates of `estimator` for every frame of `run`, frames x `J`.
+fn estimate_run(estimator: &Estimator, run: &TrainingRun) -> Result<Vec<f64>> {
+    match estimator {
+        Estimator::TensorRegression(model) => Ok(model.predict_batch(&run.masks)?),
+        #[cfg(feature = "cnn")]
+        Estimator::Cnn(model) => {
+            Ok(model.predict_batch(&run.masks).map_err(|e| DetectError::Cnn(e.to_string()))?.concat())
+        }
+    }
+}
+
+/// The CNN trained on the runs `train`.
+#[cfg(feature = "cnn")]
+fn fit_cnn(
+    settings: &vistr_cnn::CnnSettings,
+    runs: &[TrainingRun],
+    train: &[usize],
+    joints: usize,
+) -> Result<vistr_cnn::CnnModel> {
+    let frames = train.iter().flat_map(|&k| {
+        let run = &runs[k];
+        run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
+    });
+    settings.fit(frames, joints, |_| {}).map_err(|e| DetectError::Cnn(e.to_string()))
+}
+
 #[cfg(feature = "cnn")]
 fn cross_fit_cnn(
     settings: &vistr_cnn::CnnSettings,
@@ -321,27 +503,19 @@ fn cross_fit_cnn(
     joints: usize,
     folds: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<CrossFit> {
+) -> Result<CrossFitted> {
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let fit_on = |train: &[usize]| -> Result<vistr_cnn::CnnModel> {
-        let frames = train.iter().flat_map(|&k| {
-            let run = &runs[k];
-            run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
-        });
-        let model = settings.fit(frames, joints, |_| {}).map_err(|e| DetectError::Cnn(e.to_string()))?;
+    let fit_on = |train: &[usize]| -> Result<Estimator> {
+        let model = fit_cnn(settings, runs, train, joints)?;
         progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, folds + 1);
-        Ok(model)
-    };
-    let predict = |model: &vistr_cnn::CnnModel, k: usize| -> Result<Vec<f64>> {
-        let rows = model.predict_batch(&runs[k].masks).map_err(|e| DetectError::Cnn(e.to_string()))?;
-        Ok(rows.concat())
+        Ok(Estimator::Cnn(model))
     };
     let out_of_fold = out_of_fold(runs, folds, |train, test| {
         let model = fit_on(train)?;
-        test.iter().map(|&k| predict(&model, k)).collect()
+        test.iter().map(|&k| estimate_run(&model, &runs[k])).collect()
     })?;
     let all: Vec<usize> = (0..runs.len()).collect();
     let model = fit_on(&all)?;
-    let in_sample = (0..runs.len()).map(|k| predict(&model, k)).collect::<Result<_>>()?;
-    Ok(CrossFit { estimator: Estimator::Cnn(model), out_of_fold, in_sample })
+    let in_sample = runs.iter().map(|run| estimate_run(&model, run)).collect::<Result<_>>()?;
+    Ok(CrossFitted { estimator: model, out_of_fold, in_sample })
 }

@@ -28,7 +28,7 @@ use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Wind
 use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo};
 use crate::error::{DetectError, Result};
-use crate::estimator::{CrossFit, EstimatorSettings, TrainingRun};
+use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
 use crate::metrics::estimate_errors_deg;
 use crate::residuals::{ResidualKind, Residuals};
 use crate::threshold::{Threshold, ThresholdRule};
@@ -38,8 +38,9 @@ use crate::threshold::{Threshold, ThresholdRule};
 pub struct DetectorSettings {
     /// The state estimator and its settings.
     pub estimator: EstimatorSettings,
-    /// Cross-fitting folds; `None` leaves each fit run out in turn.
-    pub folds: Option<usize>,
+    /// Where the residual model's estimates come from; `None`: the
+    /// estimator's own choice ([`EstimatorSettings::default_source`]).
+    pub residual_source: Option<ResidualSource>,
     /// MVGP (the method) or i.i.d. (the baseline).
     pub residuals: ResidualKind,
     /// The MVGP's maximum-likelihood fit.
@@ -63,7 +64,7 @@ impl Default for DetectorSettings {
     fn default() -> Self {
         Self {
             estimator: EstimatorSettings::default(),
-            folds: None,
+            residual_source: None,
             residuals: ResidualKind::Mvgp,
             mvgp: MvgpSettings::default(),
             window: Window::All,
@@ -79,7 +80,8 @@ impl Default for DetectorSettings {
 /// A long step of the fit, for progress bars.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FitStage {
-    /// Estimator fits: `folds + 1` of them (one per fold, then on all runs).
+    /// Estimator fits: one per cross-fit fold and one on all runs, or one
+    /// for a hold-out split ([`EstimatorSettings::fits`]).
     Estimator,
     /// The residual model on all runs.
     ResidualModel,
@@ -100,11 +102,15 @@ pub struct FitSummary {
     pub estimator: String,
     /// The residual model, in words.
     pub residuals: String,
-    /// Per joint, RMSE of the cross-fitted (out-of-fold) estimates, degrees.
+    /// How the residual model's estimates were obtained, in words.
+    #[serde(default)]
+    pub residual_source: String,
+    /// Per joint, RMSE of the out-of-sample estimates (the ones the residual
+    /// model is fitted on), degrees.
     pub out_of_fold_rmse_deg: Vec<f64>,
-    /// Per joint, MAE of the cross-fitted estimates, degrees.
+    /// Per joint, MAE of the out-of-sample estimates, degrees.
     pub out_of_fold_mae_deg: Vec<f64>,
-    /// Per joint, RMSE of the final estimator on its own training runs (in sample), degrees.
+    /// Per joint, RMSE of the deployed estimator on its own training runs (in sample), degrees.
     pub in_sample_rmse_deg: Vec<f64>,
     /// Per joint, MAE in sample, degrees.
     pub in_sample_mae_deg: Vec<f64>,
@@ -131,57 +137,67 @@ impl DetectorSettings {
         let j = info.joints.len();
         self.check(&info, runs)?;
         let started = Instant::now();
-        let folds = self.folds.unwrap_or(runs.len());
-        let cross =
-            self.estimator.cross_fit(runs, j, folds, &|done, total| progress(FitStage::Estimator, done, total))?;
+        let source = self.residual_source.unwrap_or_else(|| self.estimator.default_source());
+        let fitted = self
+            .estimator
+            .fit_for_residuals(runs, j, source, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
-        self.fit_checked(info, runs, cross, estimated, progress)
+        self.fit_checked(info, runs, fitted, estimated, progress)
     }
 
     /// Fits the residual model and the threshold on an estimator already
-    /// cross-fitted on `runs` (so several residual models can share one
-    /// estimator fit); `estimator_seconds` is recorded in the summary.
+    /// fitted on `runs` (so several residual models can share one estimator
+    /// fit; `self.residual_source` is then unused); `estimated` (seconds) is
+    /// recorded in the summary.
     ///
     /// # Errors
     /// As [`DetectorSettings::fit`], and estimates that do not match the runs.
-    pub fn fit_cross_fitted(
+    pub fn fit_on_estimates(
         &self,
         info: ModelInfo,
         runs: &[TrainingRun],
-        cross: CrossFit,
+        fitted: EstimatorFit,
         estimated: f64,
         progress: &(dyn Fn(FitStage, usize, usize) + Sync),
     ) -> Result<Detector> {
         self.check(&info, runs)?;
-        self.fit_checked(info, runs, cross, estimated, progress)
+        self.fit_checked(info, runs, fitted, estimated, progress)
     }
 
-    /// [`DetectorSettings::fit_cross_fitted`] once the settings and runs are checked.
+    /// [`DetectorSettings::fit_on_estimates`] once the settings and runs are checked.
     fn fit_checked(
         &self,
         info: ModelInfo,
         runs: &[TrainingRun],
-        cross: CrossFit,
+        fitted: EstimatorFit,
         estimated: f64,
         progress: &(dyn Fn(FitStage, usize, usize) + Sync),
     ) -> Result<Detector> {
         let j = info.joints.len();
-        let consistent =
-            |e: &[Vec<f64>]| e.len() == runs.len() && e.iter().zip(runs).all(|(e, r)| e.len() == r.reported.len());
-        if !consistent(&cross.out_of_fold) || !consistent(&cross.in_sample) {
-            return Err(DetectError::InvalidData("the cross-fitted estimates do not match the fit runs".into()));
+        let matches = |e: &[Option<Vec<f64>>]| {
+            e.len() == runs.len()
+                && e.iter().zip(runs).all(|(e, r)| e.as_ref().is_none_or(|e| e.len() == r.reported.len()))
+        };
+        if !matches(&fitted.out_of_sample) || !matches(&fitted.in_sample) {
+            return Err(DetectError::InvalidData("the fitted estimates do not match the fit runs".into()));
+        }
+        let modelled_runs = fitted.out_of_sample_runs(runs);
+        if modelled_runs.len() < 3 {
+            return Err(DetectError::InvalidData(format!(
+                "the residual model needs out-of-sample estimates of at least 3 fit runs, got {}",
+                modelled_runs.len()
+            )));
         }
 
-        let residuals: Vec<Mat<f64>> = runs
+        let residuals: Vec<Mat<f64>> = modelled_runs
             .iter()
-            .zip(&cross.out_of_fold)
             .map(|(run, estimate)| Mat::from_fn(run.frames(), j, |t, c| run.reported[t * j + c] - estimate[t * j + c]))
             .collect();
         let unified = unify_lengths(&residuals, &self.unify)
             .map_err(|e| DetectError::InvalidData(format!("fit runs of different lengths: {e}")))?;
-        let estimates: Vec<&[f64]> = cross.out_of_fold.iter().map(|e| e.as_slice()).collect();
+        let estimates: Vec<&[f64]> = modelled_runs.iter().map(|&(_, e)| e).collect();
         let cycle = CycleModel::fit(&estimates, j)?;
-        let longest = runs.iter().map(TrainingRun::frames).max().unwrap_or(0);
+        let longest = modelled_runs.iter().map(|(r, _)| r.frames()).max().unwrap_or(0);
         let horizon = longest.max(cycle.nominal_length) + cycle.search;
         let config = OneStepConfig {
             window: self.window,
@@ -207,14 +223,15 @@ impl DetectorSettings {
             (most as f64 * self.plausible_pixels.1).ceil() as u64,
         );
 
-        let (out_rmse, out_mae) = estimate_errors_deg(runs, &cross.out_of_fold, j);
-        let (in_rmse, in_mae) = estimate_errors_deg(runs, &cross.in_sample, j);
+        let (out_rmse, out_mae) = estimate_errors_deg(&modelled_runs, j);
+        let (in_rmse, in_mae) = estimate_errors_deg(&fitted.in_sample_runs(runs), j);
         let sigma = model.sigma();
         let summary = FitSummary {
             fit_runs: runs.iter().map(|r| r.id.clone()).collect(),
             frames: runs.iter().map(TrainingRun::frames).sum(),
             grid_frames: unified.frames,
-            estimator: cross.estimator.describe(),
+            estimator: fitted.estimator.describe(),
+            residual_source: fitted.source.describe(runs.len()),
             residuals: model.describe(),
             out_of_fold_rmse_deg: out_rmse,
             out_of_fold_mae_deg: out_mae,
@@ -225,7 +242,7 @@ impl DetectorSettings {
         };
         Detector::from_parts(DetectorParts {
             info,
-            estimator: cross.estimator,
+            estimator: fitted.estimator,
             residuals: model,
             threshold,
             cycle,

@@ -4,7 +4,7 @@
 //!
 //! | concept | module |
 //! | --- | --- |
-//! | the state-estimator trait and cross-fitting | [`estimator`] |
+//! | the state-estimator trait, cross-fitting and hold-out | [`estimator`] |
 //! | the residual model (MVGP or i.i.d.) | [`residuals`] |
 //! | thresholds: `χ²` quantile or calibrated | [`threshold`] |
 //! | cycle boundaries from the vision estimate | [`cycle`] |
@@ -30,7 +30,7 @@ pub mod threshold;
 pub use cycle::CycleModel;
 pub use detector::{Detector, DetectorParts, DetectorStream, ModelInfo};
 pub use error::{DetectError, Result};
-pub use estimator::{CrossFit, Estimator, EstimatorSettings, StateEstimator, TrainingRun};
+pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
 pub use fit::{DetectorSettings, FitStage, FitSummary};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use metrics::{AttackSummary, RunTally, attack_summaries, false_alarm_rate};

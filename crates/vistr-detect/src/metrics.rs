@@ -200,12 +200,12 @@ pub fn attack_summaries(runs: &[&vistr_data::Run], tallies: &[&RunTally]) -> Vec
         .collect()
 }
 
-/// Per-joint RMSE and MAE in degrees of `estimates` (per run, frames x `j`,
-/// radians) against the runs' reported angles.
-pub fn estimate_errors_deg(runs: &[crate::TrainingRun], estimates: &[Vec<f64>], j: usize) -> (Vec<f64>, Vec<f64>) {
+/// Per-joint RMSE and MAE in degrees of estimates (per run, frames x `j`,
+/// radians, paired with the run) against the runs' reported angles.
+pub fn estimate_errors_deg(runs: &[(&crate::TrainingRun, &[f64])], j: usize) -> (Vec<f64>, Vec<f64>) {
     let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
-    for (run, estimate) in runs.iter().zip(estimates) {
-        for (k, (a, e)) in run.reported.iter().zip(estimate).enumerate() {
+    for (run, estimate) in runs {
+        for (k, (a, e)) in run.reported.iter().zip(estimate.iter()).enumerate() {
             let d = (a - e).to_degrees();
             sq[k % j] += d * d;
             abs[k % j] += d.abs();

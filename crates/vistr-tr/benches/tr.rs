@@ -6,7 +6,7 @@
 
 use std::hint::black_box;
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use vistr_data::Mask;
 use vistr_tr::{GramAccumulator, MaskBasis, ModeRank, SyntheticArm, TrSettings, project_all};
 
@@ -37,6 +37,14 @@ fn fit(c: &mut Criterion) {
     let basis = MaskBasis::from_grams(&grams, ModeRank::Energy(0.95), ModeRank::Energy(0.95)).unwrap();
     group.bench_function(BenchmarkId::new("project", &id), |b| {
         b.iter(|| project_all(&basis, black_box(&masks)).unwrap())
+    });
+    let frames = project_all(&basis, &masks).unwrap();
+    group.bench_function(BenchmarkId::new("als", &id), |b| {
+        b.iter_batched(
+            || (basis.clone(), frames.clone()),
+            |(basis, frames)| TrSettings::default().fit_projected(basis, frames, &angles, 6).unwrap(),
+            BatchSize::LargeInput,
+        )
     });
     group.bench_function(BenchmarkId::new("full", &id), |b| {
         b.iter(|| TrSettings::default().fit(black_box(&masks), &angles, 6).unwrap())

@@ -5,8 +5,9 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
-use vistr_detect::{DetectorSettings, FitStage, ModelInfo, TrainingRun};
+use vistr_detect::{DetectorSettings, EstimatorSettings, FitStage, ModelInfo, TrainingRun};
 
 /// Runs the command.
 pub fn run(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> ExitCode {
@@ -36,6 +37,13 @@ pub fn bar(length: u64, what: &str) -> ProgressBar {
 fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> Result<(), String> {
     let dataset = open_dataset(data, cache)?;
     let info = dataset.info();
+    // The CNN's input size follows the mask width (its measured defaults).
+    let mut settings = settings.clone();
+    if let EstimatorSettings::Cnn(cnn) = &settings.estimator {
+        settings.estimator =
+            EstimatorSettings::Cnn(CnnSettings { seed: cnn.seed, ..CnnSettings::for_width(info.width) });
+    }
+    let settings = &settings;
     let fit_runs: Vec<&Run> = dataset.fit_runs().collect();
     if fit_runs.is_empty() {
         return Err(format!("{}: no nominal run has split \"fit\"", data.join("dataset.json").display()));
@@ -58,13 +66,7 @@ fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocatio
         settings.threshold.name(),
         settings.alpha
     );
-    let model_info = ModelInfo {
-        robot: info.robot.clone(),
-        joints: info.joints.clone(),
-        fps: info.fps,
-        height: info.height,
-        width: info.width,
-    };
+    let model_info = ModelInfo::of_dataset(info);
     let bars: Mutex<Option<(FitStage, ProgressBar)>> = Mutex::new(None);
     let progress = |stage: FitStage, done: usize, total: usize| {
         let Ok(mut current) = bars.lock() else { return };
@@ -73,7 +75,7 @@ fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocatio
                 old.finish_and_clear();
             }
             let what = match stage {
-                FitStage::Estimator => "estimator (cross-fit folds)",
+                FitStage::Estimator => "estimator fits",
                 FitStage::ResidualModel => "residual model",
                 FitStage::Calibration => "calibration (leave-run-out)",
             };

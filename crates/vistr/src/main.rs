@@ -50,9 +50,14 @@ struct FitArgs {
     /// The residual model: the matrix-variate GP (ViSTR-GP) or the i.i.d. baseline.
     #[arg(long, value_enum, default_value_t = ResidualsArg::Mvgp)]
     residuals: ResidualsArg,
-    /// Cross-fitting folds for the honest residuals (default: leave each fit run out in turn).
-    #[arg(long, value_name = "K")]
+    /// Cross-fit the estimator in K folds by run for the residual model
+    /// (default for tr: leave each fit run out in turn).
+    #[arg(long, value_name = "K", conflicts_with = "hold_out")]
     folds: Option<usize>,
+    /// Fit the estimator on the other fit runs and the residual model on N
+    /// held-out ones (default for cnn: half of them).
+    #[arg(long, value_name = "N")]
+    hold_out: Option<usize>,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -171,12 +176,17 @@ fn main() -> ExitCode {
             simulate::run(&args.out, preset, args.seed, args.preview.as_deref())
         }
         Command::Fit(args) => {
+            let residual_source = match (args.folds, args.hold_out) {
+                (Some(k), _) => Some(vistr_detect::ResidualSource::CrossFit { folds: Some(k) }),
+                (None, Some(n)) => Some(vistr_detect::ResidualSource::HoldOut { runs: Some(n) }),
+                (None, None) => None,
+            };
             let settings = vistr_detect::DetectorSettings {
                 estimator: match args.estimator {
                     EstimatorArg::Tr => vistr_detect::EstimatorSettings::default(),
                     EstimatorArg::Cnn => vistr_detect::EstimatorSettings::Cnn(vistr_cnn::CnnSettings::default()),
                 },
-                folds: args.folds,
+                residual_source,
                 residuals: match args.residuals {
                     ResidualsArg::Mvgp => vistr_detect::ResidualKind::Mvgp,
                     ResidualsArg::Iid => vistr_detect::ResidualKind::Iid,

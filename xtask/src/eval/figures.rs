@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use vistr_data::Run;
-use vistr_detect::{CrossFit, TrainingRun};
+use vistr_detect::{EstimatorFit, TrainingRun};
 
 use super::Method;
 use super::score::RunScores;
@@ -65,16 +65,16 @@ fn band(series: &[&[f64]], frames: usize, joints: usize, j: usize) -> Vec<(f64, 
         .collect()
 }
 
-/// Measured vs TR vs CNN angles per joint over a cycle (out-of-fold estimates of the fit runs).
-pub fn angles(out: &Path, runs: &[TrainingRun], cross: [&CrossFit; 2], names: &[String]) -> DrawResult<PathBuf> {
+/// Measured vs TR vs CNN angles per joint over a cycle (out-of-sample estimates of the fit runs).
+pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], names: &[String]) -> DrawResult<PathBuf> {
     let j = names.len();
     let frames = runs.iter().map(TrainingRun::frames).min().unwrap_or(0);
     let measured: Vec<&[f64]> = runs.iter().map(|r| r.reported.as_slice()).collect();
-    let tr: Vec<&[f64]> = cross[0].out_of_fold.iter().map(|e| e.as_slice()).collect();
-    let cnn: Vec<&[f64]> = cross[1].out_of_fold.iter().map(|e| e.as_slice()).collect();
+    let tr: Vec<&[f64]> = fitted[0].out_of_sample.iter().flatten().map(Vec::as_slice).collect();
+    let cnn: Vec<&[f64]> = fitted[1].out_of_sample.iter().flatten().map(Vec::as_slice).collect();
     draw(out, "angles.png", (1800, 1000), |root| {
         let (title, body) = root.split_vertically(40);
-        title.titled("Joint angles over a cycle: measured (reported) vs TR vs CNN (out of fold), mean and 2.5-97.5% band over fit runs", ("sans-serif", 22)).map_err(err)?;
+        title.titled("Joint angles over a cycle: measured (reported, black), TR (blue) and CNN (red) out of sample; mean and 2.5-97.5% band over the fit runs", ("sans-serif", 22)).map_err(err)?;
         let panels = body.split_evenly((2, j.div_ceil(2)));
         for (c, panel) in panels.iter().enumerate().take(j) {
             let series = [("measured", &measured, BLACK), ("TR", &tr, COLORS[0]), ("CNN", &cnn, COLORS[1])];
@@ -98,7 +98,8 @@ pub fn angles(out: &Path, runs: &[TrainingRun], cross: [&CrossFit; 2], names: &[
                 .label_style(("sans-serif", 14))
                 .draw()
                 .map_err(err)?;
-            for ((label, _, color), b) in series.iter().zip(&bands) {
+            // The title names the colours: a legend box would cover the curves.
+            for ((_, _, color), b) in series.iter().zip(&bands) {
                 let fill = color.mix(0.15);
                 chart
                     .draw_series(std::iter::once(Polygon::new(
@@ -115,17 +116,8 @@ pub fn angles(out: &Path, runs: &[TrainingRun], cross: [&CrossFit; 2], names: &[
                         b.iter().enumerate().map(|(t, x)| (t as f64, x.0)),
                         color.stroke_width(2),
                     ))
-                    .map_err(err)?
-                    .label(*label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                    .map_err(err)?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(err)?;
         }
         Ok(())
     })
@@ -208,9 +200,10 @@ pub fn residuals(
             let threshold = method.detector.threshold().value;
             let stats: Vec<(f64, f64)> =
                 (from..to).filter_map(|k| Some((k as f64, series[k].statistic?.max(1e-2)))).collect();
-            let top = stats.iter().map(|s| s.1).fold(threshold * 2.0, f64::max);
+            // Headroom above the threshold, so that its line is not read as the frame.
+            let top = stats.iter().map(|s| s.1).fold(threshold * 5.0, f64::max);
             let mut chart = ChartBuilder::on(&rows[j])
-                .caption("statistic g_t (log scale) and threshold", ("sans-serif", 16))
+                .caption("statistic g_t (log scale) and threshold (thick black)", ("sans-serif", 16))
                 .margin(4)
                 .x_label_area_size(30)
                 .y_label_area_size(55)
@@ -264,7 +257,8 @@ pub fn alarms(
                 .margin(10)
                 .x_label_area_size(40)
                 .y_label_area_size(60)
-                .build_cartesian_2d(0f64..groups, 0f64..(top * 1.1).max(1e-3))
+                // Headroom for the legend above the bars.
+                .build_cartesian_2d(0f64..groups, 0f64..(top * 1.4).max(1e-3))
                 .map_err(err)?;
             chart
                 .configure_mesh()
@@ -303,6 +297,7 @@ pub fn alarms(
             }
             chart
                 .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 14))

@@ -17,7 +17,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
 use vistr_detect::{
-    CrossFit, Detector, DetectorSettings, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
+    Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
 };
 
 pub use report::Report;
@@ -34,8 +34,6 @@ pub struct EvalOptions {
     pub threshold: ThresholdRule,
     /// The simulation seed.
     pub seed: u64,
-    /// Cross-fitting folds of the CNN (TR leaves each run out).
-    pub cnn_folds: usize,
 }
 
 /// One of the four methods.
@@ -48,12 +46,15 @@ pub struct Method {
     pub detector: Detector,
 }
 
-/// The CNN's settings for the evaluation: inputs of about 30 x 40 cells
-/// whatever the mask size (candle's CPU training is the evaluation's
-/// bottleneck; see docs/cnn.md), fewer epochs with `--quick`.
+/// The CNN's settings for the evaluation: its measured defaults for the
+/// mask width (docs/cnn.md), with fewer epochs under `--quick`.
 pub fn cnn_settings(quick: bool, width: usize) -> CnnSettings {
-    CnnSettings { downsample: (width / 40).max(1), max_epochs: if quick { 12 } else { 30 }, ..CnnSettings::default() }
+    let defaults = CnnSettings::for_width(width);
+    if quick { CnnSettings { max_epochs: QUICK_EPOCHS, ..defaults } } else { defaults }
 }
+
+/// The CNN's epoch limit with `--quick`.
+const QUICK_EPOCHS: usize = 20;
 
 /// A bar on standard error (hidden when it is not a terminal).
 fn bar(length: u64, what: &str) -> ProgressBar {
@@ -79,13 +80,7 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     timings.push(("read_fit_masks", t.elapsed().as_secs_f64()));
     let info = dataset.info();
     let j = info.joint_count();
-    let model_info = ModelInfo {
-        robot: info.robot.clone(),
-        joints: info.joints.clone(),
-        fps: info.fps,
-        height: info.height,
-        width: info.width,
-    };
+    let model_info = ModelInfo::of_dataset(info);
     println!(
         "evaluating {} ({} fit runs, {} x {} masks, {j} joints, T = {})",
         data.display(),
@@ -96,20 +91,14 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     );
 
     let t = Instant::now();
-    let tr = cross_fit("TR cross-fit", &EstimatorSettings::default(), &runs, j, runs.len())?;
+    let tr = fit_estimator("TR cross-fit", &EstimatorSettings::default(), &runs, j)?;
     let tr_seconds = t.elapsed().as_secs_f64();
     timings.push(("tr_cross_fit", tr_seconds));
     let t = Instant::now();
-    let cnn_folds = options.cnn_folds.clamp(2, runs.len());
-    let cnn = cross_fit(
-        "CNN cross-fit",
-        &EstimatorSettings::Cnn(cnn_settings(options.quick, info.width)),
-        &runs,
-        j,
-        cnn_folds,
-    )?;
+    let cnn_settings = EstimatorSettings::Cnn(cnn_settings(options.quick, info.width));
+    let cnn = fit_estimator("CNN training (hold-out)", &cnn_settings, &runs, j)?;
     let cnn_seconds = t.elapsed().as_secs_f64();
-    timings.push(("cnn_cross_fit", cnn_seconds));
+    timings.push(("cnn_training", cnn_seconds));
 
     let t = Instant::now();
     let mut methods = Vec::new();
@@ -119,10 +108,10 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         ("cnn-mvgp", 1, ResidualKind::Mvgp),
         ("cnn-iid", 1, ResidualKind::Iid),
     ] {
-        let (cross, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
+        let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
         let settings = DetectorSettings { residuals, threshold: options.threshold, ..DetectorSettings::default() };
         let detector = settings
-            .fit_cross_fitted(model_info.clone(), &runs, cross.clone(), seconds, &|_, _, _| {})
+            .fit_on_estimates(model_info.clone(), &runs, fitted.clone(), seconds, &|_, _, _| {})
             .map_err(|e| format!("{name}: {e}"))?;
         methods.push(Method { name, estimator, detector });
     }
@@ -134,8 +123,7 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     timings.push(("detection", t.elapsed().as_secs_f64()));
     timings.push(("total", started.elapsed().as_secs_f64()));
 
-    let mut report =
-        Report::new(&dataset, &runs, [&tr, &cnn], cnn_folds, &methods, &eval_runs, &scores, options, timings);
+    let mut report = Report::new(&dataset, &runs, [&tr, &cnn], &methods, &eval_runs, &scores, options, timings);
     std::fs::create_dir_all(&options.out).map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let figures = draw_figures(&options.out, &runs, [&tr, &cnn], &methods, &eval_runs, &scores, &info.joints)?;
     report.add_figures(&figures);
@@ -145,23 +133,25 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     Ok(())
 }
 
-fn cross_fit(
+/// Fits an estimator with its own residual source (cross-fit for TR, hold-out for the CNN).
+fn fit_estimator(
     what: &str,
     settings: &EstimatorSettings,
     runs: &[TrainingRun],
     j: usize,
-    folds: usize,
-) -> Result<CrossFit, String> {
-    let progress = bar(folds as u64 + 1, what);
-    let cross = settings.cross_fit(runs, j, folds, &|done, _| progress.set_position(done as u64));
+) -> Result<EstimatorFit, String> {
+    let source = settings.default_source();
+    let progress = bar(EstimatorSettings::fits(source, runs.len()) as u64, what);
+    let fitted = settings.fit_for_residuals(runs, j, source, &|done, _| progress.set_position(done as u64));
     progress.finish_and_clear();
-    cross.map_err(|e| format!("{what}: {e}"))
+    fitted.map_err(|e| format!("{what}: {e}"))
 }
 
 /// The preset simulated once into `target/eval-data/<preset>-seed<seed>`, reused after.
-fn simulated(quick: bool, seed: u64) -> Result<PathBuf, String> {
+pub(crate) fn simulated(quick: bool, seed: u64) -> Result<PathBuf, String> {
     let (preset, name) = if quick { (vistr_sim::Preset::Small, "small") } else { (vistr_sim::Preset::Paper, "paper") };
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/eval-data").join(format!("{name}-seed{seed}"));
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
+    let root = workspace.join("target/eval-data").join(format!("{name}-seed{seed}"));
     if root.join("dataset.json").is_file() {
         return Ok(root);
     }
@@ -208,13 +198,13 @@ fn replay_groups(runs: &[&Run]) -> Vec<(f64, Vec<usize>)> {
 fn draw_figures(
     out: &Path,
     runs: &[TrainingRun],
-    cross: [&CrossFit; 2],
+    fitted: [&EstimatorFit; 2],
     methods: &[Method],
     eval_runs: &[&Run],
     scores: &[score::RunScores],
     names: &[String],
 ) -> Result<Vec<String>, String> {
-    let mut files = vec![figures::angles(out, runs, cross, names)?];
+    let mut files = vec![figures::angles(out, runs, fitted, names)?];
     let groups = replay_groups(eval_runs);
     let tr_methods: Vec<(usize, &Method)> = methods.iter().enumerate().filter(|(_, m)| m.estimator == 0).collect();
     for (severity, members) in &groups {

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
 use vistr_detect::metrics::estimate_errors_deg;
-use vistr_detect::{CrossFit, RunTally, TrainingRun, attack_summaries, false_alarm_rate};
+use vistr_detect::{EstimatorFit, RunTally, TrainingRun, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
 use super::{EvalOptions, Method, cnn_settings};
@@ -28,8 +28,7 @@ impl Report {
     pub fn new(
         dataset: &Dataset,
         fit_runs: &[TrainingRun],
-        cross: [&CrossFit; 2],
-        cnn_folds: usize,
+        fitted: [&EstimatorFit; 2],
         methods: &[Method],
         eval_runs: &[&Run],
         scores: &[RunScores],
@@ -43,17 +42,19 @@ impl Report {
         let attacks = count(&|r| r.info().attack().is_some());
         let mut estimators = serde_json::Map::new();
         for (e, name) in ["tr", "cnn"].iter().enumerate() {
-            let (rmse, mae) = estimate_errors_deg(fit_runs, &cross[e].out_of_fold, j);
-            let (in_rmse, in_mae) = estimate_errors_deg(fit_runs, &cross[e].in_sample, j);
-            let folds = if e == 0 { fit_runs.len() } else { cnn_folds };
+            let out_of_sample = fitted[e].out_of_sample_runs(fit_runs);
+            let in_sample = fitted[e].in_sample_runs(fit_runs);
+            let (rmse, mae) = estimate_errors_deg(&out_of_sample, j);
+            let (in_rmse, in_mae) = estimate_errors_deg(&in_sample, j);
             estimators.insert(
                 name.to_string(),
                 json!({
                     "rmse_deg": rmse, "mae_deg": mae, "rmse_deg_mean": mean(&rmse), "mae_deg_mean": mean(&mae),
                     "in_sample_rmse_deg_mean": mean(&in_rmse), "in_sample_mae_deg_mean": mean(&in_mae),
                     "in_sample_rmse_deg": in_rmse, "in_sample_mae_deg": in_mae,
-                    "out_of_sample": if folds == fit_runs.len() { "leave-one-run-out".to_string() } else { format!("{folds}-fold by run") },
-                    "description": cross[e].estimator.describe(),
+                    "out_of_sample": fitted[e].source.describe(fit_runs.len()),
+                    "out_of_sample_runs": out_of_sample.len(), "in_sample_runs": in_sample.len(),
+                    "description": fitted[e].estimator.describe(),
                 }),
             );
         }
@@ -98,7 +99,7 @@ impl Report {
             "cnn_settings": {
                 "downsample": settings.downsample, "frame_stride": settings.frame_stride,
                 "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
-                "max_epochs": settings.max_epochs, "patience": settings.patience, "cross_fit_folds": cnn_folds,
+                "max_epochs": settings.max_epochs, "patience": settings.patience,
             },
             "estimators": estimators,
             "methods": method_values,
@@ -253,14 +254,8 @@ fn markdown(r: &Value) -> String {
     let c = &r["cnn_settings"];
     let _ = writeln!(
         md,
-        "\nCNN training: masks downsampled by {} (block average), every {}th frame, batches of {}, Adam lr {}, at most {} epochs with patience {}, cross-fitted in {} folds by run.\n",
-        c["downsample"],
-        c["frame_stride"],
-        c["batch_size"],
-        c["learning_rate"],
-        c["max_epochs"],
-        c["patience"],
-        c["cross_fit_folds"]
+        "\nCNN training: masks downsampled by {} (block average), frame stride {}, batches of {}, Adam lr {}, at most {} epochs with patience {}; trained once on half the fit runs, its residual models fitted on the other half (a CNN refit differs from its fold models by more than its error, so cross-fitted residuals would not describe it).\n",
+        c["downsample"], c["frame_stride"], c["batch_size"], c["learning_rate"], c["max_epochs"], c["patience"]
     );
     let _ = writeln!(md, "## Timings (s, 2 cores)\n");
     for (k, v) in r["timings_s"].as_object().into_iter().flatten() {

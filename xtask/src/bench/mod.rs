@@ -1,0 +1,196 @@
+//! `cargo xtask bench`: the criterion suite on 2 threads, the end-to-end
+//! figures users care about, `bench.json`, and the comparison with a
+//! baseline (see `docs/performance.md`).
+
+mod figures;
+mod probe;
+mod reference;
+mod scaling;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Instant, SystemTime};
+
+use serde_json::Value;
+
+pub use figures::{BenchFile, Figure, compare};
+pub use probe::fit_probe;
+pub use scaling::run as scaling;
+
+/// What `cargo xtask bench` was asked for.
+pub struct BenchOptions {
+    /// Criterion's quick mode, the small preset for the end-to-end fit, no evaluation run.
+    pub quick: bool,
+    /// Where to write `bench.json`.
+    pub save: Option<PathBuf>,
+    /// A baseline `bench.json` to compare with.
+    pub compare: Option<PathBuf>,
+    /// A normalised figure worse than the baseline's by more than this fails.
+    pub factor: f64,
+    /// Only this package's criterion benchmarks, and no end-to-end figures.
+    pub package: Option<String>,
+    /// Extra arguments for criterion (a filter, for instance).
+    pub criterion_args: Vec<String>,
+}
+
+/// The packages with criterion benchmarks.
+const PACKAGES: [&str; 6] = ["vistr-data", "vistr-sim", "vistr-tr", "vistr-gp", "vistr-cnn", "vistr-detect"];
+
+/// Runs the suite; `Ok(false)` when the comparison found a regression.
+pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
+    if !(options.factor > 1.0 && options.factor.is_finite()) {
+        return Err(format!("--factor {}: must be a number above 1", options.factor));
+    }
+    // Read the baseline first: a bad file should fail before a long run.
+    let baseline = options.compare.as_deref().map(BenchFile::load).transpose()?;
+    let started = SystemTime::now();
+    let reference_before = reference::measure();
+    eprintln!("reference workload: {:.2} ms", reference_before * 1e3);
+
+    let mut command = Command::new(env!("CARGO"));
+    command.arg("bench");
+    match &options.package {
+        Some(package) => command.args(["-p", package]),
+        None => command.args(PACKAGES.iter().flat_map(|p| ["-p", p])),
+    };
+    command.args(["--bench", "*", "--"]);
+    if options.quick {
+        command.arg("--quick");
+    }
+    command.args(&options.criterion_args);
+    // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
+    command.env("RAYON_NUM_THREADS", "2");
+    let status = command.status().map_err(|e| format!("cannot run cargo bench: {e}"))?;
+    if !status.success() {
+        return Err(format!("cargo bench failed ({status})"));
+    }
+
+    let mut end_to_end = Vec::new();
+    if options.package.is_none() {
+        end_to_end = end_to_end_figures(options.quick, root)?;
+    }
+    let reference_after = reference::measure();
+    eprintln!("reference workload after the suite: {:.2} ms", reference_after * 1e3);
+    let reference_s = 0.5 * (reference_before + reference_after);
+
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+    let mut figures = criterion_figures(&target.join("criterion"), started, reference_s)?;
+    for (name, value, unit) in end_to_end {
+        figures.push(if unit == "bytes" {
+            Figure { name, median: value, unit, normalised: value }
+        } else {
+            Figure::time(name, value, &unit, 1.0, reference_s)
+        });
+    }
+    if figures.is_empty() {
+        return Err("the benchmarks ran but no criterion results were found".into());
+    }
+    let file = BenchFile { quick: options.quick, reference_s, figures };
+    println!("\n| figure | median | unit | normalised |\n|---|---|---|---|");
+    for f in &file.figures {
+        println!("| {} | {:.4} | {} | {:.4e} |", f.name, f.median, f.unit, f.normalised);
+    }
+    if let Some(path) = &options.save {
+        file.save(path)?;
+        println!("wrote {}", path.display());
+    }
+    let Some(baseline) = baseline else { return Ok(true) };
+    let comparison = compare(&file, &baseline, options.factor);
+    println!(
+        "\nagainst {} (fails above {}x):\n\n{}",
+        options.compare.as_ref().unwrap().display(),
+        options.factor,
+        comparison.table
+    );
+    if comparison.regressions.is_empty() {
+        println!("no figure is worse than {}x the baseline", options.factor);
+        return Ok(true);
+    }
+    for (name, ratio) in &comparison.regressions {
+        eprintln!("regression: {name} is {ratio:.2}x the baseline (normalised)");
+    }
+    Ok(false)
+}
+
+/// The fit at the preset's scale (wall time and peak memory of a separate
+/// process) and, for the full suite, the evaluation's wall time.
+fn end_to_end_figures(quick: bool, root: &Path) -> Result<Vec<(String, f64, String)>, String> {
+    let (preset, data) =
+        if quick { ("small", crate::eval::simulated(true, 0)?) } else { ("paper", crate::eval::simulated(false, 0)?) };
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find the xtask binary: {e}"))?;
+    eprintln!("end to end: vistr fit (TR + MVGP) on the {preset} preset");
+    let output = Command::new(&exe)
+        .args(["bench-probe-fit", "--data"])
+        .arg(&data)
+        .env("RAYON_NUM_THREADS", "2")
+        .output()
+        .map_err(|e| format!("cannot run the fit probe: {e}"))?;
+    if !output.status.success() {
+        return Err(format!("the fit probe failed: {}", String::from_utf8_lossy(&output.stderr)));
+    }
+    let probe: Value = serde_json::from_slice(&output.stdout).map_err(|e| format!("the fit probe's output: {e}"))?;
+    let mut figures =
+        vec![(format!("end_to_end/fit_{preset}/wall"), probe["fit_s"].as_f64().unwrap_or(f64::NAN), "s".into())];
+    if let Some(peak) = probe["peak_rss_bytes"].as_f64() {
+        figures.push((format!("end_to_end/fit_{preset}/peak_rss"), peak, "bytes".into()));
+    }
+    if !quick {
+        eprintln!("end to end: cargo xtask eval (paper preset)");
+        let started = Instant::now();
+        let status = Command::new(&exe)
+            .args(["eval", "--out"])
+            .arg(root.join("target/bench-eval"))
+            .env("RAYON_NUM_THREADS", "2")
+            .status()
+            .map_err(|e| format!("cannot run the evaluation: {e}"))?;
+        if !status.success() {
+            return Err(format!("the evaluation failed ({status})"));
+        }
+        figures.push(("end_to_end/eval_paper/wall".into(), started.elapsed().as_secs_f64(), "s".into()));
+    }
+    Ok(figures)
+}
+
+/// Every criterion result written since `since`: the median per iteration,
+/// or per element where the benchmark declares a throughput.
+fn criterion_figures(dir: &Path, since: SystemTime, reference_s: f64) -> Result<Vec<Figure>, String> {
+    let mut found = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(folder) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&folder) else { continue };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.file_name().is_some_and(|n| n == "benchmark.json")
+                && path.parent().is_some_and(|p| p.ends_with("new"))
+            {
+                let fresh = entry.metadata().and_then(|m| m.modified()).is_ok_and(|t| t >= since);
+                if fresh {
+                    found.push(path);
+                }
+            }
+        }
+    }
+    found.sort();
+    let read = |path: &Path| -> Result<Value, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    };
+    found
+        .iter()
+        .map(|path| {
+            let benchmark = read(path)?;
+            let estimates = read(&path.with_file_name("estimates.json"))?;
+            let name = benchmark["full_id"].as_str().ok_or_else(|| format!("{}: no full_id", path.display()))?;
+            let median_ns = estimates["median"]["point_estimate"]
+                .as_f64()
+                .ok_or_else(|| format!("{}: no median", path.with_file_name("estimates.json").display()))?;
+            let elements = benchmark["throughput"]["Elements"].as_f64().filter(|&n| n > 0.0);
+            Ok(match elements {
+                Some(n) => Figure::time(name, median_ns * 1e-9 / n, "ns/element", 1e9, reference_s),
+                None => Figure::time(name, median_ns * 1e-9, "ns/iter", 1e9, reference_s),
+            })
+        })
+        .collect()
+}
