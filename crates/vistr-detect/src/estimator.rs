@@ -3,8 +3,10 @@
 //! hold-out split).
 //!
 //! The detector only needs [`StateEstimator`]; [`Estimator`] is the closed set
-//! of estimators a model file can hold (the tensor regression now, the CNN
-//! baseline later), and [`EstimatorSettings`] says how to fit one.
+//! of estimators a model file can hold (the tensor regression, and the CNN
+//! baseline with feature `cnn`), [`EstimatorSettings`] says how to fit one,
+//! and [`ResidualSource`] how to obtain the estimates its residual model is
+//! fitted on.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
