@@ -37,7 +37,9 @@ fn quick_evaluation_writes_the_report_and_sees_the_large_attacks() {
     }
     for method in ["vistr-gp", "tr-iid", "cnn-mvgp", "cnn-iid"] {
         let m = &report["methods"][method];
-        for key in ["estimator", "residuals", "nll", "log_vol", "threshold", "false_alarm_rate", "attacks"] {
+        for key in
+            ["estimator", "residuals", "nll", "log_vol", "threshold", "false_alarm_rate", "arl0_frames", "attacks"]
+        {
             assert!(!m[key].is_null(), "methods.{method}.{key}");
         }
         // Each residual model describes its deployed estimator: with thresholds
@@ -46,7 +48,16 @@ fn quick_evaluation_writes_the_report_and_sees_the_large_attacks() {
         let far = m["false_alarm_rate"].as_f64().unwrap();
         assert!(far <= 0.02, "{method}: false-alarm rate {far} on the holdout runs");
         for a in m["attacks"].as_array().unwrap() {
-            for key in ["type", "severity_cm", "runs", "detected_runs", "alarm_frequency", "detection_delay_frames"] {
+            for key in [
+                "type",
+                "severity_cm",
+                "runs",
+                "detected_runs",
+                "alarm_frequency",
+                "detection_delay_frames",
+                "detected_in_deviation_runs",
+                "deviation_delay_frames",
+            ] {
                 assert!(a.get(key).is_some(), "methods.{method}.attacks[].{key}");
             }
         }

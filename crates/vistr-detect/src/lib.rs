@@ -33,7 +33,7 @@ pub use error::{DetectError, Result};
 pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
 pub use fit::{DetectorSettings, FitStage, FitSummary};
 pub use frame::{Degradation, FrameInput, FrameReport};
-pub use metrics::{AttackSummary, RunTally, attack_summaries, false_alarm_rate};
+pub use metrics::{AttackSummary, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 pub use residuals::{Prototype, ResidualKind, Residuals};
 pub use store::{MODEL_KIND, MODEL_VERSION};
 pub use threshold::{Calibration, Threshold, ThresholdRule};

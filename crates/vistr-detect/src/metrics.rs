@@ -11,6 +11,15 @@
 //! - **Detection delay**: frames from the onset to the first alarm at or
 //!   after it; a run without one is undetected and its delay is censored at
 //!   its number of attacked frames.
+//! - **Detected in deviation**: a run whose first alarm after the onset falls
+//!   on a frame whose data are false. Any alarm after the onset is not
+//!   enough: over hundreds of frames, a nominal run of the same length alarms
+//!   by chance.
+//! - **Delay from the deviation**: frames from the first false-data frame to
+//!   the first alarm on a false-data frame, censored at the run's number of
+//!   false-data frames.
+//! - **ARL0**: the in-control average run length, clean frames per false
+//!   alarm.
 //!
 //! Degraded frames are not tested, so they count in none of the rates.
 
@@ -69,6 +78,15 @@ pub struct RunTally {
     pub first_alarm: Option<u64>,
     /// The first alarm at or after the onset.
     pub first_alarm_after_onset: Option<u64>,
+    /// Whether that first alarm fell on a frame whose data are false.
+    #[serde(default)]
+    pub first_alarm_after_onset_deviating: bool,
+    /// The first tested frame whose data are false.
+    #[serde(default)]
+    pub first_deviating: Option<u64>,
+    /// The first alarm on a frame whose data are false.
+    #[serde(default)]
+    pub first_alarm_in_deviation: Option<u64>,
 }
 
 impl RunTally {
@@ -84,6 +102,9 @@ impl RunTally {
             deviating: (0, 0),
             first_alarm: None,
             first_alarm_after_onset: None,
+            first_alarm_after_onset_deviating: false,
+            first_deviating: None,
+            first_alarm_in_deviation: None,
         }
     }
 
@@ -106,9 +127,14 @@ impl RunTally {
                 if deviating {
                     self.deviating.0 += 1;
                     self.deviating.1 += alarm;
+                    self.first_deviating.get_or_insert(frame);
+                    if report.alarm {
+                        self.first_alarm_in_deviation.get_or_insert(frame);
+                    }
                 }
                 if report.alarm && self.first_alarm_after_onset.is_none() {
                     self.first_alarm_after_onset = Some(frame);
+                    self.first_alarm_after_onset_deviating = deviating;
                 }
             }
             _ => {
@@ -128,6 +154,25 @@ impl RunTally {
         let onset = self.onset?;
         Some(self.delay().unwrap_or(self.frames.saturating_sub(onset)))
     }
+
+    /// Whether the first alarm after the onset fell on a frame whose data are false.
+    pub fn detected_in_deviation(&self) -> bool {
+        self.first_alarm_after_onset_deviating
+    }
+
+    /// Frames from the first false-data frame to the first alarm on one,
+    /// censored at the number of false-data frames; `None` if the run has none.
+    pub fn censored_deviation_delay(&self) -> Option<u64> {
+        let start = self.first_deviating?;
+        Some(self.first_alarm_in_deviation.map_or(self.deviating.0, |alarm| alarm - start))
+    }
+}
+
+/// The in-control average run length of `runs`: clean tested frames per
+/// false alarm, `None` without clean frames or without false alarms.
+pub fn arl0_frames<'a>(runs: impl IntoIterator<Item = &'a RunTally>) -> Option<f64> {
+    let (frames, alarms) = runs.into_iter().fold((0, 0), |acc, r| (acc.0 + r.clean.0, acc.1 + r.clean.1));
+    (frames > 0 && alarms > 0).then(|| frames as f64 / alarms as f64)
 }
 
 /// Alarms over tested frames, `None` when there were none.
@@ -148,12 +193,18 @@ pub struct AttackSummary {
     pub runs: usize,
     /// Runs with an alarm at or after the onset.
     pub detected_runs: usize,
+    /// Runs whose first alarm after the onset fell on a false-data frame.
+    #[serde(default)]
+    pub detected_in_deviation_runs: usize,
     /// Mean over runs of the alarm frequency after onset.
     pub alarm_frequency: Option<f64>,
     /// Mean over runs of the alarm frequency on frames whose data are false.
     pub deviating_alarm_frequency: Option<f64>,
     /// Mean over runs of the censored detection delay, frames.
     pub detection_delay_frames: Option<f64>,
+    /// Mean over runs of the censored delay from the first false-data frame, frames.
+    #[serde(default)]
+    pub deviation_delay_frames: Option<f64>,
     /// Tested frames whose data are false, summed over runs.
     pub deviating_frames: u64,
 }
@@ -173,9 +224,13 @@ impl AttackSummary {
             severity_cm,
             runs: runs.len(),
             detected_runs: runs.iter().filter(|r| r.delay().is_some()).count(),
+            detected_in_deviation_runs: runs.iter().filter(|r| r.detected_in_deviation()).count(),
             alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.attacked)).collect()),
             deviating_alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.deviating)).collect()),
             detection_delay_frames: mean(runs.iter().filter_map(|r| r.censored_delay()).map(|d| d as f64).collect()),
+            deviation_delay_frames: mean(
+                runs.iter().filter_map(|r| r.censored_deviation_delay()).map(|d| d as f64).collect(),
+            ),
             deviating_frames: runs.iter().map(|r| r.deviating.0).sum(),
         }
     }
@@ -260,5 +315,31 @@ mod tests {
         assert!((s.detection_delay_frames.unwrap() - 3.5).abs() < 1e-12);
         assert!((s.alarm_frequency.unwrap() - 0.25).abs() < 1e-12);
         assert!((false_alarm_rate([&hit, &miss]).unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!(arl0_frames([&hit, &miss]), Some(10.0));
+        assert_eq!(arl0_frames([&miss]), None);
+    }
+
+    #[test]
+    fn a_run_counts_as_detected_in_deviation_only_if_its_first_alarm_is_on_false_data() {
+        // Onset at 5, false data from 8 on. `chance` alarms at 6, before the
+        // deviation, then again at 9; `real` first alarms at 9.
+        let mut chance = RunTally::new("chance", Some(5));
+        let mut real = RunTally::new("real", Some(5));
+        let mut silent = RunTally::new("silent", Some(5));
+        for k in 0..14u64 {
+            let deviating = k >= 8;
+            chance.add(k, &report(k == 6 || k == 9, false), deviating);
+            real.add(k, &report(k == 9, false), deviating);
+            silent.add(k, &report(false, false), deviating);
+        }
+        assert!(!chance.detected_in_deviation() && real.detected_in_deviation());
+        assert_eq!(chance.delay(), Some(1));
+        assert_eq!((chance.censored_deviation_delay(), real.censored_deviation_delay()), (Some(1), Some(1)));
+        assert_eq!(silent.censored_deviation_delay(), Some(6), "censored at the 6 false-data frames");
+        let s = AttackSummary::from_runs("replay", "constant", Some(1.0), &[&chance, &real, &silent]);
+        assert_eq!((s.detected_runs, s.detected_in_deviation_runs), (2, 1));
+        assert!((s.deviation_delay_frames.unwrap() - 8.0 / 3.0).abs() < 1e-12);
+        // A run without false data has no deviation delay.
+        assert_eq!(RunTally::new("clean", Some(5)).censored_deviation_delay(), None);
     }
 }

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use vistr_data::{CacheLocation, Dataset, Run, RunKind, model_file};
-use vistr_detect::{Detector, FrameInput, RunTally, attack_summaries, false_alarm_rate, metrics};
+use vistr_detect::{Detector, FrameInput, RunTally, arl0_frames, attack_summaries, false_alarm_rate, metrics};
 
 use crate::fit::{bar, open_dataset};
 
@@ -190,8 +190,9 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         .map(|(_, t)| *t)
         .collect();
     println!(
-        "false-alarm rate: {} on the nominal runs, {} on every clean frame (nominal runs and attack runs before onset)",
+        "false-alarm rate: {} on the nominal runs (ARL0 {} frames), {} on every clean frame (nominal runs and attack runs before onset)",
         rate(false_alarm_rate(nominal.iter().copied())),
+        arl0_frames(nominal.iter().copied()).map_or("-".into(), |a| format!("{a:.0}")),
         rate(false_alarm_rate(tallies.iter().copied()))
     );
     let summaries = attack_summaries(runs, tallies);
@@ -204,19 +205,23 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         );
     }
     println!(
-        "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
+        "detected: any alarm after the onset / first alarm after the onset on false data; delays: from the onset / from the first false-data frame (censored)"
+    );
+    println!(
+        "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>15}",
         "attack", "severity", "runs", "detected", "alarm freq", "freq false data", "delay (mean)"
     );
+    let delay = |d: Option<f64>| d.map_or("-".into(), |d| format!("{d:.1}"));
     for s in &summaries {
         println!(
-            "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>13}",
+            "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>15}",
             format!("{} {}", s.kind, s.profile),
             s.severity_cm.map_or("-".into(), |c| format!("{c} cm")),
             s.runs,
-            s.detected_runs,
+            format!("{} / {}", s.detected_runs, s.detected_in_deviation_runs),
             rate(s.alarm_frequency),
             format!("{} ({})", rate(s.deviating_alarm_frequency), s.deviating_frames),
-            s.detection_delay_frames.map_or("-".into(), |d| format!("{d:.1}"))
+            format!("{} / {}", delay(s.detection_delay_frames), delay(s.deviation_delay_frames))
         );
     }
 }

@@ -228,7 +228,7 @@ pub fn residuals(
     })
 }
 
-/// Alarm frequency on false-data frames and detection delay per method and replay severity.
+/// Alarm frequency on false-data frames and delay from the deviation per method and replay severity.
 pub fn alarms(
     out: &Path,
     severities: &[f64],
@@ -239,13 +239,13 @@ pub fn alarms(
 ) -> DrawResult<PathBuf> {
     draw(out, "alarms.png", (1600, 700), |root| {
         let (title, body) = root.split_vertically(40);
-        title.titled("Constant replays: alarm frequency on false-data frames (dashes: each method's false-alarm rate) and mean detection delay", ("sans-serif", 20)).map_err(err)?;
+        title.titled("Constant replays: alarm frequency on false-data frames (dashes: each method's false-alarm rate) and mean delay", ("sans-serif", 20)).map_err(err)?;
         let (left, right) = body.split_horizontally(800);
         let groups = severities.len() as f64;
         let width = 0.8 / methods.len() as f64;
         for (panel, values, label, log) in [
             (&left, frequency, "alarm frequency on false-data frames", true),
-            (&right, delay, "mean detection delay (frames, censored)", false),
+            (&right, delay, "mean delay from the first false-data frame (frames, censored)", false),
         ] {
             let top = values
                 .iter()

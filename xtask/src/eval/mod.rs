@@ -213,7 +213,7 @@ fn draw_figures(
         files.push(figures::residuals(out, eval_runs[k], &scores[k], &tr_methods, names, &name)?);
     }
     let method_names: Vec<&str> = methods.iter().map(|m| m.name).collect();
-    // Per method and severity: the group's summary (alarm frequency on false data, delay).
+    // Per method and severity: the group's summary (alarm frequency on false data, delay from the deviation).
     let summaries: Vec<Vec<vistr_detect::AttackSummary>> = (0..methods.len())
         .map(|m| {
             groups
@@ -229,7 +229,7 @@ fn draw_figures(
     let frequency: Vec<Vec<f64>> =
         summaries.iter().map(|g| g.iter().map(|s| s.deviating_alarm_frequency.unwrap_or(0.0)).collect()).collect();
     let delay: Vec<Vec<f64>> =
-        summaries.iter().map(|g| g.iter().map(|s| s.detection_delay_frames.unwrap_or(0.0)).collect()).collect();
+        summaries.iter().map(|g| g.iter().map(|s| s.deviation_delay_frames.unwrap_or(0.0)).collect()).collect();
     let false_alarm: Vec<f64> = (0..methods.len())
         .map(|m| {
             let nominal = eval_runs

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
 use vistr_detect::metrics::estimate_errors_deg;
-use vistr_detect::{EstimatorFit, RunTally, TrainingRun, attack_summaries, false_alarm_rate};
+use vistr_detect::{EstimatorFit, RunTally, TrainingRun, arl0_frames, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
 use super::{EvalOptions, Method, cnn_settings};
@@ -79,6 +79,7 @@ impl Report {
                     "nll": nll, "log_vol": log_vol, "nll_frames": tested,
                     "threshold": parts.threshold.value, "chi2_threshold": parts.threshold.chi2,
                     "false_alarm_rate": false_alarm_rate(nominal.iter().copied()),
+                    "arl0_frames": arl0_frames(nominal.iter().copied()),
                     "false_alarm_rate_all_clean_frames": false_alarm_rate(tallies.iter().copied()),
                     "attacks": attack_groups(eval_runs, &tallies),
                     "residual_model": parts.residuals.describe(),
@@ -145,6 +146,8 @@ fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
                 "detected_runs": s.detected_runs, "alarm_frequency": s.alarm_frequency,
                 "false_data_alarm_frequency": s.deviating_alarm_frequency, "false_data_frames": s.deviating_frames,
                 "detection_delay_frames": s.detection_delay_frames,
+                "detected_in_deviation_runs": s.detected_in_deviation_runs,
+                "deviation_delay_frames": s.deviation_delay_frames,
             })
         })
         .collect()
@@ -152,6 +155,10 @@ fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
 
 fn num(v: &Value) -> String {
     v.as_f64().map_or("-".into(), |x| format!("{x:.3}"))
+}
+
+fn delay(v: &Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.1}"))
 }
 
 fn rate(v: &Value) -> String {
@@ -205,33 +212,36 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
     let _ = writeln!(
         md,
-        "NLL and log-VOL are means over the holdout frames, in degree units (the paper's); the false-alarm rate is the share of holdout frames flagged.\n"
+        "NLL and log-VOL are means over the holdout frames, in degree units (the paper's); the false-alarm rate is the share of holdout frames flagged, ARL0 the holdout frames per false alarm.\n"
     );
     let _ = writeln!(
         md,
-        "| method | NLL | log-VOL | paper NLL | paper log-VOL | threshold | chi2 quantile | false-alarm rate | incl. clean attack-run frames |"
+        "| method | NLL | log-VOL | paper NLL | paper log-VOL | threshold | chi2 quantile | false-alarm rate | ARL0 (frames) | incl. clean attack-run frames |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
     for (name, paper_nll, paper_vol) in PAPER_METHODS {
         let m = &r["methods"][name];
         let _ = writeln!(
             md,
-            "| {name} | {} | {} | {paper_nll} | {paper_vol} | {} | {} | {} | {} |",
+            "| {name} | {} | {} | {paper_nll} | {paper_vol} | {} | {} | {} | {} | {} |",
             num(&m["nll"]),
             num(&m["log_vol"]),
             num(&m["threshold"]),
             num(&m["chi2_threshold"]),
             rate(&m["false_alarm_rate"]),
+            m["arl0_frames"].as_f64().map_or("-".into(), |x| format!("{x:.0}")),
             rate(&m["false_alarm_rate_all_clean_frames"])
         );
     }
     let _ = writeln!(md, "\n## Attacks\n");
     let _ = writeln!(
         md,
-        "Alarm frequency after the onset, and over the attacked frames whose reported angles differ from `truth.csv` by more than on any clean frame (\"false data\"); compare both with the false-alarm rate above. A run counts as detected with any alarm after its onset; the delay of an undetected run is censored at its attacked frames.\n"
+        "Alarm frequency after the onset, and over the attacked frames whose reported angles differ from `truth.csv` by more than on any clean frame (\"false data\"); compare both with the false-alarm rate above. \"Detected\" counts the runs with any alarm after the onset (which chance alone gives over hundreds of frames), then those whose first alarm after the onset falls on a false-data frame. Delays are from the onset (censored at the attacked frames) and from the first false-data frame to the first alarm on one (censored at the false-data frames).\n"
     );
-    let _ =
-        writeln!(md, "| attack | severity | runs | method | detected | alarm freq. | on false data | delay (frames) |");
+    let _ = writeln!(
+        md,
+        "| attack | severity | runs | method | detected (any / in deviation) | alarm freq. | on false data | delay from onset / from deviation (frames) |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
     let first = &r["methods"]["vistr-gp"]["attacks"];
     for (g, group) in first.as_array().into_iter().flatten().enumerate() {
@@ -239,15 +249,17 @@ fn markdown(r: &Value) -> String {
             let a = &r["methods"][name]["attacks"][g];
             let _ = writeln!(
                 md,
-                "| {} {} | {} | {} | {name} | {} | {} | {} | {} |",
+                "| {} {} | {} | {} | {name} | {} / {} | {} | {} | {} / {} |",
                 group["type"].as_str().unwrap_or(""),
                 group["profile"].as_str().unwrap_or(""),
                 group["severity_cm"].as_f64().map_or("-".into(), |s| format!("{s} cm")),
                 group["runs"],
                 a["detected_runs"],
+                a["detected_in_deviation_runs"],
                 rate(&a["alarm_frequency"]),
                 rate(&a["false_data_alarm_frequency"]),
-                a["detection_delay_frames"].as_f64().map_or("-".into(), |x| format!("{x:.1}"))
+                delay(&a["detection_delay_frames"]),
+                delay(&a["deviation_delay_frames"])
             );
         }
     }
