@@ -1,10 +1,10 @@
 //! The fitted detector and its online stream.
 
-use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
 use vistr_gp::OneStepPredictor;
 
+use crate::accumulate::{Accumulation, Accumulator};
 use crate::cycle::{CycleModel, CycleTracker};
 use crate::error::{DetectError, Result};
 use crate::estimator::{Estimator, StateEstimator};
@@ -51,6 +51,8 @@ pub struct DetectorParts {
     pub estimator: Estimator,
     /// The residuals' one-step predictive.
     pub residuals: Residuals,
+    /// How the tested statistic is formed from the one-step innovations.
+    pub accumulation: Accumulation,
     /// When `g_t` raises an alarm.
     pub threshold: Threshold,
     /// Where cycles start.
@@ -100,9 +102,8 @@ impl TryFrom<DetectorParts> for Detector {
         if !parts.threshold.value.is_finite() || !parts.cycle.template.len().is_multiple_of(j) {
             return Err("the threshold or the cycle template is malformed".into());
         }
-        let sigma = parts.residuals.sigma();
-        let inverse = sigma.llt(faer::Side::Lower).map_err(|_| "Sigma is not positive definite".to_string())?.inverse();
-        let sigma_inverse = (0..j * j).map(|k| inverse[(k / j, k % j)]).collect();
+        parts.accumulation.check()?;
+        let sigma_inverse = parts.residuals.sigma_inverse().map_err(|e| e.to_string())?;
         // The predictive weights are computed once, here, not per stream.
         let prototype = parts.residuals.prototype().map_err(|e| e.to_string())?;
         Ok(Self { parts, sigma_inverse, prototype })
@@ -153,6 +154,7 @@ impl Detector {
             predictor: self.prototype.fresh(),
             tracker: CycleTracker::new(),
             recent: Recent::new(self.parts.cycle.memory(), self.joints()),
+            accumulator: self.parts.accumulation.start(self.joints()),
             next_index: 0,
             last_time: None,
         })
@@ -172,6 +174,7 @@ pub struct DetectorStream<'d> {
     predictor: Box<dyn OneStepPredictor>,
     tracker: CycleTracker,
     recent: Recent,
+    accumulator: Accumulator,
     next_index: u64,
     last_time: Option<f64>,
 }
@@ -189,7 +192,12 @@ impl DetectorStream<'_> {
     /// [`DetectError::InvalidData`] if `detector` is visibly another model.
     pub fn continue_on(self, detector: &Detector) -> Result<DetectorStream<'_>> {
         let (a, b) = (&self.detector.parts, &detector.parts);
-        if a.info != b.info || a.threshold != b.threshold || a.cycle != b.cycle || a.summary != b.summary {
+        if a.info != b.info
+            || a.threshold != b.threshold
+            || a.accumulation != b.accumulation
+            || a.cycle != b.cycle
+            || a.summary != b.summary
+        {
             return Err(DetectError::InvalidData("a stream can only continue on the model it started with".into()));
         }
         Ok(DetectorStream {
@@ -197,6 +205,7 @@ impl DetectorStream<'_> {
             predictor: self.predictor,
             tracker: self.tracker,
             recent: self.recent,
+            accumulator: self.accumulator,
             next_index: self.next_index,
             last_time: self.last_time,
         })
@@ -269,16 +278,13 @@ impl DetectorStream<'_> {
         if let Some(r) = &residual {
             match self.predictor.predict() {
                 Ok(prediction) => {
-                    if let Ok(score) = self.predictor.step(r) {
+                    if self.predictor.step(r).is_ok() {
                         let e: Vec<f64> = r.iter().zip(&prediction.mean).map(|(a, b)| a - b).collect();
-                        let contributions = (0..j)
-                            .map(|a| {
-                                let row = &d.sigma_inverse[a * j..(a + 1) * j];
-                                e[a] * row.iter().zip(&e).map(|(s, x)| s * x).sum::<f64>() / prediction.omega
-                            })
-                            .collect();
-                        report.statistic = Some(score.mahalanobis);
-                        report.alarm = d.parts.threshold.alarm(score.mahalanobis);
+                        let mut contributions = vec![0.0; j];
+                        let statistic =
+                            self.accumulator.update(&e, prediction.omega, &d.sigma_inverse, &mut contributions);
+                        report.statistic = Some(statistic);
+                        report.alarm = d.parts.threshold.alarm(statistic);
                         report.predictive_mean = Some(prediction.mean);
                         report.omega = Some(prediction.omega);
                         report.contributions = Some(contributions);
@@ -327,6 +333,8 @@ impl DetectorStream<'_> {
             self.next_index = self.next_index.saturating_add(missing);
             self.tracker = CycleTracker::starting_at(self.next_index, self.tracker.cycle + 1);
             self.predictor.reset();
+            // Evidence from before so long a gap says nothing about now.
+            self.accumulator.reset();
         } else {
             for _ in 0..missing {
                 let _ = self.predictor.skip();

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Window, unify_lengths};
 
+use crate::accumulate::Accumulation;
 use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo};
 use crate::error::{DetectError, Result};
@@ -49,6 +50,9 @@ pub struct DetectorSettings {
     pub window: Window,
     /// Whether `Ω̂` includes the uncertainty of the estimated prior mean.
     pub mean_uncertainty: MeanUncertainty,
+    /// The tested statistic: each frame's `g_t` (the paper's), or evidence
+    /// accumulated over frames.
+    pub accumulation: Accumulation,
     /// The threshold rule.
     pub threshold: ThresholdRule,
     /// The target false-alarm rate per frame (the paper's 0.005).
@@ -69,6 +73,7 @@ impl Default for DetectorSettings {
             mvgp: MvgpSettings::default(),
             window: Window::All,
             mean_uncertainty: MeanUncertainty::Include,
+            accumulation: Accumulation::PerFrame,
             threshold: ThresholdRule::Calibrated,
             alpha: 0.005,
             unify: UnifySettings::default(),
@@ -244,6 +249,7 @@ impl DetectorSettings {
             info,
             estimator: fitted.estimator,
             residuals: model,
+            accumulation: self.accumulation,
             threshold,
             cycle,
             plausible_pixels,
@@ -257,6 +263,13 @@ impl DetectorSettings {
                 name: "alpha",
                 value: self.alpha.to_string(),
                 reason: "must lie strictly between 0 and 1",
+            });
+        }
+        if self.accumulation.check().is_err() {
+            return Err(DetectError::InvalidSetting {
+                name: "accumulation",
+                value: format!("{:?}", self.accumulation),
+                reason: "MEWMA lambda must lie in (0, 1]",
             });
         }
         let (lo, hi) = self.plausible_pixels;
@@ -290,7 +303,8 @@ impl DetectorSettings {
         Ok(())
     }
 
-    /// Run `i`'s one-step statistics under a residual model fitted without run `i`.
+    /// Run `i`'s tested statistics (one-step, accumulated as `self.accumulation`
+    /// says) under a residual model fitted without run `i`.
     fn calibration_statistics(
         &self,
         unified: &[Mat<f64>],
@@ -308,13 +322,21 @@ impl DetectorSettings {
                 let model = Residuals::fit(self.residuals, &others, &self.mvgp, config)?;
                 let mut predictor = model.predictor()?;
                 let run = &residuals[left_out];
-                let mut row = vec![0.0; run.ncols()];
+                let j = run.ncols();
+                let sigma_inverse = model.sigma_inverse()?;
+                let mut accumulator = self.accumulation.start(j);
+                let (mut row, mut e, mut parts) = (vec![0.0; j], vec![0.0; j], vec![0.0; j]);
                 let mut statistics = Vec::with_capacity(run.nrows());
                 for t in 0..run.nrows() {
                     for (c, x) in row.iter_mut().enumerate() {
                         *x = run[(t, c)];
                     }
-                    statistics.push(predictor.step(&row)?.mahalanobis);
+                    let prediction = predictor.predict()?;
+                    predictor.step(&row)?;
+                    for ((e, r), m) in e.iter_mut().zip(&row).zip(&prediction.mean) {
+                        *e = r - m;
+                    }
+                    statistics.push(accumulator.update(&e, prediction.omega, &sigma_inverse, &mut parts));
                 }
                 progress(FitStage::Calibration, done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, n);
                 Ok(statistics)

@@ -118,14 +118,16 @@ pub struct FrameReport {
     pub predictive_mean: Option<Vec<f64>>,
     /// `Ω̂_t`: the predictive covariance is `Ω̂_t Σ` ([`crate::Detector::sigma`]).
     pub omega: Option<f64>,
-    /// The statistic `g_t`, when tested.
+    /// The tested statistic, when tested: `g_t`, or the MEWMA `T²` when the
+    /// detector accumulates (`DetectorParts::accumulation`).
     pub statistic: Option<f64>,
     /// The threshold in force.
     pub threshold: f64,
-    /// `g_t > threshold` (never on a degraded frame).
+    /// `statistic > threshold` (never on a degraded frame).
     pub alarm: bool,
-    /// Each joint's additive share of `g_t`, `e_j (Σ⁻¹ e)_j / Ω̂` (they sum
-    /// to `g_t`; the largest points at the joints that disagree).
+    /// Each joint's additive share of the statistic: `e_j (Σ⁻¹ e)_j / Ω̂` of
+    /// `g_t`, or the same form in the MEWMA state for `T²` (they sum to the
+    /// statistic; the largest points at the joints that disagree).
     pub contributions: Option<Vec<f64>>,
     /// Why the frame was not tested, if it was not.
     pub degraded: Option<Degradation>,

@@ -4,6 +4,7 @@
 //!
 //! | concept | module |
 //! | --- | --- |
+//! | accumulating evidence over frames (per frame, MEWMA) | [`accumulate`] |
 //! | the state-estimator trait, cross-fitting and hold-out | [`estimator`] |
 //! | the residual model (MVGP or i.i.d.) | [`residuals`] |
 //! | thresholds: `χ²` quantile or calibrated | [`threshold`] |
@@ -15,6 +16,7 @@
 //! | false-alarm rate, alarm frequency, delay | [`metrics`] |
 #![forbid(unsafe_code)]
 
+pub mod accumulate;
 pub mod cycle;
 pub mod detector;
 pub mod error;
@@ -27,6 +29,7 @@ pub mod residuals;
 pub mod store;
 pub mod threshold;
 
+pub use accumulate::Accumulation;
 pub use cycle::CycleModel;
 pub use detector::{Detector, DetectorParts, DetectorStream, ModelInfo};
 pub use error::{DetectError, Result};

@@ -2,10 +2,11 @@
 //! behind `vistr-gp`'s one-step predictive interface.
 
 use faer::Mat;
+use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
 use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor, ResidualModel};
 
-use crate::error::Result;
+use crate::error::{DetectError, Result};
 
 /// Which residual model to fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -80,6 +81,20 @@ impl Residuals {
             Self::Mvgp { model, .. } => model.sigma(),
             Self::Iid(m) => m.sigma(),
         }
+    }
+
+    /// `Σ⁻¹`, `J x J` row-major.
+    ///
+    /// # Errors
+    /// [`DetectError::InvalidData`] if `Σ` is not positive definite.
+    pub fn sigma_inverse(&self) -> Result<Vec<f64>> {
+        let sigma = self.sigma();
+        let j = sigma.nrows();
+        let inverse = sigma
+            .llt(faer::Side::Lower)
+            .map_err(|_| DetectError::InvalidData("Sigma is not positive definite".into()))?
+            .inverse();
+        Ok((0..j * j).map(|k| inverse[(k / j, k % j)]).collect())
     }
 
     /// A one-step predictor for a new cycle.

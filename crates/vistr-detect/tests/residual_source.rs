@@ -1,9 +1,9 @@
 //! Where the residual model's estimates come from: cross-fitting, or a
 //! hold-out split whose residuals are those of the deployed estimator itself.
 
-use vistr_detect::{
-    DetectError, DetectorSettings, EstimatorSettings, ModelInfo, ResidualSource, StateEstimator, TrainingRun,
-};
+mod common;
+
+use vistr_detect::{DetectError, DetectorSettings, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
 use vistr_tr::{SyntheticArm, TrSettings};
 
 const JOINTS: usize = 3;
@@ -81,13 +81,7 @@ fn hold_out_counts_that_leave_too_little_are_refused_by_name() {
 #[test]
 fn a_detector_fitted_on_a_hold_out_split_says_so() {
     let runs = runs(8);
-    let info = ModelInfo {
-        robot: "synthetic".into(),
-        joints: vec!["a".into(), "b".into(), "c".into()],
-        fps: 30.0,
-        height: 32,
-        width: 40,
-    };
+    let info = common::synthetic_cell(32, 40);
     let settings = DetectorSettings {
         residual_source: Some(ResidualSource::HoldOut { runs: None }),
         alpha: 0.02,

@@ -1,6 +1,8 @@
 //! The online stream: reproducible across a save/load, honest about bad
 //! frames, and pointing at the joint whose data are false.
 
+mod common;
+
 use vistr_data::Mask;
 use vistr_detect::{
     Detector, DetectorSettings, FrameInput, FrameReport, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
@@ -14,13 +16,7 @@ fn arm(cycle_length: usize) -> SyntheticArm {
 }
 
 fn info() -> ModelInfo {
-    ModelInfo {
-        robot: "synthetic".into(),
-        joints: vec!["a".into(), "b".into(), "c".into()],
-        fps: 30.0,
-        height: 48,
-        width: 64,
-    }
+    common::synthetic_cell(48, 64)
 }
 
 /// One cycle of run `run`: the arm holds its first pose for `hold` frames

@@ -82,9 +82,14 @@ pub fn describe(detector: &Detector) -> String {
         let _ = writeln!(out, "    {name:>6} {}", row.iter().map(|x| format!("{x:>10.4}")).collect::<String>());
     }
     let t = &p.threshold;
+    let _ = writeln!(out, "tested statistic: {}", p.accumulation.describe());
+    let tested = match p.accumulation {
+        vistr_detect::Accumulation::PerFrame => "g_t",
+        vistr_detect::Accumulation::Mewma { .. } => "T2",
+    };
     let _ = writeln!(
         out,
-        "threshold: g_t > {:.3} ({} at alpha = {}; the chi2_{} quantile is {:.3})",
+        "threshold: {tested} > {:.3} ({} at alpha = {}; the chi2_{} quantile is {:.3})",
         t.value,
         t.rule.name(),
         t.alpha,

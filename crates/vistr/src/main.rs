@@ -58,6 +58,10 @@ struct FitArgs {
     /// held-out ones (default for cnn: half of them).
     #[arg(long, value_name = "N")]
     hold_out: Option<usize>,
+    /// Test the MEWMA of the standardized innovations with this smoothing
+    /// (in (0, 1]; about 2/LAMBDA frames of memory) instead of each frame's g_t.
+    #[arg(long, value_name = "LAMBDA")]
+    mewma: Option<f64>,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -196,6 +200,10 @@ fn main() -> ExitCode {
                     ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
                 },
                 alpha: args.alpha,
+                accumulation: match args.mewma {
+                    Some(lambda) => vistr_detect::Accumulation::Mewma { lambda },
+                    None => vistr_detect::Accumulation::PerFrame,
+                },
                 ..Default::default()
             };
             fit::run(&args.data, &args.out, &settings, args.cache.location())

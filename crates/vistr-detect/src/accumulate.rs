@@ -1,0 +1,175 @@
+//! Accumulating evidence over frames before the threshold.
+//!
+//! The paper tests each frame's one-step statistic `g_t` on its own. A
+//! persistent shift of a fraction of the residual's spread is invisible
+//! frame by frame and obvious in sum. The multivariate EWMA (Lowry et al.,
+//! 1992) keeps `S_t = (1 − λ) S_{t−1} + λ u_t` of the standardized innovations
+//! `u_t = (r_t − m̂_t) / √Ω̂_t` (covariance `Σ` under normal operation) and
+//! tests `T²_t = (2 − λ)/λ · S_tᵀ Σ⁻¹ S_t`. For independent Gaussian
+//! innovations `T²_t` is `χ²_J` at stationarity, so a threshold means a
+//! per-frame false-alarm rate as for `g_t`; the calibrated threshold does not
+//! rely on that.
+
+use serde::{Deserialize, Serialize};
+
+/// How the tested statistic is formed from the one-step innovations.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Accumulation {
+    /// The paper's test: each frame's `g_t` alone.
+    PerFrame,
+    /// The MEWMA `T²` with smoothing `lambda` in (0, 1] (1 is `g_t` again;
+    /// about `2/λ` frames of memory).
+    Mewma {
+        /// The smoothing weight of the newest innovation.
+        lambda: f64,
+    },
+}
+
+impl Accumulation {
+    /// Short name, for summaries.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::PerFrame => "per-frame g_t (the paper's test)".into(),
+            Self::Mewma { lambda } => format!("MEWMA T² of the standardized innovations, lambda {lambda}"),
+        }
+    }
+
+    /// Checks the setting.
+    ///
+    /// # Errors
+    /// A `lambda` outside (0, 1], in words.
+    pub fn check(&self) -> Result<(), String> {
+        match *self {
+            Self::Mewma { lambda } if !(lambda > 0.0 && lambda <= 1.0) => {
+                Err(format!("MEWMA lambda {lambda}: must lie in (0, 1]"))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// A fresh accumulator for `joints` joints.
+    pub fn start(&self, joints: usize) -> Accumulator {
+        Accumulator { rule: *self, state: vec![0.0; joints] }
+    }
+}
+
+/// The running state of an [`Accumulation`] (fixed size).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Accumulator {
+    rule: Accumulation,
+    state: Vec<f64>,
+}
+
+impl Accumulator {
+    /// Takes frame `t`'s innovation `e = r_t − m̂_t` with predictive factor
+    /// `omega` (covariance `omega · Σ`), and returns the tested statistic;
+    /// `contributions` receives its additive per-joint parts. `sigma_inverse`
+    /// is `Σ⁻¹`, `J x J` row-major.
+    pub fn update(&mut self, e: &[f64], omega: f64, sigma_inverse: &[f64], contributions: &mut [f64]) -> f64 {
+        let j = e.len();
+        let (vector, scale) = match self.rule {
+            Accumulation::PerFrame => {
+                for (s, x) in self.state.iter_mut().zip(e) {
+                    *s = *x;
+                }
+                (&self.state, 1.0 / omega)
+            }
+            Accumulation::Mewma { lambda } => {
+                let root = omega.sqrt();
+                for (s, x) in self.state.iter_mut().zip(e) {
+                    *s = (1.0 - lambda) * *s + lambda * x / root;
+                }
+                (&self.state, (2.0 - lambda) / lambda)
+            }
+        };
+        for (a, c) in contributions.iter_mut().enumerate().take(j) {
+            let row = &sigma_inverse[a * j..(a + 1) * j];
+            *c = scale * vector[a] * row.iter().zip(vector).map(|(s, x)| s * x).sum::<f64>();
+        }
+        contributions.iter().sum()
+    }
+
+    /// Forgets the accumulated evidence (e.g. after a long gap).
+    pub fn reset(&mut self) {
+        self.state.iter_mut().for_each(|s| *s = 0.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic standard normals (Box–Muller on a xorshift).
+    fn normals(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed | 1;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        move || (-2.0 * uniform().ln()).sqrt() * (2.0 * std::f64::consts::PI * uniform()).cos()
+    }
+
+    #[test]
+    fn per_frame_is_the_mahalanobis_statistic_split_by_joint() {
+        let sigma_inverse = [2.0, 0.5, 0.5, 1.0];
+        let mut acc = Accumulation::PerFrame.start(2);
+        let mut parts = [0.0; 2];
+        let g = acc.update(&[1.0, -2.0], 0.5, &sigma_inverse, &mut parts);
+        // eᵀ Σ⁻¹ e / Ω = (2·1 − 2·0.5·2 + 1·4) / 0.5
+        assert!((g - 8.0).abs() < 1e-12);
+        assert!((parts[0] + parts[1] - g).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mewma_is_chi2_j_at_stationarity_for_independent_innovations() {
+        // Σ = diag(1, 4), Ω = 2: u = e/√2 has covariance Σ.
+        let sigma_inverse = [1.0, 0.0, 0.0, 0.25];
+        let mut next = normals(7);
+        for lambda in [0.05, 0.2] {
+            let mut acc = Accumulation::Mewma { lambda }.start(2);
+            let mut parts = [0.0; 2];
+            let (mut sum, mut above, mut n) = (0.0, 0usize, 0usize);
+            for t in 0..200_000 {
+                let e = [2f64.sqrt() * next(), 2.0 * 2f64.sqrt() * next()];
+                let t2 = acc.update(&e, 2.0, &sigma_inverse, &mut parts);
+                if t > 1_000 {
+                    sum += t2;
+                    above += usize::from(t2 > 5.991); // the 0.95 quantile of χ²_2
+                    n += 1;
+                }
+            }
+            let (mean, share) = (sum / n as f64, above as f64 / n as f64);
+            assert!((mean - 2.0).abs() < 0.1, "lambda {lambda}: mean {mean}, χ²_2 has 2");
+            assert!((share - 0.05).abs() < 0.01, "lambda {lambda}: {share} above the 0.95 quantile");
+        }
+    }
+
+    #[test]
+    fn mewma_accumulates_a_small_persistent_shift() {
+        let sigma_inverse = [1.0];
+        let mut next = normals(3);
+        let mut per_frame = Accumulation::PerFrame.start(1);
+        let mut mewma = Accumulation::Mewma { lambda: 0.05 }.start(1);
+        let mut parts = [0.0];
+        let (mut g_mean, mut t2_mean) = (0.0, 0.0);
+        // A shift of half a standard deviation, for 2,000 frames.
+        for _ in 0..2_000 {
+            let e = [0.5 + next()];
+            g_mean += per_frame.update(&e, 1.0, &sigma_inverse, &mut parts) / 2_000.0;
+            t2_mean += mewma.update(&e, 1.0, &sigma_inverse, &mut parts) / 2_000.0;
+        }
+        // In control both have mean 1 (χ²_1); the shift adds 0.25 to g_t and
+        // (2 − λ)/λ · 0.25 ≈ 9.75 to T².
+        assert!((g_mean - 1.25).abs() < 0.15, "{g_mean}");
+        assert!(t2_mean > 7.0, "{t2_mean}");
+    }
+
+    #[test]
+    fn lambda_outside_the_unit_interval_is_refused() {
+        assert!(Accumulation::Mewma { lambda: 0.0 }.check().is_err());
+        assert!(Accumulation::Mewma { lambda: 1.5 }.check().is_err());
+        assert!(Accumulation::Mewma { lambda: 0.1 }.check().is_ok());
+    }
+}
