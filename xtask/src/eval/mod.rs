@@ -17,7 +17,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
 use vistr_detect::{
-    Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
+    Accumulation, Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule,
+    TrainingRun,
 };
 
 pub use report::Report;
@@ -52,6 +53,9 @@ pub fn cnn_settings(quick: bool, width: usize) -> CnnSettings {
     let defaults = CnnSettings::for_width(width);
     if quick { CnnSettings { max_epochs: QUICK_EPOCHS, ..defaults } } else { defaults }
 }
+
+/// The smoothing of the MEWMA extension (about 20 frames of memory).
+const MEWMA_LAMBDA: f64 = 0.1;
 
 /// The CNN's epoch limit with `--quick`.
 const QUICK_EPOCHS: usize = 20;
@@ -102,14 +106,17 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
 
     let t = Instant::now();
     let mut methods = Vec::new();
-    for (name, estimator, residuals) in [
-        ("vistr-gp", 0, ResidualKind::Mvgp),
-        ("tr-iid", 0, ResidualKind::Iid),
-        ("cnn-mvgp", 1, ResidualKind::Mvgp),
-        ("cnn-iid", 1, ResidualKind::Iid),
+    // The paper's four methods, then vistr's extensions (issue 9).
+    for (name, estimator, residuals, accumulation) in [
+        ("vistr-gp", 0, ResidualKind::Mvgp, Accumulation::PerFrame),
+        ("tr-iid", 0, ResidualKind::Iid, Accumulation::PerFrame),
+        ("cnn-mvgp", 1, ResidualKind::Mvgp, Accumulation::PerFrame),
+        ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame),
+        ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
     ] {
         let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
-        let settings = DetectorSettings { residuals, threshold: options.threshold, ..DetectorSettings::default() };
+        let settings =
+            DetectorSettings { residuals, accumulation, threshold: options.threshold, ..DetectorSettings::default() };
         let detector = settings
             .fit_on_estimates(model_info.clone(), &runs, fitted.clone(), seconds, &|_, _, _| {})
             .map_err(|e| format!("{name}: {e}"))?;

@@ -83,6 +83,7 @@ impl Report {
                     "false_alarm_rate_all_clean_frames": false_alarm_rate(tallies.iter().copied()),
                     "attacks": attack_groups(eval_runs, &tallies),
                     "residual_model": parts.residuals.describe(),
+                    "tested_statistic": parts.accumulation.describe(),
                 }),
             );
         }
@@ -104,6 +105,7 @@ impl Report {
             },
             "estimators": estimators,
             "methods": method_values,
+            "method_order": methods.iter().map(|m| m.name).collect::<Vec<_>>(),
             "timings_s": timings.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
         });
         let markdown = markdown(&json);
@@ -209,7 +211,12 @@ fn markdown(r: &Value) -> String {
             num(&e["in_sample_mae_deg_mean"])
         );
     }
+    let order: Vec<&str> = r["method_order"].as_array().into_iter().flatten().filter_map(|v| v.as_str()).collect();
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
+    let _ = writeln!(
+        md,
+        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL).\n"
+    );
     let _ = writeln!(
         md,
         "NLL and log-VOL are means over the holdout frames, in degree units (the paper's); the false-alarm rate is the share of holdout frames flagged, ARL0 the holdout frames per false alarm.\n"
@@ -219,8 +226,12 @@ fn markdown(r: &Value) -> String {
         "| method | NLL | log-VOL | paper NLL | paper log-VOL | threshold | chi2 quantile | false-alarm rate | ARL0 (frames) | incl. clean attack-run frames |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
-    for (name, paper_nll, paper_vol) in PAPER_METHODS {
+    for name in &order {
         let m = &r["methods"][name];
+        let (paper_nll, paper_vol) = PAPER_METHODS
+            .iter()
+            .find(|p| p.0 == *name)
+            .map_or(("-".to_string(), "-".to_string()), |p| (p.1.to_string(), p.2.to_string()));
         let _ = writeln!(
             md,
             "| {name} | {} | {} | {paper_nll} | {paper_vol} | {} | {} | {} | {} | {} |",
@@ -245,7 +256,7 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
     let first = &r["methods"]["vistr-gp"]["attacks"];
     for (g, group) in first.as_array().into_iter().flatten().enumerate() {
-        for (name, _, _) in PAPER_METHODS {
+        for name in &order {
             let a = &r["methods"][name]["attacks"][g];
             let _ = writeln!(
                 md,

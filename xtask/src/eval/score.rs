@@ -83,6 +83,11 @@ fn score_run(
             (0..s.nrows()).map(|c| s[(c, c)]).collect()
         })
         .collect();
+    let sigma_inverse: Vec<Vec<f64>> = methods
+        .iter()
+        .map(|m| m.detector.parts().residuals.sigma_inverse())
+        .collect::<Result<_, _>>()
+        .map_err(|e| e.to_string())?;
     let mut out: Vec<MethodRun> = methods
         .iter()
         .map(|_| MethodRun {
@@ -124,7 +129,12 @@ fn score_run(
                 } else {
                     streams[m].push_estimated(input, estimate)
                 };
-                record(&mut out[m], k, &report, deviating, nominal, half_log_det[m], &sigma_diag[m]);
+                let model = Model {
+                    half_log_det: half_log_det[m],
+                    sigma_diag: &sigma_diag[m],
+                    sigma_inverse: &sigma_inverse[m],
+                };
+                record(&mut out[m], k, &report, deviating, nominal, &model);
             }
             k += 1;
         }
@@ -153,22 +163,33 @@ fn estimate_batch(estimator: &Estimator, masks: &[Mask], j: usize) -> Vec<Vec<f6
         .collect()
 }
 
-fn record(
-    out: &mut MethodRun,
-    k: usize,
-    report: &FrameReport,
-    deviating: bool,
-    nominal: bool,
+/// What scoring a frame needs of a method's residual model.
+struct Model<'a> {
+    /// `½ log|Σ|` in degree units.
     half_log_det: f64,
-    sigma_diag: &[f64],
-) {
+    /// `diag Σ`, radians².
+    sigma_diag: &'a [f64],
+    /// `Σ⁻¹`, row-major.
+    sigma_inverse: &'a [f64],
+}
+
+fn record(out: &mut MethodRun, k: usize, report: &FrameReport, deviating: bool, nominal: bool, model: &Model<'_>) {
     out.tally.add(k as u64, report, deviating);
     let deg = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>());
+    let sigma_diag = model.sigma_diag;
     let j = sigma_diag.len();
-    if let (Some(g), Some(omega)) = (report.statistic, report.omega)
+    if let (Some(r), Some(mean), Some(omega)) = (&report.residual, &report.predictive_mean, report.omega)
         && nominal
+        && report.statistic.is_some()
     {
-        let half_log_vol = 0.5 * j as f64 * omega.ln() + half_log_det;
+        // The predictive's own Mahalanobis term: the tested statistic may be
+        // an accumulated one.
+        let e: Vec<f64> = r.iter().zip(mean).map(|(a, b)| a - b).collect();
+        let g = (0..j)
+            .map(|a| e[a] * model.sigma_inverse[a * j..(a + 1) * j].iter().zip(&e).map(|(s, x)| s * x).sum::<f64>())
+            .sum::<f64>()
+            / omega;
+        let half_log_vol = 0.5 * j as f64 * omega.ln() + model.half_log_det;
         out.log_vol += half_log_vol;
         out.nll += 0.5 * j as f64 * (2.0 * std::f64::consts::PI).ln() + half_log_vol + 0.5 * g;
         out.tested += 1;
