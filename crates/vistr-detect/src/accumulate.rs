@@ -9,6 +9,12 @@
 //! innovations `T²_t` is `χ²_J` at stationarity, so a threshold means a
 //! per-frame false-alarm rate as for `g_t`; the calibrated threshold does not
 //! rely on that.
+//!
+//! The multivariate CUSUM (Crosier, 1988) keeps `S_t = 0` when
+//! `C_t = ‖S_{t−1} + u_t‖_Σ ≤ k` and `S_t = (S_{t−1} + u_t)(1 − k/C_t)`
+//! otherwise, and tests `‖S_t‖²_Σ = S_tᵀ Σ⁻¹ S_t`: innovations smaller than
+//! the reference `k` (in units of the innovation's spread) drain it, larger
+//! ones in a steady direction build it up.
 
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +29,12 @@ pub enum Accumulation {
         /// The smoothing weight of the newest innovation.
         lambda: f64,
     },
+    /// Crosier's multivariate CUSUM with reference value `k` (Mahalanobis
+    /// units; about half the shift it is tuned to).
+    Cusum {
+        /// The reference value, `k ≥ 0`.
+        k: f64,
+    },
 }
 
 impl Accumulation {
@@ -31,18 +43,21 @@ impl Accumulation {
         match self {
             Self::PerFrame => "per-frame g_t (the paper's test)".into(),
             Self::Mewma { lambda } => format!("MEWMA T² of the standardized innovations, lambda {lambda}"),
+            Self::Cusum { k } => format!("multivariate CUSUM (Crosier) of the standardized innovations, k {k}"),
         }
     }
 
     /// Checks the setting.
     ///
     /// # Errors
-    /// A `lambda` outside (0, 1], in words.
+    /// A MEWMA `lambda` outside (0, 1] or a negative or non-finite CUSUM
+    /// `k`, in words.
     pub fn check(&self) -> Result<(), String> {
         match *self {
             Self::Mewma { lambda } if !(lambda > 0.0 && lambda <= 1.0) => {
                 Err(format!("MEWMA lambda {lambda}: must lie in (0, 1]"))
             }
+            Self::Cusum { k } if !(k >= 0.0 && k.is_finite()) => Err(format!("CUSUM k {k}: must be finite and >= 0")),
             _ => Ok(()),
         }
     }
@@ -81,6 +96,16 @@ impl Accumulator {
                 }
                 (&self.state, (2.0 - lambda) / lambda)
             }
+            Accumulation::Cusum { k } => {
+                let root = omega.sqrt();
+                for (s, x) in self.state.iter_mut().zip(e) {
+                    *s += x / root;
+                }
+                let c = quadratic(&self.state, sigma_inverse).max(0.0).sqrt();
+                let keep = if c <= k { 0.0 } else { 1.0 - k / c };
+                self.state.iter_mut().for_each(|s| *s *= keep);
+                (&self.state, 1.0)
+            }
         };
         for (a, c) in contributions.iter_mut().enumerate().take(j) {
             let row = &sigma_inverse[a * j..(a + 1) * j];
@@ -93,6 +118,12 @@ impl Accumulator {
     pub fn reset(&mut self) {
         self.state.iter_mut().for_each(|s| *s = 0.0);
     }
+}
+
+/// `xᵀ A x` for `A` row-major.
+fn quadratic(x: &[f64], a: &[f64]) -> f64 {
+    let j = x.len();
+    (0..j).map(|r| x[r] * a[r * j..(r + 1) * j].iter().zip(x).map(|(s, y)| s * y).sum::<f64>()).sum()
 }
 
 #[cfg(test)]
@@ -167,9 +198,37 @@ mod tests {
     }
 
     #[test]
+    fn cusum_drains_small_innovations_and_builds_on_a_steady_shift() {
+        let sigma_inverse = [1.0, 0.0, 0.0, 1.0];
+        let mut cusum = Accumulation::Cusum { k: 0.5 }.start(2);
+        let mut parts = [0.0; 2];
+        // Innovations below k leave nothing.
+        for _ in 0..10 {
+            assert!(cusum.update(&[0.3, -0.2], 1.0, &sigma_inverse, &mut parts).abs() < 1e-15);
+        }
+        // A steady shift of 1 along the first joint: ‖S‖ grows by 1 − k = 0.5 a frame.
+        let mut norms = Vec::new();
+        for _ in 0..6 {
+            norms.push(cusum.update(&[1.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt());
+        }
+        for (t, n) in norms.iter().enumerate() {
+            assert!((n - 0.5 * (t + 1) as f64).abs() < 1e-12, "frame {t}: {n}");
+        }
+        assert!(parts[1].abs() < 1e-12 && parts[0] > 0.0, "the shifted joint carries it: {parts:?}");
+        // Without the shift it drains by k a frame: from 3 to 0 in 6 frames.
+        for t in 0..6 {
+            let n = cusum.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt();
+            assert!((n - (2.5 - 0.5 * t as f64)).abs() < 1e-12, "draining frame {t}: {n}");
+        }
+    }
+
+    #[test]
     fn lambda_outside_the_unit_interval_is_refused() {
         assert!(Accumulation::Mewma { lambda: 0.0 }.check().is_err());
         assert!(Accumulation::Mewma { lambda: 1.5 }.check().is_err());
         assert!(Accumulation::Mewma { lambda: 0.1 }.check().is_ok());
+        assert!(Accumulation::Cusum { k: -1.0 }.check().is_err());
+        assert!(Accumulation::Cusum { k: f64::NAN }.check().is_err());
+        assert!(Accumulation::Cusum { k: 0.5 }.check().is_ok());
     }
 }

@@ -269,7 +269,7 @@ impl DetectorSettings {
             return Err(DetectError::InvalidSetting {
                 name: "accumulation",
                 value: format!("{:?}", self.accumulation),
-                reason: "MEWMA lambda must lie in (0, 1]",
+                reason: "MEWMA lambda must lie in (0, 1], CUSUM k must be finite and >= 0",
             });
         }
         let (lo, hi) = self.plausible_pixels;

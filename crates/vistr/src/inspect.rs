@@ -86,6 +86,7 @@ pub fn describe(detector: &Detector) -> String {
     let tested = match p.accumulation {
         vistr_detect::Accumulation::PerFrame => "g_t",
         vistr_detect::Accumulation::Mewma { .. } => "T2",
+        vistr_detect::Accumulation::Cusum { .. } => "|S|^2",
     };
     let _ = writeln!(
         out,

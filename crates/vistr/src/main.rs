@@ -60,8 +60,12 @@ struct FitArgs {
     hold_out: Option<usize>,
     /// Test the MEWMA of the standardized innovations with this smoothing
     /// (in (0, 1]; about 2/LAMBDA frames of memory) instead of each frame's g_t.
-    #[arg(long, value_name = "LAMBDA")]
+    #[arg(long, value_name = "LAMBDA", conflicts_with = "cusum")]
     mewma: Option<f64>,
+    /// Test Crosier's multivariate CUSUM of the standardized innovations
+    /// with reference value K (Mahalanobis units, about half the shift to catch).
+    #[arg(long, value_name = "K")]
+    cusum: Option<f64>,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -200,9 +204,10 @@ fn main() -> ExitCode {
                     ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
                 },
                 alpha: args.alpha,
-                accumulation: match args.mewma {
-                    Some(lambda) => vistr_detect::Accumulation::Mewma { lambda },
-                    None => vistr_detect::Accumulation::PerFrame,
+                accumulation: match (args.mewma, args.cusum) {
+                    (Some(lambda), _) => vistr_detect::Accumulation::Mewma { lambda },
+                    (None, Some(k)) => vistr_detect::Accumulation::Cusum { k },
+                    (None, None) => vistr_detect::Accumulation::PerFrame,
                 },
                 ..Default::default()
             };

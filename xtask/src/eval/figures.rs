@@ -13,12 +13,13 @@ use super::Method;
 use super::score::RunScores;
 
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 5] = [
+const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
 ];
 
 type DrawResult<T> = Result<T, String>;

@@ -57,6 +57,9 @@ pub fn cnn_settings(quick: bool, width: usize) -> CnnSettings {
 /// The smoothing of the MEWMA extension (about 20 frames of memory).
 const MEWMA_LAMBDA: f64 = 0.1;
 
+/// The reference value of the CUSUM extension (tuned to a shift of one innovation spread).
+const CUSUM_K: f64 = 0.5;
+
 /// The CNN's epoch limit with `--quick`.
 const QUICK_EPOCHS: usize = 20;
 
@@ -113,6 +116,7 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         ("cnn-mvgp", 1, ResidualKind::Mvgp, Accumulation::PerFrame),
         ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame),
         ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
+        ("vistr-gp-cusum", 0, ResidualKind::Mvgp, Accumulation::Cusum { k: CUSUM_K }),
     ] {
         let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
         let settings =

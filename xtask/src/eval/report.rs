@@ -215,7 +215,7 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
     let _ = writeln!(
         md,
-        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL).\n"
+        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL).\n"
     );
     let _ = writeln!(
         md,
