@@ -144,6 +144,11 @@ impl Detector {
         self.parts.residuals.sigma()
     }
 
+    /// `Σ⁻¹`, `J x J` row-major (computed once, when the detector is built).
+    pub fn sigma_inverse(&self) -> &[f64] {
+        &self.sigma_inverse
+    }
+
     /// A new stream, starting at the first frame of a cycle.
     ///
     /// # Errors

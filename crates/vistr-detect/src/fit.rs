@@ -147,7 +147,7 @@ impl DetectorSettings {
             .estimator
             .fit_for_residuals(runs, j, source, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
-        self.fit_checked(info, runs, fitted, estimated, progress)
+        self.fit_on_estimates(info, runs, fitted, estimated, progress)
     }
 
     /// Fits the residual model and the threshold on an estimator already
@@ -166,18 +166,6 @@ impl DetectorSettings {
         progress: &(dyn Fn(FitStage, usize, usize) + Sync),
     ) -> Result<Detector> {
         self.check(&info, runs)?;
-        self.fit_checked(info, runs, fitted, estimated, progress)
-    }
-
-    /// [`DetectorSettings::fit_on_estimates`] once the settings and runs are checked.
-    fn fit_checked(
-        &self,
-        info: ModelInfo,
-        runs: &[TrainingRun],
-        fitted: EstimatorFit,
-        estimated: f64,
-        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
-    ) -> Result<Detector> {
         let j = info.joints.len();
         let matches = |e: &[Option<Vec<f64>>]| {
             e.len() == runs.len()

@@ -9,9 +9,33 @@ use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
 use vistr_detect::{DetectorSettings, EstimatorSettings, FitStage, ModelInfo, TrainingRun};
 
-/// Runs the command.
-pub fn run(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> ExitCode {
-    match fit(data, out, settings, cache) {
+/// The state estimator `vistr fit --estimator` asks for.
+#[derive(Clone, Copy, Debug)]
+pub enum EstimatorChoice {
+    /// The tensor regression with its defaults.
+    TensorRegression,
+    /// The CNN with its measured defaults, which follow the mask width.
+    Cnn,
+}
+
+impl EstimatorChoice {
+    fn settings(self, width: usize) -> EstimatorSettings {
+        match self {
+            Self::TensorRegression => EstimatorSettings::default(),
+            Self::Cnn => EstimatorSettings::Cnn(CnnSettings::for_width(width)),
+        }
+    }
+}
+
+/// Runs the command; `settings.estimator` is replaced by `estimator`'s.
+pub fn run(
+    data: &Path,
+    out: &Path,
+    estimator: EstimatorChoice,
+    settings: &DetectorSettings,
+    cache: CacheLocation,
+) -> ExitCode {
+    match fit(data, out, estimator, settings, cache) {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("error: {message}");
@@ -34,16 +58,16 @@ pub fn bar(length: u64, what: &str) -> ProgressBar {
     ProgressBar::new(length).with_style(ProgressStyle::with_template(&template).expect("a valid progress template"))
 }
 
-fn fit(data: &Path, out: &Path, settings: &DetectorSettings, cache: CacheLocation) -> Result<(), String> {
+fn fit(
+    data: &Path,
+    out: &Path,
+    estimator: EstimatorChoice,
+    settings: &DetectorSettings,
+    cache: CacheLocation,
+) -> Result<(), String> {
     let dataset = open_dataset(data, cache)?;
     let info = dataset.info();
-    // The CNN's input size follows the mask width (its measured defaults).
-    let mut settings = settings.clone();
-    if let EstimatorSettings::Cnn(cnn) = &settings.estimator {
-        settings.estimator =
-            EstimatorSettings::Cnn(CnnSettings { seed: cnn.seed, ..CnnSettings::for_width(info.width) });
-    }
-    let settings = &settings;
+    let settings = &DetectorSettings { estimator: estimator.settings(info.width), ..settings.clone() };
     let fit_runs: Vec<&Run> = dataset.fit_runs().collect();
     if fit_runs.is_empty() {
         return Err(format!("{}: no nominal run has split \"fit\"", data.join("dataset.json").display()));

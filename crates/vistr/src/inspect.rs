@@ -40,6 +40,7 @@ pub fn describe(detector: &Detector) -> String {
     );
     let _ = writeln!(out, "fitted on {} runs ({} frames): {}", s.fit_runs.len(), s.frames, s.fit_runs.join(", "));
     let _ = writeln!(out, "estimator: {}", s.estimator);
+    let _ = writeln!(out, "  residuals from: {}", s.residual_source);
     let _ = writeln!(out, "  per joint ({}), degrees:", names.join(" "));
     let _ = writeln!(
         out,

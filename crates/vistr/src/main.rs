@@ -189,11 +189,11 @@ fn main() -> ExitCode {
                 (None, Some(n)) => Some(vistr_detect::ResidualSource::HoldOut { runs: Some(n) }),
                 (None, None) => None,
             };
+            let estimator = match args.estimator {
+                EstimatorArg::Tr => fit::EstimatorChoice::TensorRegression,
+                EstimatorArg::Cnn => fit::EstimatorChoice::Cnn,
+            };
             let settings = vistr_detect::DetectorSettings {
-                estimator: match args.estimator {
-                    EstimatorArg::Tr => vistr_detect::EstimatorSettings::default(),
-                    EstimatorArg::Cnn => vistr_detect::EstimatorSettings::Cnn(vistr_cnn::CnnSettings::default()),
-                },
                 residual_source,
                 residuals: match args.residuals {
                     ResidualsArg::Mvgp => vistr_detect::ResidualKind::Mvgp,
@@ -211,7 +211,7 @@ fn main() -> ExitCode {
                 },
                 ..Default::default()
             };
-            fit::run(&args.data, &args.out, &settings, args.cache.location())
+            fit::run(&args.data, &args.out, estimator, &settings, args.cache.location())
         }
         Command::Detect(args) => detect::run(&args.model, &args.data, &args.runs, &args.out, args.cache.location()),
         Command::Inspect(args) => inspect::run(&args.model),

@@ -83,11 +83,6 @@ fn score_run(
             (0..s.nrows()).map(|c| s[(c, c)]).collect()
         })
         .collect();
-    let sigma_inverse: Vec<Vec<f64>> = methods
-        .iter()
-        .map(|m| m.detector.parts().residuals.sigma_inverse())
-        .collect::<Result<_, _>>()
-        .map_err(|e| e.to_string())?;
     let mut out: Vec<MethodRun> = methods
         .iter()
         .map(|_| MethodRun {
@@ -132,7 +127,7 @@ fn score_run(
                 let model = Model {
                     half_log_det: half_log_det[m],
                     sigma_diag: &sigma_diag[m],
-                    sigma_inverse: &sigma_inverse[m],
+                    sigma_inverse: method.detector.sigma_inverse(),
                 };
                 record(&mut out[m], k, &report, deviating, nominal, &model);
             }
