@@ -19,7 +19,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Task {
-    /// The paper's evaluation end to end: data, four methods, report.json, report.md.
+    /// The evaluation end to end: data, the paper's four methods and vistr's, report.json, report.md.
     Eval {
         /// A dataset to evaluate (default: simulate the paper preset, or the small one with --quick).
         #[arg(long, value_name = "DIR")]

@@ -1,6 +1,7 @@
 //! The detector's per-frame cost on 480 x 640 masks, excluding PNG decoding:
 //! vision estimate, residual, one-step predictive, statistic, contributions,
-//! cycle tracking.
+//! cycle tracking; for the paper's method (TR + MVGP, per frame) and for the
+//! default (TR + phase-indexed residuals along the phase from vision, CUSUM).
 //!
 //! `cargo xtask bench -p vistr-detect` (or `RAYON_NUM_THREADS=2 cargo bench -p vistr-detect`).
 //! The stream itself runs on one thread.
@@ -24,23 +25,26 @@ fn bench_stream(c: &mut Criterion) {
         height: arm.height,
         width: arm.width,
     };
-    let detector = DetectorSettings::default().fit(info, &runs, &|_, _, _| {}).expect("fit");
+    let detector = DetectorSettings::paper().fit(info.clone(), &runs, &|_, _, _| {}).expect("fit");
+    let default = DetectorSettings::default().fit(info, &runs, &|_, _, _| {}).expect("fit");
     let (masks, angles) = arm.run(7);
     let j = arm.joints;
     let mut group = c.benchmark_group("detector");
     group.throughput(Throughput::Elements(masks.len() as u64));
-    group.bench_function("stream_cycle/480x640", |b| {
-        b.iter(|| {
-            let mut stream = detector.stream().expect("stream");
-            let mut alarms = 0usize;
-            for (t, mask) in masks.iter().enumerate() {
-                let report =
-                    stream.push(FrameInput { mask, reported: &angles[t * j..(t + 1) * j], time_s: t as f64 / 30.0 });
-                alarms += usize::from(report.alarm);
-            }
-            alarms
-        })
-    });
+    for (name, detector) in [("stream_cycle/480x640", &detector), ("stream_cycle_default/480x640", &default)] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut stream = detector.stream().expect("stream");
+                let mut alarms = 0usize;
+                for (t, mask) in masks.iter().enumerate() {
+                    let reported = &angles[t * j..(t + 1) * j];
+                    let report = stream.push(FrameInput { mask, reported, time_s: t as f64 / 30.0 });
+                    alarms += usize::from(report.alarm);
+                }
+                alarms
+            })
+        });
+    }
     // The parts, for comparison: the vision estimate alone, and the mask's
     // foreground count (the plausibility check).
     let estimator = &detector.parts().estimator;

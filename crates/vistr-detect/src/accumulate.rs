@@ -15,6 +15,13 @@
 //! otherwise, and tests `‖S_t‖²_Σ = S_tᵀ Σ⁻¹ S_t`: innovations smaller than
 //! the reference `k` (in units of the innovation's spread) drain it, larger
 //! ones in a steady direction build it up.
+//!
+//! **Heavy tails.** Before either accumulates it, an innovation longer than
+//! `2√J` (Mahalanobis norm; `g_t > 4J`, a `χ²_J` probability of 5e-4 for
+//! `J = 6`) is shortened to that length (Huber). One frame of tracker
+//! failure (a hole cut out of the mask moves the vision estimate by tens of
+//! spreads) would otherwise fill a CUSUM that then takes hundreds of frames
+//! to drain; a real deviation still adds up to `2√J` per frame.
 
 use serde::{Deserialize, Serialize};
 
@@ -82,6 +89,15 @@ impl Accumulator {
     /// is `Σ⁻¹`, `J x J` row-major.
     pub fn update(&mut self, e: &[f64], omega: f64, sigma_inverse: &[f64], contributions: &mut [f64]) -> f64 {
         let j = e.len();
+        // Huber: accumulated innovations are at most 2√J long (module docs).
+        let clip = match self.rule {
+            Accumulation::PerFrame => 1.0,
+            _ => {
+                let length = (quadratic(e, sigma_inverse) / omega).max(0.0).sqrt();
+                let limit = 2.0 * (j as f64).sqrt();
+                if length > limit { limit / length } else { 1.0 }
+            }
+        };
         let (vector, scale) = match self.rule {
             Accumulation::PerFrame => {
                 for (s, x) in self.state.iter_mut().zip(e) {
@@ -92,14 +108,14 @@ impl Accumulator {
             Accumulation::Mewma { lambda } => {
                 let root = omega.sqrt();
                 for (s, x) in self.state.iter_mut().zip(e) {
-                    *s = (1.0 - lambda) * *s + lambda * x / root;
+                    *s = (1.0 - lambda) * *s + lambda * clip * x / root;
                 }
                 (&self.state, (2.0 - lambda) / lambda)
             }
             Accumulation::Cusum { k } => {
                 let root = omega.sqrt();
                 for (s, x) in self.state.iter_mut().zip(e) {
-                    *s += x / root;
+                    *s += clip * x / root;
                 }
                 let c = quadratic(&self.state, sigma_inverse).max(0.0).sqrt();
                 let keep = if c <= k { 0.0 } else { 1.0 - k / c };

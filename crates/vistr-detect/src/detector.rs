@@ -10,6 +10,7 @@ use crate::error::{DetectError, Result};
 use crate::estimator::{Estimator, StateEstimator};
 use crate::fit::FitSummary;
 use crate::frame::{Degradation, FrameInput, FrameReport};
+use crate::phase::{PhaseTemplate, PhaseTracker};
 use crate::recent::Recent;
 use crate::residuals::{Prototype, Residuals};
 use crate::threshold::Threshold;
@@ -57,6 +58,9 @@ pub struct DetectorParts {
     pub threshold: Threshold,
     /// Where cycles start.
     pub cycle: CycleModel,
+    /// The template the phase is tracked along from vision, for a residual
+    /// model indexed by that phase (`None`: frames since the cycle start).
+    pub phase: Option<PhaseTemplate>,
     /// Foreground pixel counts outside this range make a frame degraded.
     pub plausible_pixels: (u64, u64),
     /// How the fit went.
@@ -69,8 +73,11 @@ pub struct DetectorParts {
 #[derive(Clone, Debug)]
 pub struct Detector {
     parts: DetectorParts,
-    /// `Σ⁻¹`, `J x J` row-major, for the per-joint contributions.
-    sigma_inverse: Vec<f64>,
+    /// `C⁻¹`, `J x J` row-major: the inverse of the predictive correlation,
+    /// the metric of the standardized innovations.
+    correlation_inverse: Vec<f64>,
+    /// `½ log |C|`.
+    half_log_det_correlation: f64,
     /// Cloned into every new stream.
     prototype: Prototype,
 }
@@ -103,10 +110,29 @@ impl TryFrom<DetectorParts> for Detector {
             return Err("the threshold or the cycle template is malformed".into());
         }
         parts.accumulation.check()?;
-        let sigma_inverse = parts.residuals.sigma_inverse().map_err(|e| e.to_string())?;
+        match (&parts.phase, &parts.residuals) {
+            (Some(t), Residuals::Phase { model, .. }) => {
+                t.check()?;
+                if t.joints() != j || t.phases() != model.phases() {
+                    return Err(format!(
+                        "the phase template has {} phases of {} joints, the residual model {} phases",
+                        t.phases(),
+                        t.joints(),
+                        model.phases()
+                    ));
+                }
+            }
+            (None, Residuals::Phase { .. }) => {
+                return Err("a phase-indexed residual model needs a phase template".into());
+            }
+            (Some(_), _) => return Err("a phase template is only used by a phase-indexed residual model".into()),
+            (None, _) => {}
+        }
+        let (correlation_inverse, half_log_det_correlation) =
+            parts.residuals.correlation_inverse().map_err(|e| e.to_string())?;
         // The predictive weights are computed once, here, not per stream.
         let prototype = parts.residuals.prototype().map_err(|e| e.to_string())?;
-        Ok(Self { parts, sigma_inverse, prototype })
+        Ok(Self { parts, correlation_inverse, half_log_det_correlation, prototype })
     }
 }
 
@@ -144,9 +170,17 @@ impl Detector {
         self.parts.residuals.sigma()
     }
 
-    /// `Σ⁻¹`, `J x J` row-major (computed once, when the detector is built).
-    pub fn sigma_inverse(&self) -> &[f64] {
-        &self.sigma_inverse
+    /// `C⁻¹`, `J x J` row-major: the inverse of the predictive correlation
+    /// (the same at every frame; computed once, when the detector is built).
+    /// A frame's innovation divided by its predictive sd
+    /// ([`FrameReport::predictive_sd`]) has covariance `C`.
+    pub fn correlation_inverse(&self) -> &[f64] {
+        &self.correlation_inverse
+    }
+
+    /// `½ log |C|`.
+    pub fn half_log_det_correlation(&self) -> f64 {
+        self.half_log_det_correlation
     }
 
     /// A new stream, starting at the first frame of a cycle.
@@ -160,10 +194,34 @@ impl Detector {
             tracker: CycleTracker::new(),
             recent: Recent::new(self.parts.cycle.memory(), self.joints()),
             accumulator: self.parts.accumulation.start(self.joints()),
+            phase: self.parts.phase.as_ref().map(PhaseTemplate::tracker),
             next_index: 0,
             last_time: None,
         })
     }
+}
+
+/// The phase-indexed model's predictive at `phase` (tracked from vision).
+pub(crate) fn phase_prediction(model: &vistr_gp::PhaseIndexed, phase: usize) -> vistr_gp::Prediction {
+    let (mean, sd) = (model.mean(phase), model.sd(phase));
+    let c = model.correlation();
+    let j = mean.len();
+    vistr_gp::Prediction {
+        frame: phase,
+        mean: mean.to_vec(),
+        omega: 1.0,
+        sigma: faer::Mat::from_fn(j, j, |a, b| sd[a] * sd[b] * c[(a, b)]),
+    }
+}
+
+/// Per joint, the predictive sd `√(Ω̂ Σ_jj)` of a prediction.
+pub(crate) fn predictive_sd(prediction: &vistr_gp::Prediction) -> Vec<f64> {
+    (0..prediction.mean.len()).map(|c| (prediction.omega * prediction.sigma[(c, c)]).sqrt()).collect()
+}
+
+/// `(r − m̂) / sd`, joint by joint: covariance `C` under the model.
+pub(crate) fn standardized(residual: &[f64], mean: &[f64], sd: &[f64]) -> Vec<f64> {
+    residual.iter().zip(mean).zip(sd).map(|((r, m), s)| (r - m) / s).collect()
 }
 
 /// Gaps longer than this many cycles restart the cycle tracking at the
@@ -180,6 +238,8 @@ pub struct DetectorStream<'d> {
     tracker: CycleTracker,
     recent: Recent,
     accumulator: Accumulator,
+    /// The phase from vision, when the residual model is indexed by it.
+    phase: Option<PhaseTracker>,
     next_index: u64,
     last_time: Option<f64>,
 }
@@ -201,6 +261,7 @@ impl DetectorStream<'_> {
             || a.threshold != b.threshold
             || a.accumulation != b.accumulation
             || a.cycle != b.cycle
+            || a.phase != b.phase
             || a.summary != b.summary
         {
             return Err(DetectError::InvalidData("a stream can only continue on the model it started with".into()));
@@ -211,6 +272,7 @@ impl DetectorStream<'_> {
             tracker: self.tracker,
             recent: self.recent,
             accumulator: self.accumulator,
+            phase: self.phase,
             next_index: self.next_index,
             last_time: self.last_time,
         })
@@ -265,14 +327,21 @@ impl DetectorStream<'_> {
         };
 
         let index = self.next_index;
+        let vision_phase = match (&mut self.phase, &d.parts.phase) {
+            (Some(tracker), Some(template)) => Some(tracker.observe(template, estimate.as_deref())),
+            _ => None,
+        };
+        let (cycle, phase) =
+            vision_phase.map_or((self.tracker.cycle, self.tracker.phase(index)), |(c, p)| (c, p as u64));
         let mut report = FrameReport {
             frame: index,
-            cycle: self.tracker.cycle,
-            phase: self.tracker.phase(index),
+            cycle,
+            phase,
             estimate: None,
             residual: None,
             predictive_mean: None,
             omega: None,
+            predictive_sd: None,
             statistic: None,
             threshold: d.parts.threshold.value,
             alarm: false,
@@ -281,17 +350,22 @@ impl DetectorStream<'_> {
         };
         let mut scored = false;
         if let Some(r) = &residual {
-            match self.predictor.predict() {
+            let prediction = match (&d.parts.residuals, vision_phase) {
+                (Residuals::Phase { model, .. }, Some((_, p))) => Ok(phase_prediction(model, p)),
+                _ => self.predictor.predict(),
+            };
+            match prediction {
                 Ok(prediction) => {
-                    if self.predictor.step(r).is_ok() {
-                        let e: Vec<f64> = r.iter().zip(&prediction.mean).map(|(a, b)| a - b).collect();
+                    if self.predictor.step(r).is_ok() || vision_phase.is_some() {
+                        let sd = predictive_sd(&prediction);
+                        let u = standardized(r, &prediction.mean, &sd);
                         let mut contributions = vec![0.0; j];
-                        let statistic =
-                            self.accumulator.update(&e, prediction.omega, &d.sigma_inverse, &mut contributions);
+                        let statistic = self.accumulator.update(&u, 1.0, &d.correlation_inverse, &mut contributions);
                         report.statistic = Some(statistic);
                         report.alarm = d.parts.threshold.alarm(statistic);
                         report.predictive_mean = Some(prediction.mean);
                         report.omega = Some(prediction.omega);
+                        report.predictive_sd = Some(sd);
                         report.contributions = Some(contributions);
                         scored = true;
                     }
@@ -338,11 +412,17 @@ impl DetectorStream<'_> {
             self.next_index = self.next_index.saturating_add(missing);
             self.tracker = CycleTracker::starting_at(self.next_index, self.tracker.cycle + 1);
             self.predictor.reset();
+            if let Some(tracker) = &mut self.phase {
+                tracker.lose();
+            }
             // Evidence from before so long a gap says nothing about now.
             self.accumulator.reset();
         } else {
             for _ in 0..missing {
                 let _ = self.predictor.skip();
+                if let (Some(tracker), Some(template)) = (&mut self.phase, &self.detector.parts.phase) {
+                    tracker.observe(template, None);
+                }
                 self.finish_frame(None, None);
             }
         }

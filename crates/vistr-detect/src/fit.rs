@@ -12,7 +12,9 @@
 //!    its prior mean is their per-frame mean, and the MVGP's predictive
 //!    variance accounts for that mean being estimated from `N` cycles.
 //! 3. **Calibration statistics**, leave one run out: run `i`'s statistics come
-//!    from a residual model fitted without run `i`. (A run's deviation from a
+//!    from a residual model fitted without run `i`; the runs are streamed back
+//!    to back through one accumulator, as a live stream carries its evidence
+//!    from cycle to cycle. (A run's deviation from a
 //!    mean that includes it is shrunk by about `(N − 1)/N`; a threshold
 //!    calibrated on such deviations would give about twice the intended
 //!    false-alarm rate on new data.) The calibrated threshold is their
@@ -23,15 +25,16 @@ use std::time::Instant;
 use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Window, unify_lengths};
+use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, UnifySettings, Window, unify_lengths};
 
 use crate::accumulate::Accumulation;
 use crate::cycle::CycleModel;
-use crate::detector::{Detector, DetectorParts, ModelInfo};
+use crate::detector::{Detector, DetectorParts, ModelInfo, phase_prediction, predictive_sd, standardized};
 use crate::error::{DetectError, Result};
 use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
 use crate::metrics::estimate_errors_deg;
-use crate::residuals::{ResidualKind, Residuals};
+use crate::phase::PhaseTemplate;
+use crate::residuals::{ResidualFit, ResidualKind, Residuals};
 use crate::threshold::{Threshold, ThresholdRule};
 
 /// How to fit a detector.
@@ -46,6 +49,8 @@ pub struct DetectorSettings {
     pub residuals: ResidualKind,
     /// The MVGP's maximum-likelihood fit.
     pub mvgp: MvgpSettings,
+    /// The phase-indexed model's fit.
+    pub phase: PhaseSettings,
     /// The MVGP's conditioning set (default: every earlier frame of the cycle).
     pub window: Window,
     /// Whether `Ω̂` includes the uncertainty of the estimated prior mean.
@@ -65,12 +70,27 @@ pub struct DetectorSettings {
 }
 
 impl Default for DetectorSettings {
+    /// vistr's recommended detector: the tensor regression, the
+    /// phase-indexed residual model with the phase tracked from vision, and
+    /// the multivariate CUSUM of its standardized innovations (`k = 0.5`),
+    /// calibrated at `α = 0.005` (docs/detector.md says why).
     fn default() -> Self {
+        Self { residuals: ResidualKind::Phase, accumulation: Accumulation::Cusum { k: 0.5 }, ..Self::paper() }
+    }
+}
+
+impl DetectorSettings {
+    /// The paper's method (ViSTR-GP): the tensor regression, the MVGP's
+    /// one-step predictive conditioned on every earlier frame of the cycle,
+    /// and each frame's `g_t` tested on its own, with vistr's honest
+    /// residuals and leave-one-run-out calibration at `α = 0.005`.
+    pub fn paper() -> Self {
         Self {
             estimator: EstimatorSettings::default(),
             residual_source: None,
             residuals: ResidualKind::Mvgp,
             mvgp: MvgpSettings::default(),
+            phase: PhaseSettings::default(),
             window: Window::All,
             mean_uncertainty: MeanUncertainty::Include,
             accumulation: Accumulation::PerFrame,
@@ -190,6 +210,13 @@ impl DetectorSettings {
             .map_err(|e| DetectError::InvalidData(format!("fit runs of different lengths: {e}")))?;
         let estimates: Vec<&[f64]> = modelled_runs.iter().map(|&(_, e)| e).collect();
         let cycle = CycleModel::fit(&estimates, j)?;
+        // The phase-indexed model is indexed by the phase tracked from vision
+        // (the fit runs streamed back to back, as live); the others by frame.
+        let phased = match self.residuals {
+            ResidualKind::Phase => Some(aligned_by_phase(&estimates, &residuals, j)?),
+            _ => None,
+        };
+        let cycles = phased.as_ref().map_or(&residuals, |aligned| &aligned.cycles);
         let longest = modelled_runs.iter().map(|(r, _)| r.frames()).max().unwrap_or(0);
         let horizon = longest.max(cycle.nominal_length) + cycle.search;
         let config = OneStepConfig {
@@ -200,12 +227,19 @@ impl DetectorSettings {
 
         progress(FitStage::ResidualModel, 0, 1);
         let t0 = Instant::now();
-        let model = Residuals::fit(self.residuals, &unified.replications, &self.mvgp, config)?;
+        let data = ResidualFit { unified: &unified.replications, cycles, mvgp: &self.mvgp, phase: &self.phase, config };
+        let model = Residuals::fit(self.residuals, data)?;
         progress(FitStage::ResidualModel, 1, 1);
         let modelled = t0.elapsed().as_secs_f64();
 
         let t0 = Instant::now();
-        let statistics = self.calibration_statistics(&unified.replications, &residuals, config, progress)?;
+        let calibration = Calibration {
+            unified: &unified.replications,
+            cycles,
+            residuals: &residuals,
+            estimates: phased.is_some().then_some(estimates.as_slice()),
+        };
+        let statistics = self.calibration_statistics(&calibration, config, progress)?;
         let threshold = Threshold::choose(self.threshold, self.alpha, j, &statistics)?;
         let calibrated = t0.elapsed().as_secs_f64();
 
@@ -240,6 +274,7 @@ impl DetectorSettings {
             accumulation: self.accumulation,
             threshold,
             cycle,
+            phase: phased.map(|aligned| aligned.template),
             plausible_pixels,
             summary,
         })
@@ -291,45 +326,161 @@ impl DetectorSettings {
         Ok(())
     }
 
-    /// Run `i`'s tested statistics (one-step, accumulated as `self.accumulation`
-    /// says) under a residual model fitted without run `i`.
+    /// Run `i`'s tested statistics under a residual model fitted without run
+    /// `i`, accumulated as `self.accumulation` says over the runs back to back.
     fn calibration_statistics(
         &self,
-        unified: &[Mat<f64>],
-        residuals: &[Mat<f64>],
+        data: &Calibration<'_>,
         config: OneStepConfig,
         progress: &(dyn Fn(FitStage, usize, usize) + Sync),
     ) -> Result<Vec<f64>> {
-        let n = unified.len();
+        let n = data.residuals.len();
+        let j = data.residuals.first().map_or(0, |r| r.ncols());
         let done = std::sync::atomic::AtomicUsize::new(0);
+        // Per left-out run: its standardized innovations and the metric they are tested in.
         let per_run = (0..n)
             .into_par_iter()
             .map(|left_out| {
-                let others: Vec<Mat<f64>> =
-                    unified.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, r)| r.clone()).collect();
-                let model = Residuals::fit(self.residuals, &others, &self.mvgp, config)?;
+                let others = |all: &[Mat<f64>]| -> Vec<Mat<f64>> {
+                    all.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, r)| r.clone()).collect()
+                };
+                let unified_others = others(data.unified);
+                // The phase-indexed model's template is refitted without the
+                // left-out run; every run is then tracked along it back to back,
+                // as a live stream (the wraps from one cycle into the next are
+                // where the phase is hardest to follow).
+                let phased = match data.estimates {
+                    Some(estimates) => {
+                        let kept: Vec<&[f64]> =
+                            estimates.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, e)| *e).collect();
+                        let template = PhaseTemplate::fit(&kept, j)?;
+                        let mut phases = track_back_to_back(&template, estimates, j);
+                        let aligned: Vec<Mat<f64>> = data
+                            .residuals
+                            .iter()
+                            .zip(&phases)
+                            .enumerate()
+                            .filter(|&(k, _)| k != left_out)
+                            .map(|(_, (r, p))| by_phase(r, p, template.phases()))
+                            .collect();
+                        Some((aligned, std::mem::take(&mut phases[left_out])))
+                    }
+                    None => None,
+                };
+                let cycles_others = match &phased {
+                    Some((aligned, _)) => aligned.clone(),
+                    None => others(data.cycles),
+                };
+                let fit = ResidualFit {
+                    unified: &unified_others,
+                    cycles: &cycles_others,
+                    mvgp: &self.mvgp,
+                    phase: &self.phase,
+                    config,
+                };
+                let model = Residuals::fit(self.residuals, fit)?;
                 let mut predictor = model.predictor()?;
-                let run = &residuals[left_out];
-                let j = run.ncols();
-                let sigma_inverse = model.sigma_inverse()?;
-                let mut accumulator = self.accumulation.start(j);
-                let (mut row, mut e, mut parts) = (vec![0.0; j], vec![0.0; j], vec![0.0; j]);
-                let mut statistics = Vec::with_capacity(run.nrows());
+                let run = &data.residuals[left_out];
+                let (correlation_inverse, _) = model.correlation_inverse()?;
+                let mut innovations = Vec::with_capacity(run.nrows() * j);
+                let mut row = vec![0.0; j];
                 for t in 0..run.nrows() {
                     for (c, x) in row.iter_mut().enumerate() {
                         *x = run[(t, c)];
                     }
-                    let prediction = predictor.predict()?;
-                    predictor.step(&row)?;
-                    for ((e, r), m) in e.iter_mut().zip(&row).zip(&prediction.mean) {
-                        *e = r - m;
-                    }
-                    statistics.push(accumulator.update(&e, prediction.omega, &sigma_inverse, &mut parts));
+                    let prediction = match (&model, &phased) {
+                        (Residuals::Phase { model, .. }, Some((_, phases))) => phase_prediction(model, phases[t]),
+                        _ => {
+                            let prediction = predictor.predict()?;
+                            predictor.step(&row)?;
+                            prediction
+                        }
+                    };
+                    innovations.extend(standardized(&row, &prediction.mean, &predictive_sd(&prediction)));
                 }
                 progress(FitStage::Calibration, done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, n);
-                Ok(statistics)
+                Ok((innovations, correlation_inverse))
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(per_run.concat())
+        let mut accumulator = self.accumulation.start(j);
+        let mut parts = vec![0.0; j];
+        let mut statistics = Vec::new();
+        for (innovations, correlation_inverse) in &per_run {
+            for u in innovations.chunks_exact(j) {
+                statistics.push(accumulator.update(u, 1.0, correlation_inverse, &mut parts));
+            }
+        }
+        Ok(statistics)
     }
+}
+
+/// What the leave-one-run-out calibration scores.
+struct Calibration<'a> {
+    /// The runs' residuals on one grid (MVGP, i.i.d.).
+    unified: &'a [Mat<f64>],
+    /// The runs' residuals as the residual model takes them (by phase for
+    /// the phase-indexed model).
+    cycles: &'a [Mat<f64>],
+    /// The runs' residuals, frame by frame, as scored.
+    residuals: &'a [Mat<f64>],
+    /// Per run, the vision estimates the phase is tracked on (phase-indexed
+    /// model; its template is refitted without the run it scores).
+    estimates: Option<&'a [&'a [f64]]>,
+}
+
+/// Nominal cycles brought onto the phase tracked from vision.
+struct Aligned {
+    /// The phase template of the cycles' estimates.
+    template: PhaseTemplate,
+    /// Each run's residuals by phase.
+    cycles: Vec<Mat<f64>>,
+}
+
+/// The phase template of `estimates` (one nominal cycle per run) and each
+/// run's residuals by phase.
+fn aligned_by_phase(estimates: &[&[f64]], residuals: &[Mat<f64>], joints: usize) -> Result<Aligned> {
+    let template = PhaseTemplate::fit(estimates, joints)?;
+    let phases = track_back_to_back(&template, estimates, joints);
+    let cycles = residuals.iter().zip(&phases).map(|(r, p)| by_phase(r, p, template.phases())).collect();
+    Ok(Aligned { template, cycles })
+}
+
+/// Per run, each frame's phase, tracking the runs back to back as one
+/// stream (so the wrap from one cycle's end to the next's start is tracked
+/// as it is live).
+fn track_back_to_back(template: &PhaseTemplate, estimates: &[&[f64]], joints: usize) -> Vec<Vec<usize>> {
+    let mut tracker = template.tracker();
+    estimates.iter().map(|e| e.chunks_exact(joints).map(|x| tracker.observe(template, Some(x)).1).collect()).collect()
+}
+
+/// A run's residuals by phase (`phases x J`): each phase the first frame
+/// tracked to it (one frame, so that a phase the arm held at keeps a single
+/// frame's spread); a phase no frame was tracked to takes the nearest one's.
+fn by_phase(residual: &Mat<f64>, phases: &[usize], count: usize) -> Mat<f64> {
+    let mut first: Vec<Option<usize>> = vec![None; count];
+    for (t, &p) in phases.iter().enumerate() {
+        first[p].get_or_insert(t);
+    }
+    let seen: Vec<usize> = (0..count).filter(|&p| first[p].is_some()).collect();
+    let frame_of = |p: usize| -> usize {
+        if let Some(t) = first[p] {
+            return t;
+        }
+        let k = seen.partition_point(|&q| q < p);
+        let q = match (k.checked_sub(1).map(|i| seen[i]), seen.get(k)) {
+            (Some(a), Some(&b)) => {
+                if p - a <= b - p {
+                    a
+                } else {
+                    b
+                }
+            }
+            (Some(a), None) => a,
+            (None, Some(&b)) => b,
+            (None, None) => return 0,
+        };
+        first[q].unwrap_or(0)
+    };
+    let frames: Vec<usize> = (0..count).map(frame_of).collect();
+    Mat::from_fn(count, residual.ncols(), |p, c| residual[(frames[p], c)])
 }

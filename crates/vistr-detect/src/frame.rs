@@ -118,6 +118,9 @@ pub struct FrameReport {
     pub predictive_mean: Option<Vec<f64>>,
     /// `Ω̂_t`: the predictive covariance is `Ω̂_t Σ` ([`crate::Detector::sigma`]).
     pub omega: Option<f64>,
+    /// Per joint, the predictive sd (radians), when tested: `√(Ω̂_t Σ_jj)`,
+    /// or the phase's spread for the phase-indexed model.
+    pub predictive_sd: Option<Vec<f64>>,
     /// The tested statistic, when tested: `g_t`, or the MEWMA `T²` when the
     /// detector accumulates (`DetectorParts::accumulation`).
     pub statistic: Option<f64>,
@@ -125,9 +128,10 @@ pub struct FrameReport {
     pub threshold: f64,
     /// `statistic > threshold` (never on a degraded frame).
     pub alarm: bool,
-    /// Each joint's additive share of the statistic: `e_j (Σ⁻¹ e)_j / Ω̂` of
-    /// `g_t`, or the same form in the MEWMA state for `T²` (they sum to the
-    /// statistic; the largest points at the joints that disagree).
+    /// Each joint's additive share of the statistic: `u_j (C⁻¹ u)_j` of
+    /// `g_t` for the standardized innovation `u` (for the MVGP the same as
+    /// `e_j (Σ⁻¹ e)_j / Ω̂`), or the same form in the accumulated state (they
+    /// sum to the statistic; the largest points at the joints that disagree).
     pub contributions: Option<Vec<f64>>,
     /// Why the frame was not tested, if it was not.
     pub degraded: Option<Degradation>,

@@ -14,6 +14,7 @@
 //! | the detector and its online stream | [`detector`] |
 //! | model files | [`store`] |
 //! | false-alarm rate, alarm frequency, delay | [`metrics`] |
+//! | the cycle phase from vision (online alignment to a template) | [`phase`] |
 #![forbid(unsafe_code)]
 
 pub mod accumulate;
@@ -24,6 +25,7 @@ pub mod estimator;
 pub mod fit;
 pub mod frame;
 pub mod metrics;
+pub mod phase;
 mod recent;
 pub mod residuals;
 pub mod store;
@@ -37,6 +39,7 @@ pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, 
 pub use fit::{DetectorSettings, FitStage, FitSummary};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use metrics::{AttackSummary, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
-pub use residuals::{Prototype, ResidualKind, Residuals};
+pub use phase::{PhaseTemplate, PhaseTracker};
+pub use residuals::{Prototype, ResidualFit, ResidualKind, Residuals};
 pub use store::{MODEL_KIND, MODEL_VERSION};
 pub use threshold::{Calibration, Threshold, ThresholdRule};

@@ -57,6 +57,11 @@ pub fn is_false_data(run: &vistr_data::Run, k: usize, limit_deg: Option<f64>) ->
     }
 }
 
+/// A deviation whose size flickers around the false-data limit is one
+/// segment: a frame within this many frames after a false-data frame is
+/// inside the deviating segment (1 s at 30 fps).
+pub const DEVIATION_GAP_FRAMES: u64 = 30;
+
 /// One run's tally.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunTally {
@@ -78,13 +83,17 @@ pub struct RunTally {
     pub first_alarm: Option<u64>,
     /// The first alarm at or after the onset.
     pub first_alarm_after_onset: Option<u64>,
-    /// Whether that first alarm fell on a frame whose data are false.
+    /// Whether that first alarm fell inside a deviating segment (on a
+    /// false-data frame or at most [`DEVIATION_GAP_FRAMES`] after one).
     #[serde(default)]
     pub first_alarm_after_onset_deviating: bool,
+    /// The last false-data frame seen.
+    #[serde(default)]
+    pub last_deviating: Option<u64>,
     /// The first tested frame whose data are false.
     #[serde(default)]
     pub first_deviating: Option<u64>,
-    /// The first alarm on a frame whose data are false.
+    /// The first alarm inside a deviating segment.
     #[serde(default)]
     pub first_alarm_in_deviation: Option<u64>,
 }
@@ -103,6 +112,7 @@ impl RunTally {
             first_alarm: None,
             first_alarm_after_onset: None,
             first_alarm_after_onset_deviating: false,
+            last_deviating: None,
             first_deviating: None,
             first_alarm_in_deviation: None,
         }
@@ -117,6 +127,10 @@ impl RunTally {
             return;
         }
         let alarm = u64::from(report.alarm);
+        if deviating {
+            self.last_deviating = Some(frame);
+        }
+        let in_segment = self.last_deviating.is_some_and(|last| frame - last <= DEVIATION_GAP_FRAMES);
         if report.alarm && self.first_alarm.is_none() {
             self.first_alarm = Some(frame);
         }
@@ -128,13 +142,13 @@ impl RunTally {
                     self.deviating.0 += 1;
                     self.deviating.1 += alarm;
                     self.first_deviating.get_or_insert(frame);
-                    if report.alarm {
-                        self.first_alarm_in_deviation.get_or_insert(frame);
-                    }
+                }
+                if report.alarm && in_segment {
+                    self.first_alarm_in_deviation.get_or_insert(frame);
                 }
                 if report.alarm && self.first_alarm_after_onset.is_none() {
                     self.first_alarm_after_onset = Some(frame);
-                    self.first_alarm_after_onset_deviating = deviating;
+                    self.first_alarm_after_onset_deviating = in_segment;
                 }
             }
             _ => {
@@ -155,13 +169,14 @@ impl RunTally {
         Some(self.delay().unwrap_or(self.frames.saturating_sub(onset)))
     }
 
-    /// Whether the first alarm after the onset fell on a frame whose data are false.
+    /// Whether the first alarm after the onset fell inside a deviating segment.
     pub fn detected_in_deviation(&self) -> bool {
         self.first_alarm_after_onset_deviating
     }
 
-    /// Frames from the first false-data frame to the first alarm on one,
-    /// censored at the number of false-data frames; `None` if the run has none.
+    /// Frames from the first false-data frame to the first alarm inside a
+    /// deviating segment, censored at the number of false-data frames; `None`
+    /// if the run has none.
     pub fn censored_deviation_delay(&self) -> Option<u64> {
         let start = self.first_deviating?;
         Some(self.first_alarm_in_deviation.map_or(self.deviating.0, |alarm| alarm - start))
@@ -289,6 +304,7 @@ mod tests {
             residual: None,
             predictive_mean: None,
             omega: None,
+            predictive_sd: None,
             statistic: Some(0.0),
             threshold: 1.0,
             alarm,
@@ -341,5 +357,23 @@ mod tests {
         assert!((s.deviation_delay_frames.unwrap() - 8.0 / 3.0).abs() < 1e-12);
         // A run without false data has no deviation delay.
         assert_eq!(RunTally::new("clean", Some(5)).censored_deviation_delay(), None);
+    }
+
+    #[test]
+    fn a_deviating_segment_spans_short_dips_below_the_limit_and_no_more() {
+        // Onset at 0; false data on frames 10..=12, then the deviation dips
+        // below the limit. An alarm 20 frames after the last false-data frame
+        // is inside the segment; one 31 frames after it is not.
+        let deviating = |k: u64| (10..=12).contains(&k);
+        let mut inside = RunTally::new("inside", Some(0));
+        let mut outside = RunTally::new("outside", Some(0));
+        for k in 0..60u64 {
+            inside.add(k, &report(k == 32, false), deviating(k));
+            outside.add(k, &report(k == 12 + DEVIATION_GAP_FRAMES + 1, false), deviating(k));
+        }
+        assert!(inside.detected_in_deviation());
+        assert_eq!(inside.censored_deviation_delay(), Some(22));
+        assert!(!outside.detected_in_deviation());
+        assert_eq!(outside.censored_deviation_delay(), Some(3), "censored at the 3 false-data frames");
     }
 }

@@ -1,10 +1,13 @@
-//! The residual model: the MVGP of the paper or the i.i.d. Gaussian baseline,
-//! behind `vistr-gp`'s one-step predictive interface.
+//! The residual model: the MVGP of the paper, the i.i.d. Gaussian baseline,
+//! or the phase-indexed Gaussian, behind `vistr-gp`'s one-step predictive
+//! interface.
 
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor, ResidualModel};
+use vistr_gp::{
+    IidGaussian, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor, PhaseIndexed, PhaseSettings, ResidualModel,
+};
 
 use crate::error::{DetectError, Result};
 
@@ -16,6 +19,9 @@ pub enum ResidualKind {
     Mvgp,
     /// One Gaussian for every frame (the paper's baselines).
     Iid,
+    /// A Gaussian per phase of the cycle, not conditioned on the cycle's
+    /// earlier residuals (so it does not follow a persistent deviation).
+    Phase,
 }
 
 impl ResidualKind {
@@ -24,6 +30,7 @@ impl ResidualKind {
         match self {
             Self::Mvgp => "mvgp",
             Self::Iid => "iid",
+            Self::Phase => "phase",
         }
     }
 }
@@ -40,22 +47,45 @@ pub enum Residuals {
     },
     /// The i.i.d. baseline.
     Iid(IidGaussian),
+    /// The phase-indexed model and the frames it may score past its last phase.
+    Phase {
+        /// The fitted per-phase means and spreads.
+        model: PhaseIndexed,
+        /// Frames allowed past the last phase (the last phase's distribution holds).
+        extra_frames: usize,
+    },
+}
+
+/// What [`Residuals::fit`] needs to fit any kind.
+#[derive(Clone, Copy, Debug)]
+pub struct ResidualFit<'a> {
+    /// The cycles on one grid of `T` frames (MVGP, i.i.d.).
+    pub unified: &'a [Mat<f64>],
+    /// The cycles at their own lengths (phase-indexed).
+    pub cycles: &'a [Mat<f64>],
+    /// The MVGP's fit.
+    pub mvgp: &'a MvgpSettings,
+    /// The phase-indexed model's fit.
+    pub phase: &'a PhaseSettings,
+    /// The one-step configuration.
+    pub config: OneStepConfig,
 }
 
 impl Residuals {
-    /// Fits `kind` to replications on one grid (`T x J` each).
+    /// Fits `kind` to nominal cycles of residuals.
     ///
     /// # Errors
-    /// As [`vistr_gp::CheckedMvgpSettings::fit`] and [`IidGaussian::fit`].
-    pub fn fit(
-        kind: ResidualKind,
-        replications: &[Mat<f64>],
-        settings: &MvgpSettings,
-        config: OneStepConfig,
-    ) -> Result<Self> {
+    /// As [`vistr_gp::CheckedMvgpSettings::fit`], [`IidGaussian::fit`] and
+    /// [`PhaseSettings::fit`].
+    pub fn fit(kind: ResidualKind, data: ResidualFit<'_>) -> Result<Self> {
         Ok(match kind {
-            ResidualKind::Mvgp => Self::Mvgp { model: settings.check()?.fit(replications)?, config },
-            ResidualKind::Iid => Self::Iid(IidGaussian::fit(replications)?),
+            ResidualKind::Mvgp => Self::Mvgp { model: data.mvgp.check()?.fit(data.unified)?, config: data.config },
+            ResidualKind::Iid => Self::Iid(IidGaussian::fit(data.unified)?),
+            ResidualKind::Phase => {
+                let model = data.phase.fit(data.cycles)?;
+                let longest = data.unified.first().map_or(0, |r| r.nrows()) + data.config.extra_frames;
+                Self::Phase { extra_frames: longest.saturating_sub(model.phases()), model }
+            }
         })
     }
 
@@ -64,6 +94,7 @@ impl Residuals {
         match self {
             Self::Mvgp { .. } => ResidualKind::Mvgp,
             Self::Iid(_) => ResidualKind::Iid,
+            Self::Phase { .. } => ResidualKind::Phase,
         }
     }
 
@@ -72,29 +103,50 @@ impl Residuals {
         match self {
             Self::Mvgp { model, .. } => model.joints(),
             Self::Iid(m) => ResidualModel::joints(m),
+            Self::Phase { model, .. } => ResidualModel::joints(model),
         }
     }
 
     /// `Σ` (MVGP) or `Σ_1` (i.i.d.): the predictive covariance is `Ω̂ Σ`.
+    /// For the phase-indexed model, whose covariance changes with the phase,
+    /// `D̄ C D̄` with `D̄` the root-mean-square predictive sd over phases.
     pub fn sigma(&self) -> Mat<f64> {
         match self {
             Self::Mvgp { model, .. } => model.sigma(),
             Self::Iid(m) => m.sigma(),
+            Self::Phase { model, .. } => {
+                let j = ResidualModel::joints(model);
+                let p = model.phases();
+                let rms: Vec<f64> =
+                    (0..j).map(|c| ((0..p).map(|t| model.sd(t)[c].powi(2)).sum::<f64>() / p as f64).sqrt()).collect();
+                let c = model.correlation();
+                Mat::from_fn(j, j, |a, b| rms[a] * rms[b] * c[(a, b)])
+            }
         }
     }
 
-    /// `Σ⁻¹`, `J x J` row-major.
-    ///
-    /// # Errors
-    /// [`DetectError::InvalidData`] if `Σ` is not positive definite.
-    pub fn sigma_inverse(&self) -> Result<Vec<f64>> {
+    /// The predictive correlation matrix, the same at every frame for every
+    /// kind (only the per-joint spreads change with the frame).
+    pub fn correlation(&self) -> Mat<f64> {
         let sigma = self.sigma();
         let j = sigma.nrows();
-        let inverse = sigma
-            .llt(faer::Side::Lower)
-            .map_err(|_| DetectError::InvalidData("Sigma is not positive definite".into()))?
-            .inverse();
-        Ok((0..j * j).map(|k| inverse[(k / j, k % j)]).collect())
+        Mat::from_fn(j, j, |a, b| sigma[(a, b)] / (sigma[(a, a)] * sigma[(b, b)]).sqrt())
+    }
+
+    /// The inverse of [`Residuals::correlation`], `J x J` row-major, and
+    /// `½ log` of its determinant.
+    ///
+    /// # Errors
+    /// [`DetectError::InvalidData`] if it is not positive definite.
+    pub fn correlation_inverse(&self) -> Result<(Vec<f64>, f64)> {
+        let c = self.correlation();
+        let j = c.nrows();
+        let factor =
+            c.llt(faer::Side::Lower).map_err(|_| DetectError::InvalidData("Sigma is not positive definite".into()))?;
+        let l = factor.L();
+        let half_log_det = (0..j).map(|i| l[(i, i)].ln()).sum();
+        let inverse = factor.inverse();
+        Ok(((0..j * j).map(|k| inverse[(k / j, k % j)]).collect(), half_log_det))
     }
 
     /// A one-step predictor for a new cycle.
@@ -105,6 +157,7 @@ impl Residuals {
         Ok(match self {
             Self::Mvgp { model, config } => model.predictor(config)?,
             Self::Iid(m) => m.predictor(&OneStepConfig::default())?,
+            Self::Phase { model, extra_frames } => Box::new(model.one_step(*extra_frames)?),
         })
     }
 
@@ -117,6 +170,7 @@ impl Residuals {
         Ok(match self {
             Self::Mvgp { model, config } => Prototype::Mvgp(model.one_step(config)?),
             Self::Iid(m) => Prototype::Iid(m.one_step()?),
+            Self::Phase { model, extra_frames } => Prototype::Phase(model.one_step(*extra_frames)?),
         })
     }
 
@@ -140,6 +194,15 @@ impl Residuals {
                 )
             }
             Self::Iid(m) => format!("i.i.d. Gaussian from {} frames", m.samples()),
+            Self::Phase { model, .. } => {
+                let floor = model.floor().to_degrees();
+                format!(
+                    "phase-indexed Gaussian: mean and spread per frame of the cycle from {} replications, \
+                     {} phases, spread floor {floor:.4} deg, not conditioned on the cycle's residuals",
+                    model.replications(),
+                    model.phases()
+                )
+            }
         }
     }
 }
@@ -151,6 +214,8 @@ pub enum Prototype {
     Mvgp(vistr_gp::MvgpPredictor),
     /// The i.i.d. model's.
     Iid(vistr_gp::IidPredictor),
+    /// The phase-indexed model's (its tables are shared between clones).
+    Phase(vistr_gp::PhasePredictor),
 }
 
 impl Prototype {
@@ -159,6 +224,7 @@ impl Prototype {
         let mut p: Box<dyn OneStepPredictor> = match self {
             Self::Mvgp(p) => Box::new(p.clone()),
             Self::Iid(p) => Box::new(p.clone()),
+            Self::Phase(p) => Box::new(p.clone()),
         };
         p.reset();
         p

@@ -10,8 +10,9 @@ use crate::error::{DetectError, Result};
 
 /// The model kind recorded in the file.
 pub const MODEL_KIND: &str = "vistr-detect/detector";
-/// The payload version (2: the detector records its `Accumulation`).
-pub const MODEL_VERSION: u32 = 2;
+/// The payload version (2: the detector records its `Accumulation`; 3: and
+/// its phase template).
+pub const MODEL_VERSION: u32 = 3;
 
 impl Detector {
     /// Saves the detector (a temporary file renamed into place, so a failed

@@ -5,7 +5,7 @@
 
 mod common;
 
-use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, TrainingRun};
+use vistr_detect::{Accumulation, Detector, DetectorSettings, ModelInfo, TrainingRun};
 use vistr_gp::Window;
 use vistr_tr::SyntheticArm;
 
@@ -26,29 +26,8 @@ fn detector(accumulation: Accumulation, window: Window) -> Detector {
             TrainingRun { id: format!("nominal-{k}"), masks, reported }
         })
         .collect();
-    let settings = DetectorSettings { accumulation, window, alpha: 0.02, ..DetectorSettings::default() };
+    let settings = DetectorSettings { accumulation, window, alpha: 0.02, ..DetectorSettings::paper() };
     settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")
-}
-
-/// The alarm frequency over new cycles whose joint 0 is reported `shift`
-/// radians off.
-fn alarm_frequency(detector: &Detector, shift: f64) -> f64 {
-    let mut stream = detector.stream().unwrap();
-    let (mut alarms, mut tested) = (0usize, 0usize);
-    for (c, run) in (20..26).enumerate() {
-        let (masks, angles) = arm().run(run);
-        for (t, mask) in masks.iter().enumerate() {
-            let mut reported = angles[t * JOINTS..(t + 1) * JOINTS].to_vec();
-            reported[0] += shift;
-            let time_s = (c * masks.len() + t) as f64 / 30.0;
-            let report = stream.push(FrameInput { mask, reported: &reported, time_s });
-            if report.degraded.is_none() {
-                tested += 1;
-                alarms += usize::from(report.alarm);
-            }
-        }
-    }
-    alarms as f64 / tested as f64
 }
 
 #[test]
@@ -59,8 +38,10 @@ fn mewma_sees_a_small_persistent_shift_that_the_per_frame_test_misses() {
     // a persistent shift, so the innovations carry a fraction of it.
     let sd = per_frame.parts().summary.sigma_deg2[0][0].sqrt().to_radians();
     let shift = 2.0 * sd;
-    let (clean_frame, clean_mewma) = (alarm_frequency(&per_frame, 0.0), alarm_frequency(&mewma, 0.0));
-    let (hit_frame, hit_mewma) = (alarm_frequency(&per_frame, shift), alarm_frequency(&mewma, shift));
+    let (clean_frame, clean_mewma) =
+        (common::alarm_frequency(&per_frame, &arm(), 0.0), common::alarm_frequency(&mewma, &arm(), 0.0));
+    let (hit_frame, hit_mewma) =
+        (common::alarm_frequency(&per_frame, &arm(), shift), common::alarm_frequency(&mewma, &arm(), shift));
     assert!(clean_frame < 0.1 && clean_mewma < 0.1, "clean: {clean_frame}, {clean_mewma}");
     assert!(hit_mewma > 0.3 && hit_mewma > 3.0 * hit_frame, "shifted: per frame {hit_frame}, MEWMA {hit_mewma}");
 }
@@ -85,7 +66,7 @@ fn a_lambda_outside_the_unit_interval_is_refused_by_name() {
             TrainingRun { id: format!("nominal-{k}"), masks, reported }
         })
         .collect();
-    let settings = DetectorSettings { accumulation: Accumulation::Mewma { lambda: 0.0 }, ..Default::default() };
+    let settings = DetectorSettings { accumulation: Accumulation::Mewma { lambda: 0.0 }, ..DetectorSettings::paper() };
     let error = settings.fit(info(), &runs, &|_, _, _| {}).unwrap_err();
     assert!(error.to_string().contains("accumulation"), "{error}");
 }

@@ -85,7 +85,7 @@ fn a_detector_fitted_on_a_hold_out_split_says_so() {
     let settings = DetectorSettings {
         residual_source: Some(ResidualSource::HoldOut { runs: None }),
         alpha: 0.02,
-        ..DetectorSettings::default()
+        ..DetectorSettings::paper()
     };
     let detector = settings.fit(info, &runs, &|_, _, _| {}).unwrap();
     let summary = &detector.parts().summary;

@@ -49,7 +49,7 @@ fn detector_with(threshold: ThresholdRule, residuals: ResidualKind) -> Detector 
             TrainingRun { id: format!("nominal-{k}"), masks, reported }
         })
         .collect();
-    let settings = DetectorSettings { alpha: 0.02, threshold, residuals, ..DetectorSettings::default() };
+    let settings = DetectorSettings { alpha: 0.02, threshold, residuals, ..DetectorSettings::paper() };
     settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")
 }
 

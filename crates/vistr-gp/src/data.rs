@@ -125,3 +125,33 @@ impl Centered {
         self.source
     }
 }
+
+/// The joint count `J` of replications (`T_i × J` each), after checking that
+/// there is at least one, that they agree on `J` and that every value is
+/// finite.
+///
+/// # Errors
+/// [`GpError::InvalidData`] naming the replication, frame and joint.
+pub(crate) fn checked_joints(replications: &[Mat<f64>]) -> Result<usize> {
+    let j =
+        replications.first().map(|r| r.ncols()).ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    for (i, r) in replications.iter().enumerate() {
+        if r.ncols() != j {
+            return Err(GpError::InvalidData(format!(
+                "replication {i} has {} joints, replication 0 has {j}",
+                r.ncols()
+            )));
+        }
+        for t in 0..r.nrows() {
+            for c in 0..j {
+                let v = r[(t, c)];
+                if !v.is_finite() {
+                    return Err(GpError::InvalidData(format!(
+                        "replication {i} has the non-finite value {v} at frame {t}, joint {c}"
+                    )));
+                }
+            }
+        }
+    }
+    Ok(j)
+}

@@ -29,28 +29,13 @@ impl IidGaussian {
     /// [`GpError::InvalidData`] if there are no frames, the joint counts
     /// differ, a value is not finite, or `Σ̂_1` is singular.
     pub fn fit(replications: &[Mat<f64>]) -> Result<Self> {
-        let j = replications
-            .first()
-            .map(|r| r.ncols())
-            .ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+        let j = crate::data::checked_joints(replications)?;
         let mut count = 0usize;
         let mut mean = vec![0.0; j];
-        for (i, r) in replications.iter().enumerate() {
-            if r.ncols() != j {
-                return Err(GpError::InvalidData(format!(
-                    "replication {i} has {} joints, replication 0 has {j}",
-                    r.ncols()
-                )));
-            }
+        for r in replications {
             for t in 0..r.nrows() {
                 for (c, m) in mean.iter_mut().enumerate() {
-                    let v = r[(t, c)];
-                    if !v.is_finite() {
-                        return Err(GpError::InvalidData(format!(
-                            "replication {i} has the non-finite value {v} at frame {t}, joint {c}"
-                        )));
-                    }
-                    *m += v;
+                    *m += r[(t, c)];
                 }
             }
             count += r.nrows();

@@ -16,6 +16,7 @@
 //! | the one-step predictive interface | [`predictive`] |
 //! | the MVGP's one-step predictor | [`one_step`] |
 //! | the i.i.d. Gaussian baseline | [`iid`] |
+//! | the phase-indexed Gaussian (mean and spread per frame) | [`phased`] |
 //! | NLL, log-VOL, χ² threshold | [`metrics`] |
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
@@ -33,6 +34,7 @@ pub mod matrix_normal;
 pub mod metrics;
 pub mod model;
 pub mod one_step;
+pub mod phased;
 pub mod predictive;
 mod toeplitz;
 pub mod unify;
@@ -52,5 +54,6 @@ pub use matrix_normal::MatrixNormal;
 pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp};
 pub use one_step::{MvgpPredictor, WeightTable};
+pub use phased::{PhaseIndexed, PhasePredictor, PhaseSettings};
 pub use predictive::{FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window};
 pub use unify::{Unified, UnifySettings, unify_lengths};

@@ -119,7 +119,6 @@ fn stream_run(
     let onset = run.info().attack().map(|a| a.onset_frame as u64);
     let mut tally = RunTally::new(run.id(), onset);
     let mut stream = detector.stream().map_err(|e| e.to_string())?;
-    let sigma = detector.sigma();
     let names = &detector.info().joints;
     let j = names.len();
     let mut rows = String::new();
@@ -154,8 +153,7 @@ fn stream_run(
         degrees(&report.residual, &mut rows);
         degrees(&report.estimate, &mut rows);
         degrees(&report.predictive_mean, &mut rows);
-        let sd = report.omega.map(|o| (0..j).map(|c| (o * sigma[(c, c)]).sqrt()).collect());
-        degrees(&sd, &mut rows);
+        degrees(&report.predictive_sd, &mut rows);
         rows.push('\n');
         progress.inc(1);
     }
@@ -164,7 +162,12 @@ fn stream_run(
 
 fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, deviation_deg: Option<f64>) {
     let rate = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
-    println!("threshold g_t > {:.3} ({})", detector.threshold().value, detector.threshold().rule.name());
+    println!(
+        "threshold {} > {:.3} ({})",
+        crate::inspect::tested_name(detector.parts().accumulation),
+        detector.threshold().value,
+        detector.threshold().rule.name()
+    );
     println!(
         "{:<22} {:>7} {:>8} {:>12} {:>13} {:>11} {:>7} {:>7}",
         "run", "frames", "degraded", "clean alarms", "attack alarms", "first alarm", "onset", "delay"

@@ -78,17 +78,15 @@ pub fn describe(detector: &Detector) -> String {
             );
         }
     }
-    let _ = writeln!(out, "  Sigma (deg^2):");
+    let phased = p.residuals.kind() == vistr_detect::ResidualKind::Phase;
+    let _ =
+        writeln!(out, "  Sigma (deg^2){}:", if phased { ", with each joint's spread the RMS over phases" } else { "" });
     for (name, row) in names.iter().zip(&s.sigma_deg2) {
         let _ = writeln!(out, "    {name:>6} {}", row.iter().map(|x| format!("{x:>10.4}")).collect::<String>());
     }
     let t = &p.threshold;
     let _ = writeln!(out, "tested statistic: {}", p.accumulation.describe());
-    let tested = match p.accumulation {
-        vistr_detect::Accumulation::PerFrame => "g_t",
-        vistr_detect::Accumulation::Mewma { .. } => "T2",
-        vistr_detect::Accumulation::Cusum { .. } => "|S|^2",
-    };
+    let tested = tested_name(p.accumulation);
     let _ = writeln!(
         out,
         "threshold: {tested} > {:.3} ({} at alpha = {}; the chi2_{} quantile is {:.3})",
@@ -103,13 +101,25 @@ pub fn describe(detector: &Detector) -> String {
         "  calibration: {} leave-run-out nominal frames, empirical quantile {:.3}, {:.4} of them above the chi2 quantile",
         t.calibration.frames, t.calibration.quantile, t.calibration.rate_above_chi2
     );
-    let _ = writeln!(
-        out,
-        "cycles: nominal length {} frames, boundary searched within +-{} frames with a {}-frame end template",
-        p.cycle.nominal_length,
-        p.cycle.search,
-        p.cycle.template_length()
-    );
+    match &p.phase {
+        Some(template) => {
+            let _ = writeln!(
+                out,
+                "phase: tracked from vision along a {}-frame template of the mean out-of-sample estimate (step penalty {})",
+                template.phases(),
+                template.step_penalty
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "cycles: nominal length {} frames, boundary searched within +-{} frames with a {}-frame end template",
+                p.cycle.nominal_length,
+                p.cycle.search,
+                p.cycle.template_length()
+            );
+        }
+    }
     let _ = writeln!(out, "plausible masks: {}..={} foreground pixels", p.plausible_pixels.0, p.plausible_pixels.1);
     let _ = writeln!(
         out,
@@ -117,4 +127,13 @@ pub fn describe(detector: &Detector) -> String {
         s.seconds[0], s.seconds[1], s.seconds[2]
     );
     out
+}
+
+/// The tested statistic's symbol.
+pub(crate) fn tested_name(accumulation: vistr_detect::Accumulation) -> &'static str {
+    match accumulation {
+        vistr_detect::Accumulation::PerFrame => "g_t",
+        vistr_detect::Accumulation::Mewma { .. } => "T2",
+        vistr_detect::Accumulation::Cusum { .. } => "|S|^2",
+    }
 }

@@ -47,9 +47,18 @@ struct FitArgs {
     /// The vision state estimator.
     #[arg(long, value_enum, default_value_t = EstimatorArg::Tr)]
     estimator: EstimatorArg,
-    /// The residual model: the matrix-variate GP (ViSTR-GP) or the i.i.d. baseline.
-    #[arg(long, value_enum, default_value_t = ResidualsArg::Mvgp)]
-    residuals: ResidualsArg,
+    /// The paper's method exactly (ViSTR-GP): MVGP residuals, each frame's
+    /// g_t tested on its own. Without it, vistr's recommended detector:
+    /// phase-indexed residuals along the phase tracked from vision, and a
+    /// CUSUM with k 0.5 (docs/detector.md).
+    #[arg(long, conflicts_with_all = ["residuals", "mewma", "cusum", "per_frame"])]
+    paper: bool,
+    /// The residual model [default: phase].
+    #[arg(long, value_enum)]
+    residuals: Option<ResidualsArg>,
+    /// Test each frame's statistic on its own, without accumulating evidence.
+    #[arg(long, conflicts_with_all = ["mewma", "cusum"])]
+    per_frame: bool,
     /// Cross-fit the estimator in K folds by run for the residual model
     /// (default for tr: leave each fit run out in turn).
     #[arg(long, value_name = "K", conflicts_with = "hold_out")]
@@ -63,7 +72,8 @@ struct FitArgs {
     #[arg(long, value_name = "LAMBDA", conflicts_with = "cusum")]
     mewma: Option<f64>,
     /// Test Crosier's multivariate CUSUM of the standardized innovations
-    /// with reference value K (Mahalanobis units, about half the shift to catch).
+    /// with reference value K (Mahalanobis units, about half the shift to
+    /// catch) [default: 0.5].
     #[arg(long, value_name = "K")]
     cusum: Option<f64>,
     /// Target false-alarm rate per frame.
@@ -110,8 +120,12 @@ enum EstimatorArg {
 
 #[derive(clap::ValueEnum, Clone, Copy)]
 enum ResidualsArg {
+    /// The matrix-variate GP's one-step predictive (ViSTR-GP, the paper's).
     Mvgp,
+    /// One Gaussian for every frame (the paper's baselines).
     Iid,
+    /// A Gaussian per frame of the cycle, not conditioned on the cycle so far.
+    Phase,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy)]
@@ -193,23 +207,31 @@ fn main() -> ExitCode {
                 EstimatorArg::Tr => fit::EstimatorChoice::TensorRegression,
                 EstimatorArg::Cnn => fit::EstimatorChoice::Cnn,
             };
+            let base = if args.paper {
+                vistr_detect::DetectorSettings::paper()
+            } else {
+                vistr_detect::DetectorSettings::default()
+            };
             let settings = vistr_detect::DetectorSettings {
                 residual_source,
                 residuals: match args.residuals {
-                    ResidualsArg::Mvgp => vistr_detect::ResidualKind::Mvgp,
-                    ResidualsArg::Iid => vistr_detect::ResidualKind::Iid,
+                    None => base.residuals,
+                    Some(ResidualsArg::Mvgp) => vistr_detect::ResidualKind::Mvgp,
+                    Some(ResidualsArg::Iid) => vistr_detect::ResidualKind::Iid,
+                    Some(ResidualsArg::Phase) => vistr_detect::ResidualKind::Phase,
                 },
                 threshold: match args.threshold {
                     ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
                     ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
                 },
                 alpha: args.alpha,
-                accumulation: match (args.mewma, args.cusum) {
-                    (Some(lambda), _) => vistr_detect::Accumulation::Mewma { lambda },
-                    (None, Some(k)) => vistr_detect::Accumulation::Cusum { k },
-                    (None, None) => vistr_detect::Accumulation::PerFrame,
+                accumulation: match (args.mewma, args.cusum, args.per_frame) {
+                    (Some(lambda), _, _) => vistr_detect::Accumulation::Mewma { lambda },
+                    (None, Some(k), _) => vistr_detect::Accumulation::Cusum { k },
+                    (None, None, true) => vistr_detect::Accumulation::PerFrame,
+                    (None, None, false) => base.accumulation,
                 },
-                ..Default::default()
+                ..base
             };
             fit::run(&args.data, &args.out, estimator, &settings, args.cache.location())
         }

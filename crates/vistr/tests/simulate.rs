@@ -49,14 +49,26 @@ fn small_preset_simulates_checks_fits_and_detects() {
 fn fit_inspect_and_detect(folder: &std::path::Path, data: &str) {
     let model = folder.join("cell.vmodel");
     let model_arg = model.to_str().unwrap();
-    let (code, stdout, stderr) = vistr(&["fit", "--data", data, "--out", model_arg]);
+    // The paper's method, one flag away from the default.
+    let paper = folder.join("paper.vmodel");
+    let paper_arg = paper.to_str().unwrap();
+    let (code, stdout, stderr) = vistr(&["fit", "--data", data, "--out", paper_arg, "--paper"]);
     assert_eq!(code, 0, "{stderr}");
     for expected in ["tensor regression: P = ", "out-of-fold RMSE", "MVGP", "threshold: g_t > ", "saved"] {
         assert!(stdout.contains(expected), "{expected:?} missing from\n{stdout}");
     }
-    let (code, inspected, stderr) = vistr(&["inspect", model_arg]);
+    let (code, inspected, stderr) = vistr(&["inspect", paper_arg]);
     assert_eq!(code, 0, "{stderr}");
     assert!(inspected.contains("calibration:") && inspected.contains("cycles: nominal length"), "{inspected}");
+    let (code, _, stderr) = vistr(&["fit", "--data", data, "--out", paper_arg, "--paper", "--cusum", "1"]);
+    assert_eq!(code, 2, "--paper conflicts with a test of its own: {stderr}");
+
+    // The default: phase-indexed residuals along the phase from vision, CUSUM.
+    let (code, stdout, stderr) = vistr(&["fit", "--data", data, "--out", model_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    for expected in ["phase-indexed Gaussian", "CUSUM", "threshold: |S|^2 > ", "phase: tracked from vision", "saved"] {
+        assert!(stdout.contains(expected), "{expected:?} missing from\n{stdout}");
+    }
 
     let csv = folder.join("detect.csv");
     let csv_arg = csv.to_str().unwrap();

@@ -187,7 +187,7 @@ pub fn run() -> Result<(), String> {
             height: h,
             width: w,
         };
-        let detector = DetectorSettings::default().fit(info, &data, &|_, _, _| {}).map_err(|e| e.to_string())?;
+        let detector = DetectorSettings::paper().fit(info, &data, &|_, _, _| {}).map_err(|e| e.to_string())?;
         let (masks, angles) = arm.run(9);
         let t = time(3, || {
             let mut stream = detector.stream().expect("a stream");

@@ -13,13 +13,17 @@ use super::Method;
 use super::score::RunScores;
 
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 6] = [
+const COLORS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
 
 type DrawResult<T> = Result<T, String>;
@@ -209,7 +213,7 @@ pub fn residuals(
             // Headroom above the threshold, so that its line is not read as the frame.
             let top = stats.iter().map(|s| s.1).fold(threshold * 5.0, f64::max);
             let mut chart = ChartBuilder::on(&rows[j])
-                .caption("statistic g_t (log scale) and threshold (thick black)", ("sans-serif", 16))
+                .caption("tested statistic (log scale) and threshold (thick black)", ("sans-serif", 16))
                 .margin(4)
                 .x_label_area_size(30)
                 .y_label_area_size(55)
@@ -264,7 +268,7 @@ pub fn alarms(
                 .x_label_area_size(40)
                 .y_label_area_size(60)
                 // Headroom for the legend above the bars.
-                .build_cartesian_2d(0f64..groups, 0f64..(top * 1.4).max(1e-3))
+                .build_cartesian_2d(0f64..groups, 0f64..(top * (1.0 + 0.1 * methods.len() as f64)).max(1e-3))
                 .map_err(err)?;
             chart
                 .configure_mesh()

@@ -117,10 +117,14 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame),
         ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
         ("vistr-gp-cusum", 0, ResidualKind::Mvgp, Accumulation::Cusum { k: CUSUM_K }),
+        ("tr-phase", 0, ResidualKind::Phase, Accumulation::PerFrame),
+        ("tr-phase-mewma", 0, ResidualKind::Phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
+        ("tr-phase-cusum", 0, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
+        ("cnn-phase-cusum", 1, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
     ] {
         let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
         let settings =
-            DetectorSettings { residuals, accumulation, threshold: options.threshold, ..DetectorSettings::default() };
+            DetectorSettings { residuals, accumulation, threshold: options.threshold, ..DetectorSettings::paper() };
         let detector = settings
             .fit_on_estimates(model_info.clone(), &runs, fitted.clone(), seconds, &|_, _, _| {})
             .map_err(|e| format!("{name}: {e}"))?;
@@ -217,7 +221,12 @@ fn draw_figures(
 ) -> Result<Vec<String>, String> {
     let mut files = vec![figures::angles(out, runs, fitted, names)?];
     let groups = replay_groups(eval_runs);
-    let tr_methods: Vec<(usize, &Method)> = methods.iter().enumerate().filter(|(_, m)| m.estimator == 0).collect();
+    // The paper's method, its i.i.d. baseline and the phase-indexed CUSUM, side by side.
+    let tr_methods: Vec<(usize, &Method)> = methods
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| ["vistr-gp", "tr-iid", "tr-phase-cusum"].contains(&m.name))
+        .collect();
     for (severity, members) in &groups {
         let k = members[0];
         let name = format!("residuals-replay-{severity}cm.png");

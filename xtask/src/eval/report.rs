@@ -71,6 +71,13 @@ impl Report {
             let nll = scores.iter().map(|s| s.methods[m].nll).sum::<f64>() / tested.max(1) as f64;
             let log_vol = scores.iter().map(|s| s.methods[m].log_vol).sum::<f64>() / tested.max(1) as f64;
             let parts = method.detector.parts();
+            let gain_sums: Vec<(f64, f64)> = (0..j)
+                .map(|c| {
+                    scores.iter().fold((0.0, 0.0), |a, s| (a.0 + s.methods[m].gain[c].0, a.1 + s.methods[m].gain[c].1))
+                })
+                .collect();
+            let gain: Vec<Option<f64>> = gain_sums.iter().map(|&(n, d)| (d > 0.0).then(|| n / d)).collect();
+            let (n, d) = gain_sums.iter().fold((0.0, 0.0), |a, g| (a.0 + g.0, a.1 + g.1));
             method_values.insert(
                 method.name.to_string(),
                 json!({
@@ -84,6 +91,8 @@ impl Report {
                     "attacks": attack_groups(eval_runs, &tallies),
                     "residual_model": parts.residuals.describe(),
                     "tested_statistic": parts.accumulation.describe(),
+                    "deviation_gain": gain,
+                    "deviation_gain_pooled": (d > 0.0).then(|| n / d),
                 }),
             );
         }
@@ -193,29 +202,34 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "## State estimators: joint-angle error (degrees)\n");
     let _ = writeln!(
         md,
-        "| estimator | out of sample | {} | mean RMSE | mean MAE | in-sample mean RMSE / MAE | paper (in sample) RMSE / MAE |",
+        "| estimator | out of sample | {} | mean RMSE | mean MAE | in-sample mean RMSE / MAE | paper (in sample) RMSE / MAE | gain on the physical deviation |",
         joints.iter().map(|j| format!("RMSE {j}")).collect::<Vec<_>>().join(" | ")
     );
-    let _ = writeln!(md, "|---|---|{}---|---|---|---|", "---|".repeat(joints.len()));
-    for (name, paper_rmse, paper_mae) in PAPER_ESTIMATORS {
+    let _ = writeln!(md, "|---|---|{}---|---|---|---|---|", "---|".repeat(joints.len()));
+    for ((name, paper_rmse, paper_mae), phased) in PAPER_ESTIMATORS.into_iter().zip(["tr-phase", "cnn-phase-cusum"]) {
         let e = &r["estimators"][name];
         let per_joint: Vec<String> = e["rmse_deg"].as_array().map(|a| a.iter().map(num).collect()).unwrap_or_default();
         let _ = writeln!(
             md,
-            "| {name} | {} | {} | {} | {} | {} / {} | {paper_rmse} / {paper_mae} |",
+            "| {name} | {} | {} | {} | {} | {} / {} | {paper_rmse} / {paper_mae} | {} |",
             e["out_of_sample"].as_str().unwrap_or(""),
             per_joint.join(" | "),
             num(&e["rmse_deg_mean"]),
             num(&e["mae_deg_mean"]),
             num(&e["in_sample_rmse_deg_mean"]),
-            num(&e["in_sample_mae_deg_mean"])
+            num(&e["in_sample_mae_deg_mean"]),
+            num(&r["methods"][phased]["deviation_gain_pooled"])
         );
     }
+    let _ = writeln!(
+        md,
+        "\nThe gain is the share of the physical deviation (executed − reported angles, from `truth.csv`, on the replays' false-data frames) that the estimate passes on, `Σ (â − m̂)·δ / Σ δ²` pooled over joints, against the phase-indexed model's nominal mean `m̂` (from `tr-phase` and `cnn-phase-cusum`); 1 passes all of it."
+    );
     let order: Vec<&str> = r["method_order"].as_array().into_iter().flatten().filter_map(|v| v.as_str()).collect();
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
     let _ = writeln!(
         md,
-        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL).\n"
+        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL); `tr-phase` is the phase-indexed residual model along the phase tracked from vision, tested frame by frame, `tr-phase-mewma` and `tr-phase-cusum` (vistr's default) accumulate its innovations, `cnn-phase-cusum` is the same on the CNN's estimates.\n"
     );
     let _ = writeln!(
         md,
@@ -247,7 +261,7 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "\n## Attacks\n");
     let _ = writeln!(
         md,
-        "Alarm frequency after the onset, and over the attacked frames whose reported angles differ from `truth.csv` by more than on any clean frame (\"false data\"); compare both with the false-alarm rate above. \"Detected\" counts the runs with any alarm after the onset (which chance alone gives over hundreds of frames), then those whose first alarm after the onset falls on a false-data frame. Delays are from the onset (censored at the attacked frames) and from the first false-data frame to the first alarm on one (censored at the false-data frames).\n"
+        "Alarm frequency after the onset, and over the attacked frames whose reported angles differ from `truth.csv` by more than on any clean frame (\"false data\"); compare both with the false-alarm rate above. \"Detected\" counts the runs with any alarm after the onset (which chance alone gives over hundreds of frames), then those whose first alarm after the onset falls inside a deviating segment (a false-data frame or one at most 30 frames after one). Delays are from the onset (censored at the attacked frames) and from the first false-data frame to the first alarm inside a deviating segment (censored at the false-data frames).\n"
     );
     let _ = writeln!(
         md,
@@ -274,6 +288,8 @@ fn markdown(r: &Value) -> String {
             );
         }
     }
+    summary_table(&mut md, r, &order);
+    done_criteria(&mut md, r, "tr-phase-cusum");
     let c = &r["cnn_settings"];
     let _ = writeln!(
         md,
@@ -285,4 +301,79 @@ fn markdown(r: &Value) -> String {
         let _ = writeln!(md, "- {k}: {}", v.as_f64().map_or("-".into(), |x| format!("{x:.1}")));
     }
     md
+}
+
+/// Every method by attack group: alarm frequency on false data, delay from
+/// the deviation, runs detected in deviation.
+fn summary_table(md: &mut String, r: &Value, order: &[&str]) {
+    let groups = r["methods"]["vistr-gp"]["attacks"].as_array().cloned().unwrap_or_default();
+    let label = |g: &Value| {
+        let severity = g["severity_cm"].as_f64().map_or(String::new(), |s| format!(" {s} cm"));
+        format!("{} {}{severity}", g["type"].as_str().unwrap_or(""), g["profile"].as_str().unwrap_or(""))
+    };
+    let _ = writeln!(
+        md,
+        "\n### Every method by attack: alarm frequency on false data / delay from the deviation (frames) / runs detected in deviation\n"
+    );
+    let _ =
+        writeln!(md, "| method | false-alarm rate | {} |", groups.iter().map(label).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(md, "|---|---|{}", "---|".repeat(groups.len()));
+    for name in order {
+        let m = &r["methods"][name];
+        let cells: Vec<String> = (0..groups.len())
+            .map(|g| {
+                let a = &m["attacks"][g];
+                format!(
+                    "{} / {} / {}/{}",
+                    rate(&a["false_data_alarm_frequency"]),
+                    delay(&a["deviation_delay_frames"]),
+                    a["detected_in_deviation_runs"],
+                    a["runs"]
+                )
+            })
+            .collect();
+        let _ = writeln!(md, "| {name} | {} | {} |", rate(&m["false_alarm_rate"]), cells.join(" | "));
+    }
+}
+
+/// Issue 9's targets for `method`, each with its measured figure.
+fn done_criteria(md: &mut String, r: &Value, method: &str) {
+    let m = &r["methods"][method];
+    let Some(attacks) = m["attacks"].as_array() else { return };
+    let cycle = r["dataset"]["cycle_length"].as_f64().unwrap_or(f64::INFINITY);
+    let alpha = r["alpha"].as_f64().unwrap_or(0.0);
+    let mark = |ok: bool| if ok { "met" } else { "**missed**" };
+    let _ = writeln!(md, "\n### Targets (issue 9) for `{method}`\n");
+    let _ = writeln!(md, "| target | measured | |\n|---|---|---|");
+    let far = m["false_alarm_rate"].as_f64().unwrap_or(f64::NAN);
+    let _ = writeln!(md, "| holdout false-alarm rate <= alpha = {alpha} | {far:.4} | {} |", mark(far <= alpha));
+    for a in attacks {
+        let runs = a["runs"].as_u64().unwrap_or(0);
+        let detected = a["detected_in_deviation_runs"].as_u64().unwrap_or(0);
+        let name = format!(
+            "{} {}{}",
+            a["type"].as_str().unwrap_or(""),
+            a["profile"].as_str().unwrap_or(""),
+            a["severity_cm"].as_f64().map_or(String::new(), |s| format!(" {s} cm"))
+        );
+        let _ = writeln!(
+            md,
+            "| {name}: every run detected in deviation | {detected}/{runs} | {} |",
+            mark(detected == runs)
+        );
+        let delay = a["deviation_delay_frames"].as_f64().unwrap_or(f64::INFINITY);
+        let replay = a["type"] == "replay" && a["profile"] == "constant";
+        let limit = match a["severity_cm"].as_f64() {
+            Some(s) if replay && s >= 1.0 => Some((30.0, "30 frames")),
+            Some(_) if replay => Some((cycle, "one cycle")),
+            _ => None,
+        };
+        if let Some((limit, what)) = limit {
+            let _ = writeln!(
+                md,
+                "| {name}: mean delay from the deviation <= {what} | {delay:.1} | {} |",
+                mark(delay <= limit)
+            );
+        }
+    }
 }

@@ -1,7 +1,6 @@
 //! Streams the evaluation runs through the four detectors at once: masks are
 //! decoded once and each estimator runs once per frame (the CNN in batches).
 
-use faer::Side;
 use rayon::prelude::*;
 use vistr_data::{Mask, Run, RunKind};
 use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
@@ -24,6 +23,11 @@ pub struct MethodRun {
     pub tested: u64,
     /// Per frame (for figures): statistic, residual, predictive mean, predictive sd (degrees).
     pub series: Vec<FrameSeries>,
+    /// Over the false-data frames of replay runs, per joint: `Σ (â − m̂ − â_nominal)·δ`
+    /// and `Σ δ²`, with `δ` = executed − reported angles (the physical
+    /// deviation) and `â − â_nominal = −(r − m̂)`: the estimate's gain on the
+    /// deviation against the predictive mean.
+    pub gain: Vec<(f64, f64)>,
 }
 
 /// What a figure needs of one frame.
@@ -46,20 +50,11 @@ pub struct RunScores {
     pub methods: Vec<MethodRun>,
 }
 
-/// `½ log|Σ|` of a detector's `Σ` in degrees² (`+ J ln(180/π)` from radians).
-fn half_log_det_deg(detector: &Detector) -> f64 {
-    let sigma = detector.sigma();
-    let j = sigma.nrows();
-    let l = sigma.llt(Side::Lower).map(|c| c.L().to_owned());
-    let half = l.map_or(f64::NAN, |l| (0..j).map(|i| l[(i, i)].ln()).sum::<f64>());
-    half + j as f64 * (180.0 / std::f64::consts::PI).ln()
-}
-
 /// Scores every run (in parallel over runs).
 pub fn score_runs(runs: &[&Run], methods: &[Method]) -> Result<Vec<RunScores>, String> {
     let limit = metrics::false_data_limit_deg(runs);
     let frames: usize = runs.iter().map(|r| r.len()).sum();
-    let progress = super::bar(frames as u64, "detecting (4 methods)");
+    let progress = super::bar(frames as u64, &format!("detecting ({} methods)", methods.len()));
     let scores = runs.par_iter().map(|run| score_run(run, methods, limit, &progress)).collect();
     progress.finish_and_clear();
     scores
@@ -75,14 +70,8 @@ fn score_run(
     let nominal = matches!(run.info().kind, RunKind::Nominal { .. });
     let mut streams =
         methods.iter().map(|m| m.detector.stream()).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
-    let half_log_det: Vec<f64> = methods.iter().map(|m| half_log_det_deg(&m.detector)).collect();
-    let sigma_diag: Vec<Vec<f64>> = methods
-        .iter()
-        .map(|m| {
-            let s = m.detector.sigma();
-            (0..s.nrows()).map(|c| s[(c, c)]).collect()
-        })
-        .collect();
+    let j = methods[0].detector.joints();
+    let replay = run.info().attack().is_some_and(|a| a.kind == vistr_data::AttackKind::Replay);
     let mut out: Vec<MethodRun> = methods
         .iter()
         .map(|_| MethodRun {
@@ -91,9 +80,9 @@ fn score_run(
             log_vol: 0.0,
             tested: 0,
             series: Vec::new(),
+            gain: vec![(0.0, 0.0); j],
         })
         .collect();
-    let j = methods[0].detector.joints();
     let estimators: Vec<&Estimator> = [0, 1]
         .iter()
         .map(|&e| {
@@ -117,6 +106,11 @@ fn score_run(
         for (i, mask) in chunk.iter().enumerate() {
             let input = FrameInput { mask, reported: run.reported().frame(k), time_s: run.times()[k] };
             let deviating = metrics::is_false_data(run, k, limit);
+            // The physical deviation δ = executed − reported, on replays' false-data frames.
+            let delta: Option<Vec<f64>> = (replay && deviating)
+                .then(|| run.truth())
+                .flatten()
+                .map(|truth| truth.frame(k).iter().zip(run.reported().frame(k)).map(|(a, b)| a - b).collect());
             for (m, method) in methods.iter().enumerate() {
                 let estimate = &estimates[method.estimator][i];
                 let report = if estimate.is_empty() {
@@ -124,12 +118,13 @@ fn score_run(
                 } else {
                     streams[m].push_estimated(input, estimate)
                 };
-                let model = Model {
-                    half_log_det: half_log_det[m],
-                    sigma_diag: &sigma_diag[m],
-                    sigma_inverse: method.detector.sigma_inverse(),
-                };
-                record(&mut out[m], k, &report, deviating, nominal, &model);
+                record(&mut out[m], k, &report, deviating, nominal, &method.detector);
+                if let (Some(delta), Some(r), Some(mean)) = (&delta, &report.residual, &report.predictive_mean) {
+                    for (c, g) in out[m].gain.iter_mut().enumerate() {
+                        g.0 -= (r[c] - mean[c]) * delta[c];
+                        g.1 += delta[c] * delta[c];
+                    }
+                }
             }
             k += 1;
         }
@@ -158,33 +153,22 @@ fn estimate_batch(estimator: &Estimator, masks: &[Mask], j: usize) -> Vec<Vec<f6
         .collect()
 }
 
-/// What scoring a frame needs of a method's residual model.
-struct Model<'a> {
-    /// `½ log|Σ|` in degree units.
-    half_log_det: f64,
-    /// `diag Σ`, radians².
-    sigma_diag: &'a [f64],
-    /// `Σ⁻¹`, row-major.
-    sigma_inverse: &'a [f64],
-}
-
-fn record(out: &mut MethodRun, k: usize, report: &FrameReport, deviating: bool, nominal: bool, model: &Model<'_>) {
+fn record(out: &mut MethodRun, k: usize, report: &FrameReport, deviating: bool, nominal: bool, detector: &Detector) {
     out.tally.add(k as u64, report, deviating);
     let deg = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>());
-    let sigma_diag = model.sigma_diag;
-    let j = sigma_diag.len();
-    if let (Some(r), Some(mean), Some(omega)) = (&report.residual, &report.predictive_mean, report.omega)
+    let sd = deg(&report.predictive_sd);
+    if let (Some(r), Some(mean), Some(sd)) = (&report.residual, &report.predictive_mean, &sd)
         && nominal
         && report.statistic.is_some()
     {
-        // The predictive's own Mahalanobis term: the tested statistic may be
-        // an accumulated one.
-        let e: Vec<f64> = r.iter().zip(mean).map(|(a, b)| a - b).collect();
-        let g = (0..j)
-            .map(|a| e[a] * model.sigma_inverse[a * j..(a + 1) * j].iter().zip(&e).map(|(s, x)| s * x).sum::<f64>())
-            .sum::<f64>()
-            / omega;
-        let half_log_vol = 0.5 * j as f64 * omega.ln() + model.half_log_det;
+        // The predictive's own Mahalanobis term (the tested statistic may be
+        // an accumulated one), in degree units: Σ̂_t = D_t C D_t.
+        let j = sd.len();
+        let u: Vec<f64> = r.iter().zip(mean).zip(sd).map(|((a, b), s)| (a - b).to_degrees() / s).collect();
+        let c = detector.correlation_inverse();
+        let g =
+            (0..j).map(|a| u[a] * c[a * j..(a + 1) * j].iter().zip(&u).map(|(s, x)| s * x).sum::<f64>()).sum::<f64>();
+        let half_log_vol = sd.iter().map(|s| s.ln()).sum::<f64>() + detector.half_log_det_correlation();
         out.log_vol += half_log_vol;
         out.nll += 0.5 * j as f64 * (2.0 * std::f64::consts::PI).ln() + half_log_vol + 0.5 * g;
         out.tested += 1;
@@ -193,6 +177,6 @@ fn record(out: &mut MethodRun, k: usize, report: &FrameReport, deviating: bool, 
         statistic: report.statistic,
         residual: deg(&report.residual),
         mean: deg(&report.predictive_mean),
-        sd: report.omega.map(|o| sigma_diag.iter().map(|s| (o * s).sqrt().to_degrees()).collect()),
+        sd,
     });
 }
