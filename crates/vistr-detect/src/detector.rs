@@ -201,22 +201,25 @@ impl Detector {
     }
 }
 
-/// The phase-indexed model's predictive at `phase` (tracked from vision).
-pub(crate) fn phase_prediction(model: &vistr_gp::PhaseIndexed, phase: usize) -> vistr_gp::Prediction {
-    let (mean, sd) = (model.mean(phase), model.sd(phase));
-    let c = model.correlation();
-    let j = mean.len();
-    vistr_gp::Prediction {
-        frame: phase,
-        mean: mean.to_vec(),
-        omega: 1.0,
-        sigma: faer::Mat::from_fn(j, j, |a, b| sd[a] * sd[b] * c[(a, b)]),
-    }
+/// What a frame is tested against: the predictive mean and per-joint sd
+/// (its correlation is the model's, the same at every frame).
+pub(crate) struct Predicted {
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+    pub omega: f64,
 }
 
-/// Per joint, the predictive sd `√(Ω̂ Σ_jj)` of a prediction.
-pub(crate) fn predictive_sd(prediction: &vistr_gp::Prediction) -> Vec<f64> {
-    (0..prediction.mean.len()).map(|c| (prediction.omega * prediction.sigma[(c, c)]).sqrt()).collect()
+impl Predicted {
+    /// A one-step prediction's: sd `√(Ω̂ Σ_jj)`.
+    pub fn of(prediction: vistr_gp::Prediction) -> Self {
+        let sd = (0..prediction.mean.len()).map(|c| (prediction.omega * prediction.sigma[(c, c)]).sqrt()).collect();
+        Self { mean: prediction.mean, sd, omega: prediction.omega }
+    }
+
+    /// The phase-indexed model's at `phase` (tracked from vision).
+    pub fn at_phase(model: &vistr_gp::PhaseIndexed, phase: usize) -> Self {
+        Self { mean: model.mean(phase).to_vec(), sd: model.sd(phase).to_vec(), omega: 1.0 }
+    }
 }
 
 /// `(r − m̂) / sd`, joint by joint: covariance `C` under the model.
@@ -350,27 +353,27 @@ impl DetectorStream<'_> {
         };
         let mut scored = false;
         if let Some(r) = &residual {
-            let prediction = match (&d.parts.residuals, vision_phase) {
-                (Residuals::Phase { model, .. }, Some((_, p))) => Ok(phase_prediction(model, p)),
-                _ => self.predictor.predict(),
-            };
-            match prediction {
-                Ok(prediction) => {
-                    if self.predictor.step(r).is_ok() || vision_phase.is_some() {
-                        let sd = predictive_sd(&prediction);
-                        let u = standardized(r, &prediction.mean, &sd);
-                        let mut contributions = vec![0.0; j];
-                        let statistic = self.accumulator.update(&u, 1.0, &d.correlation_inverse, &mut contributions);
-                        report.statistic = Some(statistic);
-                        report.alarm = d.parts.threshold.alarm(statistic);
-                        report.predictive_mean = Some(prediction.mean);
-                        report.omega = Some(prediction.omega);
-                        report.predictive_sd = Some(sd);
-                        report.contributions = Some(contributions);
-                        scored = true;
+            let predicted = match (&d.parts.residuals, vision_phase) {
+                (Residuals::Phase { model, .. }, Some((_, p))) => Some(Predicted::at_phase(model, p)),
+                _ => match self.predictor.predict() {
+                    Ok(prediction) => self.predictor.step(r).is_ok().then(|| Predicted::of(prediction)),
+                    Err(_) => {
+                        degraded = Some(Degradation::PastHorizon);
+                        None
                     }
-                }
-                Err(_) => degraded = Some(Degradation::PastHorizon),
+                },
+            };
+            if let Some(predicted) = predicted {
+                let u = standardized(r, &predicted.mean, &predicted.sd);
+                let mut contributions = vec![0.0; j];
+                let statistic = self.accumulator.update(&u, 1.0, &d.correlation_inverse, &mut contributions);
+                report.statistic = Some(statistic);
+                report.alarm = d.parts.threshold.alarm(statistic);
+                report.predictive_mean = Some(predicted.mean);
+                report.omega = Some(predicted.omega);
+                report.predictive_sd = Some(predicted.sd);
+                report.contributions = Some(contributions);
+                scored = true;
             }
         }
         if !scored {

@@ -29,7 +29,7 @@ use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, Unif
 
 use crate::accumulate::Accumulation;
 use crate::cycle::CycleModel;
-use crate::detector::{Detector, DetectorParts, ModelInfo, phase_prediction, predictive_sd, standardized};
+use crate::detector::{Detector, DetectorParts, ModelInfo, Predicted, standardized};
 use crate::error::{DetectError, Result};
 use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
 use crate::metrics::estimate_errors_deg;
@@ -388,15 +388,15 @@ impl DetectorSettings {
                     for (c, x) in row.iter_mut().enumerate() {
                         *x = run[(t, c)];
                     }
-                    let prediction = match (&model, &phased) {
-                        (Residuals::Phase { model, .. }, Some((_, phases))) => phase_prediction(model, phases[t]),
+                    let predicted = match (&model, &phased) {
+                        (Residuals::Phase { model, .. }, Some((_, phases))) => Predicted::at_phase(model, phases[t]),
                         _ => {
                             let prediction = predictor.predict()?;
                             predictor.step(&row)?;
-                            prediction
+                            Predicted::of(prediction)
                         }
                     };
-                    innovations.extend(standardized(&row, &prediction.mean, &predictive_sd(&prediction)));
+                    innovations.extend(standardized(&row, &predicted.mean, &predicted.sd));
                 }
                 progress(FitStage::Calibration, done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, n);
                 Ok((innovations, correlation_inverse))

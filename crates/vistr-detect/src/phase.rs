@@ -22,7 +22,10 @@
 //! frame whose estimate the tracker noise threw far off cannot drag the
 //! phase away.
 //!
-//! Memory and time per frame are `O(P J)`, whatever the stream's length.
+//! Once the phase is known, only template frames from 16 behind to 48 ahead
+//! of the last phase are kept (the rest cannot catch up within a frame or
+//! two): time per frame is `O(65 J)`, memory `O(P)`, whatever the stream's
+//! length. At the start and after a long gap every template frame is kept.
 
 use serde::{Deserialize, Serialize};
 
@@ -106,7 +109,7 @@ impl PhaseTemplate {
     pub fn tracker(&self) -> PhaseTracker {
         let mut cost = vec![f64::INFINITY; self.phases()];
         cost[0] = 0.0;
-        PhaseTracker { cost, next: vec![0.0; self.phases()], phase: None, cycle: 0 }
+        PhaseTracker { cost, next: vec![0.0; self.phases()], band: (0, self.phases()), phase: None, cycle: 0 }
     }
 
     fn distance(&self, p: usize, estimate: &[f64]) -> f64 {
@@ -120,13 +123,19 @@ impl PhaseTemplate {
     }
 }
 
+/// Template frames kept behind and ahead of the last phase.
+const BEHIND: usize = 16;
+const AHEAD: usize = 48;
+
 /// A stream's position along the template.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PhaseTracker {
     /// `D_{t−1}(p)`, shifted so that its minimum is 0.
     cost: Vec<f64>,
-    /// Scratch for `D_t`.
+    /// Scratch for `D_t`, indexed from the band's start.
     next: Vec<f64>,
+    /// `(start, length)` of the template frames `cost` holds (the others are `+∞`).
+    band: (usize, usize),
     /// The last frame's phase (`None` before the first frame).
     phase: Option<usize>,
     /// The cycle the last frame was in.
@@ -137,21 +146,35 @@ impl PhaseTracker {
     /// Takes frame `t`'s estimate (`None` if it has none) and returns its
     /// `(cycle, phase)`.
     pub fn observe(&mut self, template: &PhaseTemplate, estimate: Option<&[f64]>) -> (u64, usize) {
-        let p_count = self.cost.len();
+        let n = self.cost.len();
         let c = template.step_penalty;
         let cap = 4.0 * template.joints() as f64;
-        for p in 0..p_count {
-            let back = |k: usize| self.cost[(p + p_count - k) % p_count];
-            let best = back(1).min(back(0) + c).min(back(2) + c);
-            self.next[p] = best + estimate.map_or(0.0, |e| template.distance(p, e).min(cap));
+        let (start, length) = match self.phase {
+            Some(previous) if n > BEHIND + AHEAD + 1 => ((previous + n - BEHIND) % n, BEHIND + AHEAD + 1),
+            _ => (0, n),
+        };
+        let (mut phase, mut low) = (start, f64::INFINITY);
+        for k in 0..length {
+            let p = (start + k) % n;
+            let back = |s: usize| self.cost[(p + n - s) % n];
+            let d =
+                back(1).min(back(0) + c).min(back(2) + c) + estimate.map_or(0.0, |e| template.distance(p, e).min(cap));
+            self.next[k] = d;
+            if d < low {
+                (phase, low) = (p, d);
+            }
         }
-        let (phase, low) =
-            self.next.iter().enumerate().fold((0, f64::INFINITY), |b, (p, &d)| if d < b.1 { (p, d) } else { b });
-        for (d, n) in self.cost.iter_mut().zip(&self.next) {
-            *d = n - low;
+        // The old band is forgotten, the new one shifted to a minimum of 0.
+        let (old_start, old_length) = self.band;
+        for k in 0..old_length {
+            self.cost[(old_start + k) % n] = f64::INFINITY;
         }
+        for k in 0..length {
+            self.cost[(start + k) % n] = self.next[k] - low;
+        }
+        self.band = (start, length);
         if let Some(previous) = self.phase
-            && phase + p_count / 2 < previous
+            && phase + n / 2 < previous
         {
             // Wrapped past the end of the template: back home, a new cycle.
             self.cycle += 1;
@@ -164,6 +187,7 @@ impl PhaseTracker {
     /// likely; the next frame opens a new cycle.
     pub fn lose(&mut self) {
         self.cost.iter_mut().for_each(|d| *d = 0.0);
+        self.band = (0, self.cost.len());
         if self.phase.take().is_some() {
             self.cycle += 1;
         }
