@@ -16,6 +16,11 @@
 //! the reference `k` (in units of the innovation's spread) drain it, larger
 //! ones in a steady direction build it up.
 //!
+//! The windowed GLR (generalized likelihood ratio, Lai 1995) tests a mean
+//! shift that began at most `W` frames ago: `G_t = max_{1≤k≤W} k ū_kᵀ Σ⁻¹ ū_k`,
+//! `ū_k` the mean of the last `k` innovations. Each term is `χ²_J` in
+//! control; the maximum picks the onset that fits best. `O(W J²)` a frame.
+//!
 //! **Heavy tails.** Before either accumulates it, an innovation longer than
 //! `2√J` (Mahalanobis norm; `g_t > 4J`, a `χ²_J` probability of 5e-4 for
 //! `J = 6`) is shortened to that length (Huber). One frame of tracker
@@ -42,6 +47,11 @@ pub enum Accumulation {
         /// The reference value, `k ≥ 0`.
         k: f64,
     },
+    /// The windowed GLR of a mean shift begun within the last `window` frames.
+    Glr {
+        /// `W ≥ 1`, in frames.
+        window: usize,
+    },
 }
 
 impl Accumulation {
@@ -51,6 +61,9 @@ impl Accumulation {
             Self::PerFrame => "per-frame g_t (the paper's test)".into(),
             Self::Mewma { lambda } => format!("MEWMA T² of the standardized innovations, lambda {lambda}"),
             Self::Cusum { k } => format!("multivariate CUSUM (Crosier) of the standardized innovations, k {k}"),
+            Self::Glr { window } => {
+                format!("windowed GLR of a mean shift in the standardized innovations, {window} frames")
+            }
         }
     }
 
@@ -65,13 +78,15 @@ impl Accumulation {
                 Err(format!("MEWMA lambda {lambda}: must lie in (0, 1]"))
             }
             Self::Cusum { k } if !(k >= 0.0 && k.is_finite()) => Err(format!("CUSUM k {k}: must be finite and >= 0")),
+            Self::Glr { window: 0 } => Err("GLR window 0: must be at least 1 frame".into()),
             _ => Ok(()),
         }
     }
 
     /// A fresh accumulator for `joints` joints.
     pub fn start(&self, joints: usize) -> Accumulator {
-        Accumulator { rule: *self, state: vec![0.0; joints] }
+        let window = if let Self::Glr { window } = *self { window } else { 0 };
+        Accumulator { rule: *self, state: vec![0.0; joints], history: vec![0.0; window * joints], seen: 0 }
     }
 }
 
@@ -80,6 +95,10 @@ impl Accumulation {
 pub struct Accumulator {
     rule: Accumulation,
     state: Vec<f64>,
+    /// The GLR's last `W` innovations, a ring (`W x J`).
+    history: Vec<f64>,
+    /// Innovations taken since the start or the last reset.
+    seen: usize,
 }
 
 impl Accumulator {
@@ -122,6 +141,30 @@ impl Accumulator {
                 self.state.iter_mut().for_each(|s| *s *= keep);
                 (&self.state, 1.0)
             }
+            Accumulation::Glr { window } => {
+                let root = omega.sqrt();
+                let slot = self.seen % window;
+                for (h, x) in self.history[slot * j..(slot + 1) * j].iter_mut().zip(e) {
+                    *h = clip * x / root;
+                }
+                self.seen += 1;
+                // Sums of the last k innovations, newest first; keep the best k.
+                let mut sum = vec![0.0; j];
+                let (mut best, mut best_k) = (f64::NEG_INFINITY, 1);
+                for k in 1..=self.seen.min(window) {
+                    let slot = (self.seen - k) % window;
+                    for (s, h) in sum.iter_mut().zip(&self.history[slot * j..(slot + 1) * j]) {
+                        *s += h;
+                    }
+                    // k ūᵀ Σ⁻¹ ū = (Σu)ᵀ Σ⁻¹ (Σu) / k.
+                    let g = quadratic(&sum, sigma_inverse) / k as f64;
+                    if g > best {
+                        (best, best_k) = (g, k);
+                        self.state.copy_from_slice(&sum);
+                    }
+                }
+                (&self.state, 1.0 / best_k as f64)
+            }
         };
         for (a, c) in contributions.iter_mut().enumerate().take(j) {
             let row = &sigma_inverse[a * j..(a + 1) * j];
@@ -133,6 +176,7 @@ impl Accumulator {
     /// Forgets the accumulated evidence (e.g. after a long gap).
     pub fn reset(&mut self) {
         self.state.iter_mut().for_each(|s| *s = 0.0);
+        self.seen = 0;
     }
 }
 
@@ -246,5 +290,38 @@ mod tests {
         assert!(Accumulation::Cusum { k: -1.0 }.check().is_err());
         assert!(Accumulation::Cusum { k: f64::NAN }.check().is_err());
         assert!(Accumulation::Cusum { k: 0.5 }.check().is_ok());
+        assert!(Accumulation::Glr { window: 0 }.check().is_err());
+        assert!(Accumulation::Glr { window: 50 }.check().is_ok());
+    }
+
+    #[test]
+    fn glr_finds_the_onset_of_a_shift_and_is_chi2_for_a_fixed_onset() {
+        let sigma_inverse = [1.0, 0.0, 0.0, 1.0];
+        let mut glr = Accumulation::Glr { window: 20 }.start(2);
+        let mut parts = [0.0; 2];
+        // Ten zero innovations, then five of (1, 0): the best onset is five
+        // frames back, k ū² = 5 · 1 = 5, all of it on joint 0.
+        for _ in 0..10 {
+            assert!(glr.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts).abs() < 1e-15);
+        }
+        let mut g = 0.0;
+        for _ in 0..5 {
+            g = glr.update(&[1.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+        }
+        assert!((g - 5.0).abs() < 1e-12, "{g}");
+        assert!((parts[0] - 5.0).abs() < 1e-12 && parts[1].abs() < 1e-12, "{parts:?}");
+        // With a window of 1 it is each frame's g_t, χ²_2 in control.
+        let mut one = Accumulation::Glr { window: 1 }.start(2);
+        let mut next = normals(11);
+        let (mut sum, n) = (0.0, 50_000);
+        for _ in 0..n {
+            sum += one.update(&[next(), next()], 1.0, &sigma_inverse, &mut parts);
+        }
+        assert!((sum / n as f64 - 2.0).abs() < 0.05, "{}", sum / n as f64);
+        // It forgets a shift older than its window.
+        for _ in 0..20 {
+            g = glr.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+        }
+        assert!(g.abs() < 1e-12, "{g}");
     }
 }

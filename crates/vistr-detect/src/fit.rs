@@ -292,7 +292,7 @@ impl DetectorSettings {
             return Err(DetectError::InvalidSetting {
                 name: "accumulation",
                 value: format!("{:?}", self.accumulation),
-                reason: "MEWMA lambda must lie in (0, 1], CUSUM k must be finite and >= 0",
+                reason: "MEWMA lambda must lie in (0, 1], CUSUM k must be finite and >= 0, the GLR window >= 1",
             });
         }
         let (lo, hi) = self.plausible_pixels;

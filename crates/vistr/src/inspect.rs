@@ -135,5 +135,6 @@ pub(crate) fn tested_name(accumulation: vistr_detect::Accumulation) -> &'static 
         vistr_detect::Accumulation::PerFrame => "g_t",
         vistr_detect::Accumulation::Mewma { .. } => "T2",
         vistr_detect::Accumulation::Cusum { .. } => "|S|^2",
+        vistr_detect::Accumulation::Glr { .. } => "G_t",
     }
 }

@@ -51,13 +51,13 @@ struct FitArgs {
     /// g_t tested on its own. Without it, vistr's recommended detector:
     /// phase-indexed residuals along the phase tracked from vision, and a
     /// CUSUM with k 0.5 (docs/detector.md).
-    #[arg(long, conflicts_with_all = ["residuals", "mewma", "cusum", "per_frame"])]
+    #[arg(long, conflicts_with_all = ["residuals", "mewma", "cusum", "glr", "per_frame"])]
     paper: bool,
     /// The residual model [default: phase].
     #[arg(long, value_enum)]
     residuals: Option<ResidualsArg>,
     /// Test each frame's statistic on its own, without accumulating evidence.
-    #[arg(long, conflicts_with_all = ["mewma", "cusum"])]
+    #[arg(long, conflicts_with_all = ["mewma", "cusum", "glr"])]
     per_frame: bool,
     /// Cross-fit the estimator in K folds by run for the residual model
     /// (default for tr: leave each fit run out in turn).
@@ -69,13 +69,16 @@ struct FitArgs {
     hold_out: Option<usize>,
     /// Test the MEWMA of the standardized innovations with this smoothing
     /// (in (0, 1]; about 2/LAMBDA frames of memory) instead of each frame's g_t.
-    #[arg(long, value_name = "LAMBDA", conflicts_with = "cusum")]
+    #[arg(long, value_name = "LAMBDA", conflicts_with_all = ["cusum", "glr"])]
     mewma: Option<f64>,
     /// Test Crosier's multivariate CUSUM of the standardized innovations
     /// with reference value K (Mahalanobis units, about half the shift to
     /// catch) [default: 0.5].
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", conflicts_with = "glr")]
     cusum: Option<f64>,
+    /// Test the windowed GLR of a mean shift begun within the last W frames.
+    #[arg(long, value_name = "W")]
+    glr: Option<usize>,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -225,11 +228,12 @@ fn main() -> ExitCode {
                     ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
                 },
                 alpha: args.alpha,
-                accumulation: match (args.mewma, args.cusum, args.per_frame) {
-                    (Some(lambda), _, _) => vistr_detect::Accumulation::Mewma { lambda },
-                    (None, Some(k), _) => vistr_detect::Accumulation::Cusum { k },
-                    (None, None, true) => vistr_detect::Accumulation::PerFrame,
-                    (None, None, false) => base.accumulation,
+                accumulation: match (args.mewma, args.cusum, args.glr, args.per_frame) {
+                    (Some(lambda), _, _, _) => vistr_detect::Accumulation::Mewma { lambda },
+                    (None, Some(k), _, _) => vistr_detect::Accumulation::Cusum { k },
+                    (None, None, Some(window), _) => vistr_detect::Accumulation::Glr { window },
+                    (None, None, None, true) => vistr_detect::Accumulation::PerFrame,
+                    (None, None, None, false) => base.accumulation,
                 },
                 ..base
             };

@@ -13,7 +13,7 @@ use super::Method;
 use super::score::RunScores;
 
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 10] = [
+const COLORS: [RGBColor; 11] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -24,6 +24,7 @@ const COLORS: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
 ];
 
 type DrawResult<T> = Result<T, String>;

@@ -60,6 +60,10 @@ const MEWMA_LAMBDA: f64 = 0.1;
 /// The reference value of the CUSUM extension (tuned to a shift of one innovation spread).
 const CUSUM_K: f64 = 0.5;
 
+/// The window of the GLR extension (4 s: longer than the replays' timing
+/// mismatch, shorter than their displacement).
+const GLR_WINDOW: usize = 120;
+
 /// The CNN's epoch limit with `--quick`.
 const QUICK_EPOCHS: usize = 20;
 
@@ -120,6 +124,7 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         ("tr-phase", 0, ResidualKind::Phase, Accumulation::PerFrame),
         ("tr-phase-mewma", 0, ResidualKind::Phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
         ("tr-phase-cusum", 0, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
+        ("tr-phase-glr", 0, ResidualKind::Phase, Accumulation::Glr { window: GLR_WINDOW }),
         ("cnn-phase-cusum", 1, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
     ] {
         let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };

@@ -229,7 +229,7 @@ fn markdown(r: &Value) -> String {
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
     let _ = writeln!(
         md,
-        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL); `tr-phase` is the phase-indexed residual model along the phase tracked from vision, tested frame by frame, `tr-phase-mewma` and `tr-phase-cusum` (vistr's default) accumulate its innovations, `cnn-phase-cusum` is the same on the CNN's estimates.\n"
+        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL); `tr-phase` is the phase-indexed residual model along the phase tracked from vision, tested frame by frame, `tr-phase-mewma`, `tr-phase-cusum` (vistr's default) and `tr-phase-glr` (window 120 frames) accumulate its innovations, `cnn-phase-cusum` is the same on the CNN's estimates.\n"
     );
     let _ = writeln!(
         md,
