@@ -208,7 +208,8 @@ fn print_summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, devi
         );
     }
     println!(
-        "detected: any alarm after the onset / first alarm after the onset on false data; delays: from the onset / from the first false-data frame (censored)"
+        "detected: any alarm after the onset / first alarm after the onset inside a deviating segment (false data, or at most {} frames after); delays: from the onset / from the first false-data frame (censored)",
+        vistr_detect::metrics::DEVIATION_GAP_FRAMES
     );
     println!(
         "{:<22} {:>8} {:>5} {:>9} {:>15} {:>16} {:>15}",
