@@ -451,6 +451,12 @@ impl DetectorStream<'_> {
 
     /// Remembers the frame, then lets the cycle tracker move the boundary.
     fn finish_frame(&mut self, estimate: Option<&[f64]>, residual: Option<&[f64]>) {
+        if self.phase.is_some() {
+            // The phase and the cycles come from the vision tracker; the
+            // frame-count boundaries and their predictor are not used.
+            self.next_index += 1;
+            return;
+        }
         let index = self.next_index;
         self.recent.push(index, estimate, residual);
         let model: &CycleModel = &self.detector.parts.cycle;

@@ -235,7 +235,6 @@ impl DetectorSettings {
         let t0 = Instant::now();
         let calibration = Calibration {
             unified: &unified.replications,
-            cycles,
             residuals: &residuals,
             estimates: phased.is_some().then_some(estimates.as_slice()),
         };
@@ -354,22 +353,15 @@ impl DetectorSettings {
                         let kept: Vec<&[f64]> =
                             estimates.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, e)| *e).collect();
                         let template = PhaseTemplate::fit(&kept, j)?;
-                        let mut phases = track_back_to_back(&template, estimates, j);
-                        let aligned: Vec<Mat<f64>> = data
-                            .residuals
-                            .iter()
-                            .zip(&phases)
-                            .enumerate()
-                            .filter(|&(k, _)| k != left_out)
-                            .map(|(_, (r, p))| by_phase(r, p, template.phases()))
-                            .collect();
-                        Some((aligned, std::mem::take(&mut phases[left_out])))
+                        let (mut phases, mut aligned) = align(&template, estimates, data.residuals, j);
+                        aligned.remove(left_out);
+                        Some((aligned, phases.swap_remove(left_out)))
                     }
                     None => None,
                 };
                 let cycles_others = match &phased {
                     Some((aligned, _)) => aligned.clone(),
-                    None => others(data.cycles),
+                    None => others(data.residuals),
                 };
                 let fit = ResidualFit {
                     unified: &unified_others,
@@ -418,9 +410,6 @@ impl DetectorSettings {
 struct Calibration<'a> {
     /// The runs' residuals on one grid (MVGP, i.i.d.).
     unified: &'a [Mat<f64>],
-    /// The runs' residuals as the residual model takes them (by phase for
-    /// the phase-indexed model).
-    cycles: &'a [Mat<f64>],
     /// The runs' residuals, frame by frame, as scored.
     residuals: &'a [Mat<f64>],
     /// Per run, the vision estimates the phase is tracked on (phase-indexed
@@ -440,9 +429,21 @@ struct Aligned {
 /// run's residuals by phase.
 fn aligned_by_phase(estimates: &[&[f64]], residuals: &[Mat<f64>], joints: usize) -> Result<Aligned> {
     let template = PhaseTemplate::fit(estimates, joints)?;
-    let phases = track_back_to_back(&template, estimates, joints);
-    let cycles = residuals.iter().zip(&phases).map(|(r, p)| by_phase(r, p, template.phases())).collect();
+    let (_, cycles) = align(&template, estimates, residuals, joints);
     Ok(Aligned { template, cycles })
+}
+
+/// Each run's tracked phases along `template` (the runs back to back) and
+/// its residuals by phase.
+fn align(
+    template: &PhaseTemplate,
+    estimates: &[&[f64]],
+    residuals: &[Mat<f64>],
+    joints: usize,
+) -> (Vec<Vec<usize>>, Vec<Mat<f64>>) {
+    let phases = track_back_to_back(template, estimates, joints);
+    let cycles = residuals.iter().zip(&phases).map(|(r, p)| by_phase(r, p, template.phases())).collect();
+    (phases, cycles)
 }
 
 /// Per run, each frame's phase, tracking the runs back to back as one

@@ -128,6 +128,9 @@ impl Residuals {
     /// The predictive correlation matrix, the same at every frame for every
     /// kind (only the per-joint spreads change with the frame).
     pub fn correlation(&self) -> Mat<f64> {
+        if let Self::Phase { model, .. } = self {
+            return model.correlation();
+        }
         let sigma = self.sigma();
         let j = sigma.nrows();
         Mat::from_fn(j, j, |a, b| sigma[(a, b)] / (sigma[(a, a)] * sigma[(b, b)]).sqrt())
