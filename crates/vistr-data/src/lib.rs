@@ -4,6 +4,7 @@
 
 mod angles;
 mod cache;
+mod cleanup;
 mod dataset;
 mod error;
 mod info;
@@ -12,12 +13,14 @@ mod manifest;
 mod mask;
 mod matrix;
 pub mod model_file;
+mod morphology;
 mod png_io;
 mod stream;
 mod writer;
 
 pub use angles::{AngleStream, Angles, parse_angle_csv, read_angle_csv};
 pub use cache::{CacheLocation, CacheState};
+pub use cleanup::{MaskCleaner, MaskCleanup};
 pub use dataset::{Dataset, OpenOptions, Run};
 pub use error::{DataError, Result};
 pub use info::{AngleUnit, Attack, AttackKind, DatasetInfo, RunInfo, RunKind, Split};
@@ -25,6 +28,7 @@ pub use layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE};
 pub use manifest::{FORMAT_NAME, FORMAT_VERSION, Manifest, manifest_json, parse_manifest};
 pub use mask::Mask;
 pub use matrix::StoredMatrix;
+pub use morphology::temporal_median;
 pub use png_io::{decode_mask_png, encode_mask_png, read_mask_png};
 pub use stream::MaskStream;
 pub use writer::{DatasetWriter, Frame, RunWriter};

@@ -26,7 +26,12 @@ fn bench_stream(c: &mut Criterion) {
         width: arm.width,
     };
     let detector = DetectorSettings::paper().fit(info.clone(), &runs, &|_, _, _| {}).expect("fit");
-    let default = DetectorSettings::default().fit(info, &runs, &|_, _, _| {}).expect("fit");
+    // Three runs are too few for the default's hold-out split; the stream's
+    // cost does not depend on where the residual model's estimates came from.
+    let cross_fit = Some(vistr_detect::ResidualSource::CrossFit { folds: None });
+    let default = DetectorSettings { residual_source: cross_fit, ..DetectorSettings::default() }
+        .fit(info, &runs, &|_, _, _| {})
+        .expect("fit");
     let (masks, angles) = arm.run(7);
     let j = arm.joints;
     let mut group = c.benchmark_group("detector");

@@ -1,7 +1,7 @@
 //! The fitted detector and its online stream.
 
 use serde::{Deserialize, Serialize};
-use vistr_data::Mask;
+use vistr_data::{Mask, MaskCleaner, MaskCleanup};
 use vistr_gp::OneStepPredictor;
 
 use crate::accumulate::{Accumulation, Accumulator};
@@ -10,6 +10,7 @@ use crate::error::{DetectError, Result};
 use crate::estimator::{Estimator, StateEstimator};
 use crate::fit::FitSummary;
 use crate::frame::{Degradation, FrameInput, FrameReport};
+use crate::image_channel::{ImageChannel, ImageRuntime, ImageStream};
 use crate::phase::{PhaseTemplate, PhaseTracker};
 use crate::recent::Recent;
 use crate::residuals::{Prototype, Residuals};
@@ -61,6 +62,11 @@ pub struct DetectorParts {
     /// The template the phase is tracked along from vision, for a residual
     /// model indexed by that phase (`None`: frames since the cycle start).
     pub phase: Option<PhaseTemplate>,
+    /// The image-space channel, fused with the joint-space test (each at
+    /// `α/2`); only with a phase template.
+    pub image: Option<ImageChannel>,
+    /// What is done to every mask before the estimator and the image channel see it.
+    pub cleanup: MaskCleanup,
     /// Foreground pixel counts outside this range make a frame degraded.
     pub plausible_pixels: (u64, u64),
     /// How the fit went.
@@ -80,6 +86,8 @@ pub struct Detector {
     half_log_det_correlation: f64,
     /// Cloned into every new stream.
     prototype: Prototype,
+    /// The image channel's projection (derived from its stored bases).
+    image: Option<ImageRuntime>,
 }
 
 impl TryFrom<DetectorParts> for Detector {
@@ -128,11 +136,26 @@ impl TryFrom<DetectorParts> for Detector {
             (Some(_), _) => return Err("a phase template is only used by a phase-indexed residual model".into()),
             (None, _) => {}
         }
+        parts.cleanup.check()?;
+        let image = match (&parts.image, &parts.phase) {
+            (Some(channel), Some(_)) => {
+                channel.check()?;
+                if channel.mask_size() != (h, w) {
+                    return Err(format!(
+                        "the image channel projects {:?} masks, the cell's are {h} x {w}",
+                        channel.mask_size()
+                    ));
+                }
+                Some(channel.runtime().map_err(|e| e.to_string())?)
+            }
+            (Some(_), None) => return Err("the image channel needs a phase template".into()),
+            (None, _) => None,
+        };
         let (correlation_inverse, half_log_det_correlation) =
             parts.residuals.correlation_inverse().map_err(|e| e.to_string())?;
         // The predictive weights are computed once, here, not per stream.
         let prototype = parts.residuals.prototype().map_err(|e| e.to_string())?;
-        Ok(Self { parts, correlation_inverse, half_log_det_correlation, prototype })
+        Ok(Self { parts, correlation_inverse, half_log_det_correlation, prototype, image })
     }
 }
 
@@ -195,6 +218,8 @@ impl Detector {
             recent: Recent::new(self.parts.cycle.memory(), self.joints()),
             accumulator: self.parts.accumulation.start(self.joints()),
             phase: self.parts.phase.as_ref().map(PhaseTemplate::tracker),
+            image: self.parts.image.as_ref().map(ImageStream::new),
+            cleaner: self.parts.cleanup.cleaner(),
             next_index: 0,
             last_time: None,
         })
@@ -243,6 +268,10 @@ pub struct DetectorStream<'d> {
     accumulator: Accumulator,
     /// The phase from vision, when the residual model is indexed by it.
     phase: Option<PhaseTracker>,
+    /// The image channel's state, when the detector has one.
+    image: Option<ImageStream>,
+    /// The mask clean-up's state.
+    cleaner: MaskCleaner,
     next_index: u64,
     last_time: Option<f64>,
 }
@@ -265,6 +294,8 @@ impl DetectorStream<'_> {
             || a.accumulation != b.accumulation
             || a.cycle != b.cycle
             || a.phase != b.phase
+            || a.cleanup != b.cleanup
+            || a.image.as_ref().map(|c| c.threshold()) != b.image.as_ref().map(|c| c.threshold())
             || a.summary != b.summary
         {
             return Err(DetectError::InvalidData("a stream can only continue on the model it started with".into()));
@@ -276,6 +307,8 @@ impl DetectorStream<'_> {
             recent: self.recent,
             accumulator: self.accumulator,
             phase: self.phase,
+            image: self.image,
+            cleaner: self.cleaner,
             next_index: self.next_index,
             last_time: self.last_time,
         })
@@ -289,7 +322,9 @@ impl DetectorStream<'_> {
 
     /// Tests one frame whose vision estimate (radians, `J` values) was
     /// computed by the caller with this detector's estimator, e.g. in a batch
-    /// shared by several detectors. The mask is still checked.
+    /// shared by several detectors, on the mask after the detector's
+    /// clean-up ([`MaskCleanup::clean_run`] of the raw run). The raw mask is
+    /// still checked, cleaned and given to the image channel.
     pub fn push_estimated(&mut self, input: FrameInput<'_>, estimate: &[f64]) -> FrameReport {
         self.push_with(input, |_, out| {
             let fits = estimate.len() == out.len();
@@ -309,6 +344,14 @@ impl DetectorStream<'_> {
         let j = d.joints();
         let mut degraded = self.check_time(input.time_s);
 
+        let cleaned;
+        let mask = if d.parts.cleanup.is_none() || !self.fits_cell(input.mask) {
+            input.mask
+        } else {
+            cleaned = self.cleaner.push(input.mask);
+            &cleaned
+        };
+        let input = FrameInput { mask, ..input };
         let estimate = match self.usable_mask(input) {
             Ok(()) => {
                 let mut e = vec![0.0; j];
@@ -348,6 +391,8 @@ impl DetectorStream<'_> {
             statistic: None,
             threshold: d.parts.threshold.value,
             alarm: false,
+            image_statistic: None,
+            image_threshold: d.parts.image.as_ref().map(|c| c.threshold().value),
             contributions: None,
             degraded: None,
         };
@@ -374,6 +419,12 @@ impl DetectorStream<'_> {
                 report.predictive_sd = Some(predicted.sd);
                 report.contributions = Some(contributions);
                 scored = true;
+                if let (Some(stream), Some(runtime), Some(channel), Some((_, p))) =
+                    (&mut self.image, &d.image, &d.parts.image, vision_phase)
+                {
+                    report.image_statistic = stream.observe(channel, runtime, input.mask, p);
+                    report.alarm |= report.image_statistic.is_some_and(|g| channel.threshold().alarm(g));
+                }
             }
         }
         if !scored {
@@ -420,6 +471,10 @@ impl DetectorStream<'_> {
             }
             // Evidence from before so long a gap says nothing about now.
             self.accumulator.reset();
+            if let Some(image) = &mut self.image {
+                image.reset();
+            }
+            self.cleaner.reset();
         } else {
             for _ in 0..missing {
                 let _ = self.predictor.skip();
@@ -430,6 +485,10 @@ impl DetectorStream<'_> {
             }
         }
         Some(Degradation::TimestampGap { missing })
+    }
+
+    fn fits_cell(&self, mask: &Mask) -> bool {
+        (mask.height(), mask.width()) == (self.detector.parts.info.height, self.detector.parts.info.width)
     }
 
     fn usable_mask(&self, input: FrameInput<'_>) -> std::result::Result<(), Degradation> {

@@ -253,11 +253,23 @@ impl Default for EstimatorSettings {
 }
 
 impl EstimatorSettings {
+    /// The tensor regression with `terms` bilinear terms (1: the paper's
+    /// model) and its other defaults.
+    pub fn tensor_regression(terms: usize) -> Self {
+        Self::TensorRegression(TrSettings { terms, ..TrSettings::default() })
+    }
+
     /// The residual source that suits this estimator (see [`ResidualSource`]):
-    /// leave-one-run-out cross-fitting for the tensor regression, a hold-out
-    /// half for the CNN.
+    /// leave-one-run-out cross-fitting for the paper's one-term tensor
+    /// regression, a hold-out half for a tensor regression with several
+    /// terms and for the CNN. For these the residuals of the fold models do
+    /// not describe the refit on all runs closely enough for an accumulating
+    /// test (3 terms, CUSUM, paper preset seed 1: holdout false-alarm rate
+    /// 0.027 at α = 0.005 with cross-fitted residuals, 0.0043 with held-out
+    /// ones; docs/detector.md), while the one-term model is stable under refits.
     pub fn default_source(&self) -> ResidualSource {
         match self {
+            Self::TensorRegression(settings) if settings.terms > 1 => ResidualSource::HoldOut { runs: None },
             Self::TensorRegression(_) => ResidualSource::CrossFit { folds: None },
             #[cfg(feature = "cnn")]
             Self::Cnn(_) => ResidualSource::HoldOut { runs: None },

@@ -25,6 +25,7 @@ use std::time::Instant;
 use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use vistr_data::MaskCleanup;
 use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, UnifySettings, Window, unify_lengths};
 
 use crate::accumulate::Accumulation;
@@ -32,6 +33,7 @@ use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo, Predicted, standardized};
 use crate::error::{DetectError, Result};
 use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
+use crate::image_channel::{ImageChannelSettings, ImageFitData};
 use crate::metrics::estimate_errors_deg;
 use crate::phase::PhaseTemplate;
 use crate::residuals::{ResidualFit, ResidualKind, Residuals};
@@ -67,15 +69,29 @@ pub struct DetectorSettings {
     /// Masks with fewer than `min` x the fewest, or more than `max` x the
     /// most foreground pixels seen in the fit runs are implausible.
     pub plausible_pixels: (f64, f64),
+    /// What is done to every mask before the estimator sees it.
+    pub cleanup: MaskCleanup,
+    /// The image-space channel, fused with the joint-space test (each
+    /// calibrated at `α/2`); needs [`ResidualKind::Phase`].
+    pub image: Option<ImageChannelSettings>,
 }
 
+/// The bilinear terms of vistr's recommended tensor regression (the paper's model has 1).
+pub const RECOMMENDED_TERMS: usize = 3;
+
 impl Default for DetectorSettings {
-    /// vistr's recommended detector: the tensor regression, the
-    /// phase-indexed residual model with the phase tracked from vision, and
-    /// the multivariate CUSUM of its standardized innovations (`k = 0.5`),
-    /// calibrated at `α = 0.005` (docs/detector.md says why).
+    /// vistr's recommended detector: the tensor regression with
+    /// [`RECOMMENDED_TERMS`] bilinear terms, the phase-indexed residual model
+    /// with the phase tracked from vision, and the multivariate CUSUM of its
+    /// standardized innovations (`k = 0.5`), calibrated at `α = 0.005`
+    /// (docs/detector.md says why).
     fn default() -> Self {
-        Self { residuals: ResidualKind::Phase, accumulation: Accumulation::Cusum { k: 0.5 }, ..Self::paper() }
+        Self {
+            estimator: EstimatorSettings::tensor_regression(RECOMMENDED_TERMS),
+            residuals: ResidualKind::Phase,
+            accumulation: Accumulation::Cusum { k: 0.5 },
+            ..Self::paper()
+        }
     }
 }
 
@@ -98,6 +114,8 @@ impl DetectorSettings {
             alpha: 0.005,
             unify: UnifySettings::default(),
             plausible_pixels: (0.5, 1.5),
+            cleanup: MaskCleanup::NONE,
+            image: None,
         }
     }
 }
@@ -162,6 +180,14 @@ impl DetectorSettings {
         let j = info.joints.len();
         self.check(&info, runs)?;
         let started = Instant::now();
+        let cleaned: Vec<TrainingRun>;
+        let runs = if self.cleanup.is_none() {
+            runs
+        } else {
+            cleaned =
+                runs.par_iter().map(|r| TrainingRun { masks: self.cleanup.clean_run(&r.masks), ..r.clone() }).collect();
+            &cleaned
+        };
         let source = self.residual_source.unwrap_or_else(|| self.estimator.default_source());
         let fitted = self
             .estimator
@@ -173,7 +199,8 @@ impl DetectorSettings {
     /// Fits the residual model and the threshold on an estimator already
     /// fitted on `runs` (so several residual models can share one estimator
     /// fit; `self.residual_source` is then unused); `estimated` (seconds) is
-    /// recorded in the summary.
+    /// recorded in the summary. With a clean-up, `runs` must hold the
+    /// cleaned masks (as [`DetectorSettings::fit`] passes them).
     ///
     /// # Errors
     /// As [`DetectorSettings::fit`], and estimates that do not match the runs.
@@ -233,13 +260,41 @@ impl DetectorSettings {
         let modelled = t0.elapsed().as_secs_f64();
 
         let t0 = Instant::now();
-        let calibration = Calibration {
-            unified: &unified.replications,
-            residuals: &residuals,
-            estimates: phased.is_some().then_some(estimates.as_slice()),
+        // Per left-out run, the phase template refitted without it and every
+        // run tracked along it back to back.
+        let folds = match &phased {
+            Some(_) => Some(leave_one_out_phases(&estimates, j)?),
+            None => None,
         };
+        let calibration =
+            Calibration { unified: &unified.replications, residuals: &residuals, folds: folds.as_deref() };
         let statistics = self.calibration_statistics(&calibration, config, progress)?;
-        let threshold = Threshold::choose(self.threshold, self.alpha, j, &statistics)?;
+        // Two channels share the false-alarm budget.
+        let alpha = if self.image.is_some() { self.alpha / 2.0 } else { self.alpha };
+        let threshold = Threshold::choose(self.threshold, alpha, j, &statistics)?;
+        let image = match (&self.image, &phased, &folds) {
+            (Some(settings), Some(aligned), Some(folds)) => {
+                let masks: Vec<&[vistr_data::Mask]> = modelled_runs.iter().map(|(r, _)| r.masks.as_slice()).collect();
+                let fold_phases: Vec<Vec<Vec<usize>>> = folds.iter().map(|f| f.phases.clone()).collect();
+                let fold_phase_counts: Vec<usize> = folds.iter().map(|f| f.count).collect();
+                let data = ImageFitData {
+                    masks: &masks,
+                    phases: &aligned.phases,
+                    fold_phases: &fold_phases,
+                    phase_count: aligned.template.phases(),
+                    fold_phase_counts: &fold_phase_counts,
+                };
+                Some(settings.fit(&data, self.threshold, alpha)?)
+            }
+            (Some(_), _, _) => {
+                return Err(DetectError::InvalidSetting {
+                    name: "image",
+                    value: self.residuals.name().to_string(),
+                    reason: "the image channel is indexed by the phase tracked from vision: it needs the phase-indexed residual model",
+                });
+            }
+            (None, _, _) => None,
+        };
         let calibrated = t0.elapsed().as_secs_f64();
 
         let pixels: Vec<u64> = runs.iter().flat_map(|r| r.masks.iter().map(|m| m.count_ones() as u64)).collect();
@@ -274,6 +329,8 @@ impl DetectorSettings {
             threshold,
             cycle,
             phase: phased.map(|aligned| aligned.template),
+            image,
+            cleanup: self.cleanup,
             plausible_pixels,
             summary,
         })
@@ -348,17 +405,13 @@ impl DetectorSettings {
                 // left-out run; every run is then tracked along it back to back,
                 // as a live stream (the wraps from one cycle into the next are
                 // where the phase is hardest to follow).
-                let phased = match data.estimates {
-                    Some(estimates) => {
-                        let kept: Vec<&[f64]> =
-                            estimates.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, e)| *e).collect();
-                        let template = PhaseTemplate::fit(&kept, j)?;
-                        let (mut phases, mut aligned) = align(&template, estimates, data.residuals, j);
-                        aligned.remove(left_out);
-                        Some((aligned, phases.swap_remove(left_out)))
-                    }
-                    None => None,
-                };
+                let phased = data.folds.map(|folds| {
+                    let fold = &folds[left_out];
+                    let mut aligned: Vec<Mat<f64>> =
+                        data.residuals.iter().zip(&fold.phases).map(|(r, p)| by_phase(r, p, fold.count)).collect();
+                    aligned.remove(left_out);
+                    (aligned, fold.phases[left_out].clone())
+                });
                 let cycles_others = match &phased {
                     Some((aligned, _)) => aligned.clone(),
                     None => others(data.residuals),
@@ -412,15 +465,39 @@ struct Calibration<'a> {
     unified: &'a [Mat<f64>],
     /// The runs' residuals, frame by frame, as scored.
     residuals: &'a [Mat<f64>],
-    /// Per run, the vision estimates the phase is tracked on (phase-indexed
-    /// model; its template is refitted without the run it scores).
-    estimates: Option<&'a [&'a [f64]]>,
+    /// Per left-out run, the phases along a template refitted without it
+    /// (phase-indexed model).
+    folds: Option<&'a [FoldPhases]>,
+}
+
+/// Every run's phases along the phase template fitted without one run.
+struct FoldPhases {
+    /// Per run, each frame's phase.
+    phases: Vec<Vec<usize>>,
+    /// The template's number of phases.
+    count: usize,
+}
+
+/// Per left-out run, the template fitted on the others' estimates and
+/// every run tracked along it, back to back.
+fn leave_one_out_phases(estimates: &[&[f64]], joints: usize) -> Result<Vec<FoldPhases>> {
+    (0..estimates.len())
+        .into_par_iter()
+        .map(|left_out| {
+            let kept: Vec<&[f64]> =
+                estimates.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, e)| *e).collect();
+            let template = PhaseTemplate::fit(&kept, joints)?;
+            Ok(FoldPhases { phases: track_back_to_back(&template, estimates, joints), count: template.phases() })
+        })
+        .collect()
 }
 
 /// Nominal cycles brought onto the phase tracked from vision.
 struct Aligned {
     /// The phase template of the cycles' estimates.
     template: PhaseTemplate,
+    /// Each run's frames' phases.
+    phases: Vec<Vec<usize>>,
     /// Each run's residuals by phase.
     cycles: Vec<Mat<f64>>,
 }
@@ -429,21 +506,9 @@ struct Aligned {
 /// run's residuals by phase.
 fn aligned_by_phase(estimates: &[&[f64]], residuals: &[Mat<f64>], joints: usize) -> Result<Aligned> {
     let template = PhaseTemplate::fit(estimates, joints)?;
-    let (_, cycles) = align(&template, estimates, residuals, joints);
-    Ok(Aligned { template, cycles })
-}
-
-/// Each run's tracked phases along `template` (the runs back to back) and
-/// its residuals by phase.
-fn align(
-    template: &PhaseTemplate,
-    estimates: &[&[f64]],
-    residuals: &[Mat<f64>],
-    joints: usize,
-) -> (Vec<Vec<usize>>, Vec<Mat<f64>>) {
-    let phases = track_back_to_back(template, estimates, joints);
+    let phases = track_back_to_back(&template, estimates, joints);
     let cycles = residuals.iter().zip(&phases).map(|(r, p)| by_phase(r, p, template.phases())).collect();
-    (phases, cycles)
+    Ok(Aligned { template, phases, cycles })
 }
 
 /// Per run, each frame's phase, tracking the runs back to back as one
@@ -458,6 +523,13 @@ fn track_back_to_back(template: &PhaseTemplate, estimates: &[&[f64]], joints: us
 /// tracked to it (one frame, so that a phase the arm held at keeps a single
 /// frame's spread); a phase no frame was tracked to takes the nearest one's.
 fn by_phase(residual: &Mat<f64>, phases: &[usize], count: usize) -> Mat<f64> {
+    let frames = first_frame_per_phase(phases, count);
+    Mat::from_fn(count, residual.ncols(), |p, c| residual[(frames[p], c)])
+}
+
+/// Per phase of `0..count`, the first frame tracked to it, or for a phase no
+/// frame was tracked to, the nearest such phase's first frame.
+pub(crate) fn first_frame_per_phase(phases: &[usize], count: usize) -> Vec<usize> {
     let mut first: Vec<Option<usize>> = vec![None; count];
     for (t, &p) in phases.iter().enumerate() {
         first[p].get_or_insert(t);
@@ -482,6 +554,5 @@ fn by_phase(residual: &Mat<f64>, phases: &[usize], count: usize) -> Mat<f64> {
         };
         first[q].unwrap_or(0)
     };
-    let frames: Vec<usize> = (0..count).map(frame_of).collect();
-    Mat::from_fn(count, residual.ncols(), |p, c| residual[(frames[p], c)])
+    (0..count).map(frame_of).collect()
 }

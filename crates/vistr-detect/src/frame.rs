@@ -126,8 +126,13 @@ pub struct FrameReport {
     pub statistic: Option<f64>,
     /// The threshold in force.
     pub threshold: f64,
-    /// `statistic > threshold` (never on a degraded frame).
+    /// Whether the frame raised an alarm (never on a degraded frame): the
+    /// joint-space `statistic > threshold`, or the image channel's alarm.
     pub alarm: bool,
+    /// The image channel's statistic, when the detector has one and tested the frame.
+    pub image_statistic: Option<f64>,
+    /// The image channel's threshold, when the detector has one.
+    pub image_threshold: Option<f64>,
     /// Each joint's additive share of the statistic: `u_j (C⁻¹ u)_j` of
     /// `g_t` for the standardized innovation `u` (for the MVGP the same as
     /// `e_j (Σ⁻¹ e)_j / Ω̂`), or the same form in the accumulated state (they

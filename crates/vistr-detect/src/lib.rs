@@ -15,6 +15,7 @@
 //! | model files | [`store`] |
 //! | false-alarm rate, alarm frequency, delay | [`metrics`] |
 //! | the cycle phase from vision (online alignment to a template) | [`phase`] |
+//! | the image-space channel (mask coefficients by phase) | [`image_channel`] |
 #![forbid(unsafe_code)]
 
 pub mod accumulate;
@@ -24,6 +25,7 @@ pub mod error;
 pub mod estimator;
 pub mod fit;
 pub mod frame;
+pub mod image_channel;
 pub mod metrics;
 pub mod phase;
 mod recent;
@@ -36,8 +38,9 @@ pub use cycle::CycleModel;
 pub use detector::{Detector, DetectorParts, DetectorStream, ModelInfo};
 pub use error::{DetectError, Result};
 pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
-pub use fit::{DetectorSettings, FitStage, FitSummary};
+pub use fit::{DetectorSettings, FitStage, FitSummary, RECOMMENDED_TERMS};
 pub use frame::{Degradation, FrameInput, FrameReport};
+pub use image_channel::{ImageChannel, ImageChannelSettings};
 pub use metrics::{AttackSummary, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 pub use phase::{PhaseTemplate, PhaseTracker};
 pub use residuals::{Prototype, ResidualFit, ResidualKind, Residuals};

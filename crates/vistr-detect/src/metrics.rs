@@ -158,6 +158,16 @@ impl RunTally {
         }
     }
 
+    /// Whether the first alarm after the onset came before the first
+    /// false-data frame (or the run had none).
+    pub fn alarmed_before_deviation(&self) -> bool {
+        match (self.first_alarm_after_onset, self.first_deviating) {
+            (Some(alarm), Some(deviating)) => alarm < deviating,
+            (Some(_), None) => true,
+            (None, _) => false,
+        }
+    }
+
     /// Frames from the onset to the first alarm after it, or `None` if undetected.
     pub fn delay(&self) -> Option<u64> {
         Some(self.first_alarm_after_onset? - self.onset?)
@@ -211,6 +221,12 @@ pub struct AttackSummary {
     /// Runs whose first alarm after the onset fell on a false-data frame.
     #[serde(default)]
     pub detected_in_deviation_runs: usize,
+    /// Runs whose first alarm after the onset came before their first
+    /// false-data frame: the attack was acting, its deviation still below
+    /// the false-data limit (an early detection, or chance: compare with the
+    /// false-alarm rate over the frames from the onset to that alarm).
+    #[serde(default)]
+    pub alarmed_before_deviation_runs: usize,
     /// Mean over runs of the alarm frequency after onset.
     pub alarm_frequency: Option<f64>,
     /// Mean over runs of the alarm frequency on frames whose data are false.
@@ -240,6 +256,7 @@ impl AttackSummary {
             runs: runs.len(),
             detected_runs: runs.iter().filter(|r| r.delay().is_some()).count(),
             detected_in_deviation_runs: runs.iter().filter(|r| r.detected_in_deviation()).count(),
+            alarmed_before_deviation_runs: runs.iter().filter(|r| r.alarmed_before_deviation()).count(),
             alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.attacked)).collect()),
             deviating_alarm_frequency: mean(runs.iter().filter_map(|r| rate(r.deviating)).collect()),
             detection_delay_frames: mean(runs.iter().filter_map(|r| r.censored_delay()).map(|d| d as f64).collect()),
@@ -308,6 +325,8 @@ mod tests {
             statistic: Some(0.0),
             threshold: 1.0,
             alarm,
+            image_statistic: None,
+            image_threshold: None,
             contributions: None,
             degraded: degraded.then_some(crate::Degradation::EmptyMask),
         }

@@ -11,8 +11,8 @@ use crate::error::{DetectError, Result};
 /// The model kind recorded in the file.
 pub const MODEL_KIND: &str = "vistr-detect/detector";
 /// The payload version (2: the detector records its `Accumulation`; 3: and
-/// its phase template).
-pub const MODEL_VERSION: u32 = 3;
+/// its phase template; 4: and its mask clean-up and image channel).
+pub const MODEL_VERSION: u32 = 4;
 
 impl Detector {
     /// Saves the detector (a temporary file renamed into place, so a failed

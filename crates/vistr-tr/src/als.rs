@@ -1,16 +1,20 @@
 //! Alternating least squares for the bilinear problem on projected frames
-//! (the loop of the paper's Algorithm 1).
+//! (the loop of the paper's Algorithm 1), with R bilinear terms.
 //!
 //! Given projected frames `V_t` (P x Q) and targets `a_t` (J), minimise
-//! `f(C_h, c) = 1/2 sum_t ||a_t - C_h V_t c||^2 + ridge/2 (||C_h||_F^2 + ||c||^2)`
-//! over `C_h` (J x P) and `c` (Q) by exact minimisation in each block in turn.
-//! The model is invariant to `(C_h s, c / s)`; after each sweep the pair is
-//! rescaled to equal norms, which leaves the fit unchanged and can only lower
-//! the ridge term, so `f` never increases. The convergence test compares the
-//! identifiable normalisation (unit-norm `c`, its largest entry positive).
+//! `f = 1/2 sum_t ||a_t - sum_r C_h^r V_t c^r||^2 + ridge/2 sum_r (||C_h^r||_F^2 + ||c^r||^2)`
+//! over `C_h^r` (J x P) and `c^r` (Q), r < R, by exact minimisation in each
+//! block in turn: all `C_h^r` jointly, then all `c^r` jointly. R = 1 is the
+//! paper's `C_h V_t c`. Each term is invariant to `(C_h^r s, c^r / s)`; after
+//! each sweep every term is rescaled to equal norms, which leaves the fit
+//! unchanged and can only lower the ridge term, so `f` never increases. The
+//! convergence test compares an identifiable quantity: for R = 1 the
+//! normalised factors (unit-norm `c`, its largest entry positive), for R > 1
+//! the coefficient tensor `sum_r C_h^r ⊗ c^r`, since the terms themselves can
+//! be mixed by any invertible R x R matrix without changing the model.
 
 use faer::linalg::solvers::Solve;
-use faer::{Accum, Mat, MatMut, MatRef, Par, Side};
+use faer::{Accum, Mat, MatRef, Par, Side};
 use rayon::prelude::*;
 
 use crate::TrError;
@@ -20,7 +24,9 @@ use crate::TrError;
 pub struct AlsSettings {
     /// Stop when `max(delta_h, delta_w) < tol`, with `delta` the largest absolute
     /// change of an entry relative to the largest absolute entry (the paper's
-    /// relative change in the infinity norm; it uses 1e-6).
+    /// relative change in the infinity norm; it uses 1e-6). With several
+    /// terms, the change of the coefficient tensor, or a sweep that lowers the
+    /// objective by less than `tol` relative.
     pub tol: f64,
     /// The largest number of sweeps.
     pub max_iter: usize,
@@ -65,19 +71,68 @@ impl BilinearProblem<'_> {
     }
 }
 
-/// The result of the ALS loop.
+/// The result of the ALS loop: R terms `(C_h^r, c^r)`, each in the
+/// normalised form (`c^r` of unit norm with its largest-magnitude entry
+/// positive, the scale in `C_h^r`).
+///
+/// For R = 1 the factors are the paper's `C_h` and `C_w`, identifiable up to
+/// that normalisation. For R > 1 the individual terms are not identifiable
+/// (any invertible R x R mixing of the terms gives the same model); the
+/// identifiable quantity is the coefficient tensor of
+/// [`AlsFit::coefficients`].
 #[derive(Clone, Debug)]
 pub struct AlsFit {
-    /// `C_h`, J x P.
+    /// `[C_h^1 ... C_h^R]`, J x RP: the columns `r P .. (r + 1) P` are term r's
+    /// `C_h^r` (J x P). For R = 1, the paper's `C_h`.
     pub c_h: Mat<f64>,
-    /// `C_w`, unit norm, largest entry positive.
+    /// `[c^1; ...; c^R]`, R x Q values, term-major: `c_w[r Q .. (r + 1) Q]` is
+    /// term r's `c^r`, unit norm, largest entry positive. For R = 1, the
+    /// paper's `C_w`.
     pub c_w: Vec<f64>,
+    /// R, the number of bilinear terms.
+    pub terms: usize,
     /// The sweeps run.
     pub iterations: usize,
     /// Whether the convergence test passed within `max_iter`.
     pub converged: bool,
-    /// `f(C_h, c)` after each sweep.
+    /// `f` after each sweep.
     pub objective: Vec<f64>,
+}
+
+impl AlsFit {
+    /// R, the number of bilinear terms.
+    pub fn terms(&self) -> usize {
+        self.terms
+    }
+
+    /// Term r's `C_h^r`, J x P.
+    ///
+    /// # Panics
+    /// If `r >= R`.
+    #[track_caller]
+    pub fn c_h_term(&self, r: usize) -> MatRef<'_, f64> {
+        assert!(r < self.terms, "term {r} of {}", self.terms);
+        let p = self.c_h.ncols() / self.terms;
+        self.c_h.as_ref().subcols(r * p, p)
+    }
+
+    /// Term r's `c^r`, length Q, unit norm.
+    ///
+    /// # Panics
+    /// If `r >= R`.
+    #[track_caller]
+    pub fn c_w_term(&self, r: usize) -> &[f64] {
+        assert!(r < self.terms, "term {r} of {}", self.terms);
+        let q = self.c_w.len() / self.terms;
+        &self.c_w[r * q..(r + 1) * q]
+    }
+
+    /// The coefficient tensor `W = sum_r C_h^r ⊗ c^r` as a J x PQ matrix:
+    /// `W[j, i Q + a] = sum_r C_h^r[j, i] c^r[a]`, so that the fit of frame t
+    /// is `W vec(V_t)` (row-major `vec`). Invariant to the mixing of the terms.
+    pub fn coefficients(&self) -> Mat<f64> {
+        coefficients(&self.c_h, &self.c_w, self.terms)
+    }
 }
 
 impl AlsSettings {
@@ -99,7 +154,8 @@ impl AlsSettings {
         Ok(())
     }
 
-    /// Runs ALS from `C_w = e_1` (the leading mode-w component).
+    /// Runs ALS for the paper's single bilinear term from `C_w = e_1` (the
+    /// leading mode-w component): [`AlsSettings::solve_terms`] with R = 1.
     ///
     /// # Errors
     /// Bad settings, or [`TrError::Singular`] when a normal-equation system is
@@ -109,11 +165,35 @@ impl AlsSettings {
     /// If the slices of `problem` do not have the sizes it declares.
     #[track_caller]
     pub fn solve(&self, problem: &BilinearProblem<'_>) -> Result<AlsFit, TrError> {
+        self.solve_terms(problem, 1)
+    }
+
+    /// Runs ALS for `a_t ≈ sum_{r < terms} C_h^r V_t c^r` from `c^r = e_r` (the
+    /// r-th leading mode-w component), by block coordinate descent with all R
+    /// terms in each block: the C_h step solves for `[C_h^1 ... C_h^R]` jointly
+    /// (RP unknowns per joint), the c step for `[c^1; ...; c^R]` jointly (RQ
+    /// unknowns).
+    ///
+    /// Convergence: for R = 1, the relative change of the normalised `C_h` and
+    /// `C_w` (the paper's test); for R > 1, the relative change of the
+    /// coefficient tensor [`AlsFit::coefficients`], the identifiable quantity.
+    ///
+    /// # Errors
+    /// Bad settings; [`TrError::Setting`] for `terms == 0`;
+    /// [`TrError::TooManyTerms`] for `terms > min(Q, J P)`; or
+    /// [`TrError::Singular`] when a normal-equation system is not positive
+    /// definite (use a ridge).
+    ///
+    /// # Panics
+    /// If the slices of `problem` do not have the sizes it declares.
+    #[track_caller]
+    pub fn solve_terms(&self, problem: &BilinearProblem<'_>, terms: usize) -> Result<AlsFit, TrError> {
         self.check()?;
         let BilinearProblem { frames, targets, p, q, joints } = *problem;
         let n = problem.len();
         assert_eq!(targets.len(), n * joints, "targets must be frames x joints");
         assert_eq!(frames.len(), n * p * q, "frames must be frames x P x Q");
+        check_terms(terms, p, q, joints)?;
         let engine = if p * q <= self.moments_limit {
             Engine::Moments(Moments::new(problem))
         } else {
@@ -121,30 +201,33 @@ impl AlsSettings {
         };
         let target_energy: f64 = targets.iter().map(|t| t * t).sum();
 
-        let mut c = vec![0.0; q];
-        c[0] = 1.0;
-        let mut c_h = Mat::<f64>::zeros(joints, p);
-        let mut previous: Option<(Mat<f64>, Vec<f64>)> = None;
+        let mut c = initial_c(&engine, terms, q, joints);
+        let mut c_h = Mat::<f64>::zeros(joints, terms * p);
+        let mut previous: Option<Vec<Mat<f64>>> = None;
         let mut objective = Vec::new();
         for iteration in 0..self.max_iter {
-            // C_h step: C_h^T = (U^T U + ridge I)^-1 U^T A with U = V x_4 c.
-            let (gram, rhs) = engine.c_h_system(&c);
+            // C_h step: [C_h^1 ... C_h^R]^T = (U^T U + ridge I)^-1 U^T A with
+            // the rows of U the features u_t = [V_t c^1; ...; V_t c^R].
+            let (gram, rhs) = engine.c_h_system(&c, terms);
             c_h = solve_spd(&ridged(&gram, self.ridge), &rhs, "C_h", iteration)?.transpose().to_owned();
-            // C_w step: c = (W^T W + ridge I)^-1 W^T vec(A) with W = V x_3 C_h.
-            let (gram, rhs) = engine.c_w_system(&c_h);
+            // c step: [c^1; ...; c^R] = (W^T W + ridge I)^-1 W^T vec(A) with
+            // W_t = [C_h^1 V_t ... C_h^R V_t] stacked to (n J x R Q).
+            let (gram, rhs) = engine.c_w_system(&c_h, terms);
             c = solve_spd(&ridged(&gram, self.ridge), &rhs, "C_w", iteration)?.col_as_slice(0).to_vec();
 
             // The loss ||a - W c||^2 from the normal equations, then rebalancing
-            // (which leaves the fit unchanged).
+            // each term (which leaves the fit unchanged).
             let gc = &gram * col(&c);
             let c_gc: f64 = c.iter().zip(gc.col_as_slice(0)).map(|(a, b)| a * b).sum();
             let c_r: f64 = c.iter().zip(rhs.col_as_slice(0)).map(|(a, b)| a * b).sum();
             let loss = (target_energy - 2.0 * c_r + c_gc).max(0.0);
-            let (norm_h, norm_w) = (c_h.norm_l2(), l2(&c));
-            if norm_h > 0.0 && norm_w > 0.0 {
-                let s = (norm_w / norm_h).sqrt();
-                c_h *= faer::Scale(s);
-                c.iter_mut().for_each(|v| *v /= s);
+            for r in 0..terms {
+                let (norm_h, norm_w) = (c_h.as_ref().subcols(r * p, p).norm_l2(), l2(&c[r * q..(r + 1) * q]));
+                if norm_h > 0.0 && norm_w > 0.0 {
+                    let s = (norm_w / norm_h).sqrt();
+                    scale_columns(&mut c_h, r * p, p, s);
+                    c[r * q..(r + 1) * q].iter_mut().for_each(|v| *v /= s);
+                }
             }
             let penalty = self.ridge * (c_h.norm_l2().powi(2) + l2(&c).powi(2));
             let value = 0.5 * (loss + penalty);
@@ -153,21 +236,89 @@ impl AlsSettings {
             }
             objective.push(value);
 
-            let current = normalised(&c_h, &c);
-            let converged = previous.as_ref().is_some_and(|(ph, pw)| {
-                let delta_h = relative_change(ph.as_ref(), current.0.as_ref());
-                let delta_w = relative_change(col(pw), col(&current.1));
-                delta_h.max(delta_w) < self.tol
+            let (norm_h, norm_w) = normalised(&c_h, &c, terms);
+            let current =
+                if terms == 1 { vec![norm_h, col(&norm_w).to_owned()] } else { vec![coefficients(&c_h, &c, terms)] };
+            let settled = previous.as_ref().is_some_and(|old| {
+                old.iter().zip(&current).map(|(o, n)| relative_change(o.as_ref(), n.as_ref())).fold(0.0, f64::max)
+                    < self.tol
             });
+            // Several terms can crawl along a flat valley of the objective for
+            // thousands of sweeps with W still moving by more than `tol`; the
+            // fit has stopped improving once a sweep lowers f by less than
+            // `tol` relative (one term keeps the paper's test alone).
+            let stalled =
+                terms > 1 && objective.len() >= 2 && objective[objective.len() - 2] - value <= self.tol * value.abs();
+            let converged = settled || stalled;
             previous = Some(current);
             if converged {
-                let (c_h, c_w) = previous.expect("set above");
-                return Ok(AlsFit { c_h, c_w, iterations: iteration + 1, converged: true, objective });
+                let (c_h, c_w) = normalised(&c_h, &c, terms);
+                return Ok(AlsFit { c_h, c_w, terms, iterations: iteration + 1, converged: true, objective });
             }
         }
-        let (c_h, c_w) = previous.unwrap_or_else(|| normalised(&c_h, &c));
-        Ok(AlsFit { c_h, c_w, iterations: self.max_iter, converged: false, objective })
+        let (c_h, c_w) = normalised(&c_h, &c, terms);
+        Ok(AlsFit { c_h, c_w, terms, iterations: self.max_iter, converged: false, objective })
     }
+}
+
+/// Checks R against the compressed problem: `1 <= R <= min(Q, J P)`. Beyond
+/// `Q` (or `J P`) the sum of terms can represent no more than at that bound,
+/// and the c step is singular.
+pub(crate) fn check_terms(terms: usize, p: usize, q: usize, joints: usize) -> Result<(), TrError> {
+    if terms == 0 {
+        return Err(TrError::Setting { name: "terms", value: 0.0, reason: "must be at least 1" });
+    }
+    let limit = q.min(joints * p);
+    if terms > limit {
+        return Err(TrError::TooManyTerms { terms, limit, rank_w: q, joints, rank_h: p });
+    }
+    Ok(())
+}
+
+/// The starting `c`, term-major. One term (the paper's algorithm) starts
+/// from `c = e_1`, the leading mode-w component. Several terms start from the
+/// best rank-R approximation of the unconstrained least-squares fit (from
+/// the frames' second moments, formed once here if the engine does not keep
+/// them): its coefficients `B` (J x PQ), arranged as a
+/// JP x Q matrix, have right singular vectors `v_r`, and `c^r = v_r`. ALS from
+/// `c^r = e_r` crawls for R > 1 (on the paper preset, 10,000 sweeps without
+/// converging); from this start it begins at the unconstrained fit's subspace.
+fn initial_c(engine: &Engine<'_>, terms: usize, q: usize, joints: usize) -> Vec<f64> {
+    let mut c = vec![0.0; terms * q];
+    for r in 0..terms {
+        c[r * q + r] = 1.0;
+    }
+    if terms == 1 {
+        return c;
+    }
+    let formed;
+    let m = match engine {
+        Engine::Moments(m) => m,
+        Engine::Frames(f) => {
+            formed = Moments::new(&f.problem);
+            &formed
+        }
+    };
+    let p = m.p;
+    // Bᵀ = S⁻¹ Tᵀ, with a ridge of 1e-9 of the mean diagonal against collinear coefficients.
+    let size = p * q;
+    // S[(i, a), (k, b)] back from its rearrangement.
+    let s = Mat::from_fn(size, size, |ia, kb| m.s_pq[((ia / q) * p + kb / q, (ia % q) * q + kb % q)]);
+    let ridge = 1e-9 * (0..size).map(|i| s[(i, i)]).sum::<f64>() / size as f64;
+    let Ok(b_t) = solve_spd(&ridged(&s, ridge.max(f64::MIN_POSITIVE)), &m.t.transpose().to_owned(), "C_w", 0) else {
+        return c;
+    };
+    // G = MᵀM for M[(j, i), a] = B[j, i q + a].
+    let g = Mat::from_fn(q, q, |a, b| {
+        (0..joints).map(|j| (0..p).map(|i| b_t[(i * q + a, j)] * b_t[(i * q + b, j)]).sum::<f64>()).sum()
+    });
+    let Ok((v, _)) = vistr_tensor::symmetric_eigen_descending(g.as_ref(), 2) else { return c };
+    for r in 0..terms {
+        for a in 0..q {
+            c[r * q + a] = v[(a, r)];
+        }
+    }
+    c
 }
 
 /// How the normal equations of each step are formed.
@@ -177,26 +328,29 @@ enum Engine<'a> {
 }
 
 impl Engine<'_> {
-    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+    fn c_h_system(&self, c: &[f64], terms: usize) -> (Mat<f64>, Mat<f64>) {
         match self {
-            Engine::Moments(m) => m.c_h_system(c),
-            Engine::Frames(f) => f.c_h_system(c),
+            Engine::Moments(m) => m.c_h_system(c, terms),
+            Engine::Frames(f) => f.c_h_system(c, terms),
         }
     }
 
-    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+    fn c_w_system(&self, c_h: &Mat<f64>, terms: usize) -> (Mat<f64>, Mat<f64>) {
         match self {
-            Engine::Moments(m) => m.c_w_system(c_h),
-            Engine::Frames(f) => f.c_w_system(c_h),
+            Engine::Moments(m) => m.c_w_system(c_h, terms),
+            Engine::Frames(f) => f.c_w_system(c_h, terms),
         }
     }
 }
 
 /// Second moments of the frames, computed once: `S = sum vec(V_t) vec(V_t)^T`
 /// (PQ x PQ) and `T = sum a_t vec(V_t)^T` (J x PQ). Each sweep then costs
-/// O(P^2 Q^2), independent of the number of frames.
+/// O(P^2 Q^2 R^2), independent of the number of frames.
+///
+/// `S` is kept rearranged as `S_pq[(i, k), (a, b)] = S[(i, a), (k, b)]`
+/// (P^2 x Q^2), so that both steps contract it by one matrix product.
 struct Moments {
-    s: Mat<f64>,
+    s_pq: Mat<f64>,
     t: Mat<f64>,
     p: usize,
     q: usize,
@@ -209,51 +363,72 @@ impl Moments {
         let a = MatRef::from_row_major_slice(problem.targets, n, problem.joints);
         let mut s = Mat::<f64>::zeros(p * q, p * q);
         faer::linalg::matmul::matmul(s.as_mut(), Accum::Replace, v.transpose(), v, 1.0, Par::rayon(0));
+        let s_pq = Mat::from_fn(p * p, q * q, |ik, ab| s[((ik / p) * q + ab / q, (ik % p) * q + ab % q)]);
         let mut t = Mat::<f64>::zeros(problem.joints, p * q);
         faer::linalg::matmul::matmul(t.as_mut(), Accum::Replace, a.transpose(), v, 1.0, Par::rayon(0));
-        Self { s, t, p, q }
+        Self { s_pq, t, p, q }
     }
 
-    /// `G[p, p'] = sum_{q, q'} S[(p, q), (p', q')] c_q c_q'`, `R[p, j] = sum_q T[j, (p, q)] c_q`.
-    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+    /// `G[(r, i), (s, k)] = sum_{a, b} c^r_a c^s_b S[(i, a), (k, b)]`,
+    /// `R[(r, i), j] = sum_a T[j, (i, a)] c^r_a`.
+    fn c_h_system(&self, c: &[f64], terms: usize) -> (Mat<f64>, Mat<f64>) {
         let (p, q) = (self.p, self.q);
-        let gram = Mat::from_fn(p, p, |i, k| {
-            let mut acc = 0.0;
-            for (a, ca) in c.iter().enumerate() {
-                let inner: f64 = c.iter().enumerate().map(|(b, cb)| self.s[(i * q + a, k * q + b)] * cb).sum();
-                acc += ca * inner;
-            }
-            acc
+        // N[(a, b), (r, s)] = c^r_a c^s_b.
+        let outer =
+            Mat::from_fn(q * q, terms * terms, |ab, rs| c[(rs / terms) * q + ab / q] * c[(rs % terms) * q + ab % q]);
+        let mut contracted = Mat::<f64>::zeros(p * p, terms * terms);
+        faer::linalg::matmul::matmul(
+            contracted.as_mut(),
+            Accum::Replace,
+            self.s_pq.as_ref(),
+            outer.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let gram = Mat::from_fn(terms * p, terms * p, |ri, sk| {
+            let (r, i, s, k) = (ri / p, ri % p, sk / p, sk % p);
+            contracted[(i * p + k, r * terms + s)]
         });
-        let rhs = Mat::from_fn(p, self.t.nrows(), |i, j| (0..q).map(|a| self.t[(j, i * q + a)] * c[a]).sum());
+        let rhs = Mat::from_fn(terms * p, self.t.nrows(), |ri, j| {
+            let (r, i) = (ri / p, ri % p);
+            (0..q).map(|a| self.t[(j, i * q + a)] * c[r * q + a]).sum()
+        });
         (gram, rhs)
     }
 
-    /// `H[q, q'] = sum_{p, p'} M[p, p'] S[(p, q), (p', q')]` with `M = C_h^T C_h`,
-    /// `r[q] = sum_{j, p} C_h[j, p] T[j, (p, q)]`.
-    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+    /// `H[(r, a), (s, b)] = sum_{i, k} M[(r, i), (s, k)] S[(i, a), (k, b)]` with
+    /// `M = [C_h^1 ... C_h^R]^T [C_h^1 ... C_h^R]`,
+    /// `h[(r, a)] = sum_{j, i} C_h^r[j, i] T[j, (i, a)]`.
+    fn c_w_system(&self, c_h: &Mat<f64>, terms: usize) -> (Mat<f64>, Mat<f64>) {
         let (p, q) = (self.p, self.q);
         let m = c_h.transpose() * c_h;
-        let mut gram = Mat::<f64>::zeros(q, q);
-        for i in 0..p {
-            for k in 0..p {
-                let weight = m[(i, k)];
-                for a in 0..q {
-                    for b in 0..q {
-                        gram[(a, b)] += weight * self.s[(i * q + a, k * q + b)];
-                    }
-                }
-            }
-        }
-        let rhs = Mat::from_fn(q, 1, |a, _| {
-            (0..c_h.nrows()).map(|j| (0..p).map(|i| c_h[(j, i)] * self.t[(j, i * q + a)]).sum::<f64>()).sum()
+        // M'[(i, k), (r, s)] = M[(r, i), (s, k)].
+        let m_pq =
+            Mat::from_fn(p * p, terms * terms, |ik, rs| m[((rs / terms) * p + ik / p, (rs % terms) * p + ik % p)]);
+        let mut contracted = Mat::<f64>::zeros(q * q, terms * terms);
+        faer::linalg::matmul::matmul(
+            contracted.as_mut(),
+            Accum::Replace,
+            self.s_pq.transpose(),
+            m_pq.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let gram = Mat::from_fn(terms * q, terms * q, |ra, sb| {
+            let (r, a, s, b) = (ra / q, ra % q, sb / q, sb % q);
+            contracted[(a * q + b, r * terms + s)]
+        });
+        let rhs = Mat::from_fn(terms * q, 1, |ra, _| {
+            let (r, a) = (ra / q, ra % q);
+            (0..c_h.nrows()).map(|j| (0..p).map(|i| c_h[(j, r * p + i)] * self.t[(j, i * q + a)]).sum::<f64>()).sum()
         });
         (gram, rhs)
     }
 }
 
-/// The normal equations formed from the frames at every sweep: O(n J P Q)
-/// per sweep, O(n P Q) memory beyond the frames. Used when PQ is large.
+/// The normal equations formed from the frames at every sweep, in
+/// O(n J P Q R + n (R P)^2 + n J (R Q)^2) per sweep and O(n J R Q) memory
+/// beyond the frames. Used when PQ is large.
 struct Frames<'a> {
     problem: BilinearProblem<'a>,
 }
@@ -263,27 +438,62 @@ impl<'a> Frames<'a> {
         Self { problem: *problem }
     }
 
-    fn c_h_system(&self, c: &[f64]) -> (Mat<f64>, Mat<f64>) {
+    fn c_h_system(&self, c: &[f64], terms: usize) -> (Mat<f64>, Mat<f64>) {
         let BilinearProblem { frames, targets, p, q, joints } = self.problem;
         let n = self.problem.len();
         let stacked = MatRef::from_row_major_slice(frames, n * p, q);
-        let u = stacked * col(c);
-        let u_mat = MatRef::from_column_major_slice(u.col_as_slice(0), p, n).transpose();
+        // Row (t, i), column r: (V_t c^r)[i].
+        let u = stacked * MatRef::from_column_major_slice(c, q, terms);
         let a = MatRef::from_row_major_slice(targets, n, joints);
-        (u_mat.transpose() * u_mat, u_mat.transpose() * a)
+        if terms == 1 {
+            let u_mat = MatRef::from_column_major_slice(u.col_as_slice(0), p, n).transpose();
+            return (u_mat.transpose() * u_mat, u_mat.transpose() * a);
+        }
+        let u_mat = Mat::from_fn(n, terms * p, |t, ri| u[(t * p + ri % p, ri / p)]);
+        (u_mat.transpose() * &u_mat, u_mat.transpose() * a)
     }
 
-    fn c_w_system(&self, c_h: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+    fn c_w_system(&self, c_h: &Mat<f64>, terms: usize) -> (Mat<f64>, Mat<f64>) {
         let BilinearProblem { frames, targets, p, q, joints } = self.problem;
         let n = self.problem.len();
-        let mut w_bar = vec![0.0; n * joints * q];
-        w_bar.par_chunks_mut(joints * q).zip(frames.par_chunks(p * q)).for_each(|(w_t, v_t)| {
-            let target = MatMut::from_row_major_slice_mut(w_t, joints, q);
-            let v_t = MatRef::from_row_major_slice(v_t, p, q);
-            faer::linalg::matmul::matmul(target, Accum::Replace, c_h.as_ref(), v_t, 1.0, Par::Seq);
+        let width = terms * q;
+        // Row j of W_t, block r: sum_i C_h^r[j, i] V_t[i, :], as axpys on the
+        // rows of V_t (one small matrix product per frame and term costs more
+        // in call overhead than in arithmetic).
+        let c_h_rows: Vec<f64> =
+            (0..joints).flat_map(|j| (0..terms * p).map(move |k| (j, k))).map(|(j, k)| c_h[(j, k)]).collect();
+        let mut w_bar = vec![0.0; n * joints * width];
+        w_bar.par_chunks_mut(joints * width).zip(frames.par_chunks(p * q)).for_each(|(w_t, v_t)| {
+            for (w_j, c_j) in w_t.chunks_exact_mut(width).zip(c_h_rows.chunks_exact(terms * p)) {
+                for (block, c_jr) in w_j.chunks_exact_mut(q).zip(c_j.chunks_exact(p)) {
+                    for (coefficient, v_i) in c_jr.iter().zip(v_t.chunks_exact(q)) {
+                        for (w, v) in block.iter_mut().zip(v_i) {
+                            *w += coefficient * v;
+                        }
+                    }
+                }
+            }
         });
-        let w_mat = MatRef::from_row_major_slice(&w_bar, n * joints, q);
+        let w_mat = MatRef::from_row_major_slice(&w_bar, n * joints, width);
         (w_mat.transpose() * w_mat, w_mat.transpose() * col(targets))
+    }
+}
+
+/// `W[j, i Q + a] = sum_r C_h[j, r P + i] c[r Q + a]`, J x PQ.
+fn coefficients(c_h: &Mat<f64>, c: &[f64], terms: usize) -> Mat<f64> {
+    let (p, q) = (c_h.ncols() / terms, c.len() / terms);
+    Mat::from_fn(c_h.nrows(), p * q, |j, ia| {
+        let (i, a) = (ia / q, ia % q);
+        (0..terms).map(|r| c_h[(j, r * p + i)] * c[r * q + a]).sum()
+    })
+}
+
+/// Multiplies columns `start .. start + len` of `m` by `s`.
+fn scale_columns(m: &mut Mat<f64>, start: usize, len: usize, s: f64) {
+    for j in start..start + len {
+        for i in 0..m.nrows() {
+            m[(i, j)] *= s;
+        }
     }
 }
 
@@ -316,15 +526,24 @@ fn solve_spd(gram: &Mat<f64>, rhs: &Mat<f64>, step: &'static str, iteration: usi
     }
 }
 
-/// The identifiable form: unit-norm `c` with its largest-magnitude entry positive.
-pub(crate) fn normalised(c_h: &Mat<f64>, c: &[f64]) -> (Mat<f64>, Vec<f64>) {
-    let norm = l2(c);
-    if norm == 0.0 {
-        return (c_h.clone(), c.to_vec());
+/// The normalised form of each term: unit-norm `c^r` with its
+/// largest-magnitude entry positive, the scale moved into `C_h^r`.
+fn normalised(c_h: &Mat<f64>, c: &[f64], terms: usize) -> (Mat<f64>, Vec<f64>) {
+    let (p, q) = (c_h.ncols() / terms, c.len() / terms);
+    let mut c_h = c_h.clone();
+    let mut c = c.to_vec();
+    for r in 0..terms {
+        let c_r = &mut c[r * q..(r + 1) * q];
+        let norm = l2(c_r);
+        if norm == 0.0 {
+            continue;
+        }
+        let largest = c_r.iter().copied().fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
+        let s = norm.copysign(largest);
+        c_r.iter_mut().for_each(|v| *v /= s);
+        scale_columns(&mut c_h, r * p, p, s);
     }
-    let largest = c.iter().copied().fold(0.0f64, |m, v| if v.abs() > m.abs() { v } else { m });
-    let s = norm.copysign(largest);
-    (c_h * faer::Scale(s), c.iter().map(|v| v / s).collect())
+    (c_h, c)
 }
 
 /// `max |new - old| / max |new|` over the entries.

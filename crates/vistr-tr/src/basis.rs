@@ -36,11 +36,39 @@ impl MaskBasis {
         let (vw, ew) = symmetric_eigen_descending(MatRef::from_row_major_slice(grams.gram_w(), w, w), 2)?;
         let p = rank_h.resolve(1, h, &eh)?;
         let q = rank_w.resolve(2, w, &ew)?;
-        Ok(Self::from_factors(vh.subcols(0, p).to_owned(), vw.subcols(0, q).to_owned(), eh, ew))
+        Ok(Self::wrap(vh.subcols(0, p).to_owned(), vw.subcols(0, q).to_owned(), eh, ew))
     }
 
-    /// Wraps given orthonormal factors (e.g. from a loaded model).
-    pub(crate) fn from_factors(u_h: Mat<f64>, u_w: Mat<f64>, energies_h: Vec<f64>, energies_w: Vec<f64>) -> Self {
+    /// Factors saved earlier (e.g. in a model file): `U_h` (H x P) and `U_w`
+    /// (W x Q) with orthonormal columns, and all H and W eigenvalues of the
+    /// mode Gram matrices, decreasing, as [`MaskBasis::energies_h`] and
+    /// [`MaskBasis::energies_w`] gave them.
+    ///
+    /// # Errors
+    /// [`TrError::Setting`] naming the factor that is empty, non-finite, not
+    /// orthonormal (to 1e-6), or disagrees with its energies' count.
+    pub fn from_factors(
+        u_h: Mat<f64>,
+        u_w: Mat<f64>,
+        energies_h: Vec<f64>,
+        energies_w: Vec<f64>,
+    ) -> Result<Self, TrError> {
+        for (name, u, energies) in [("U_h", &u_h, &energies_h), ("U_w", &u_w, &energies_w)] {
+            let gram = u.transpose() * u;
+            let orthonormal = (0..u.ncols())
+                .all(|i| (0..u.ncols()).all(|j| (gram[(i, j)] - f64::from(u8::from(i == j))).abs() < 1e-6));
+            if u.ncols() == 0 || u.ncols() > u.nrows() || energies.len() != u.nrows() || !orthonormal {
+                return Err(TrError::Setting {
+                    name,
+                    value: u.ncols() as f64,
+                    reason: "must have 1 to rows orthonormal columns and one energy per row",
+                });
+            }
+        }
+        Ok(Self::wrap(u_h, u_w, energies_h, energies_w))
+    }
+
+    fn wrap(u_h: Mat<f64>, u_w: Mat<f64>, energies_h: Vec<f64>, energies_w: Vec<f64>) -> Self {
         let q = u_w.ncols();
         let mut cumulative_w = vec![0.0; (u_w.nrows() + 1) * q];
         for c in 0..u_w.nrows() {

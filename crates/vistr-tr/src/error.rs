@@ -69,8 +69,28 @@ pub enum TrError {
         /// What it must be.
         reason: &'static str,
     },
+    /// More bilinear terms than the compressed problem can identify.
+    #[error(
+        "setting terms = {terms} is invalid: must be at most min(Q, J x P) = {limit} \
+         (Q = {rank_w}, J = {joints}, P = {rank_h}); lower terms or raise rank_w"
+    )]
+    TooManyTerms {
+        /// The terms asked for (R).
+        terms: usize,
+        /// The largest R allowed.
+        limit: usize,
+        /// Q, the mode-w rank.
+        rank_w: usize,
+        /// J, the number of joints.
+        joints: usize,
+        /// P, the mode-h rank.
+        rank_h: usize,
+    },
     /// A least-squares system of the ALS is singular.
-    #[error("the {step} normal equations ({size} x {size}) are singular at ALS iteration {iteration}; set a ridge > 0")]
+    #[error(
+        "the {step} normal equations ({size} x {size}) are singular at ALS iteration {iteration}; set a ridge > 0 \
+         (AlsSettings::ridge)"
+    )]
     Singular {
         /// Which update.
         step: &'static str,

@@ -3,9 +3,12 @@
 //! # Modules
 //! - [`GramAccumulator`], [`ModeGrams`]: streaming mode Gram matrices of masks.
 //! - [`MaskBasis`]: the mode-h and mode-w Tucker factors and frame projection.
-//! - [`AlsSettings`], [`BilinearProblem`], [`AlsFit`]: the ALS loop.
-//! - [`TrSettings`], [`Intercept`]: fit settings and the fitting pipeline.
-//! - [`TensorRegression`], [`FitReport`]: the fitted model and prediction.
+//! - [`AlsSettings`], [`BilinearProblem`], [`AlsFit`]: the ALS loop, for one
+//!   bilinear term ([`AlsSettings::solve`]) or R ([`AlsSettings::solve_terms`]).
+//! - [`TrSettings`], [`Intercept`]: fit settings (R = [`TrSettings::terms`]) and
+//!   the fitting pipeline.
+//! - [`TensorRegression`], [`FitReport`]: the fitted model
+//!   `â = sum_r B_h^r X B_w^r + b` and prediction.
 //! - [`TensorRegression::save`], [`TensorRegression::load`]: model files.
 //! - [`SyntheticArm`]: a synthetic mask workload for benchmarks and examples.
 #![warn(missing_docs)]

@@ -59,7 +59,80 @@ pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> Option<f64> {
     (any != 0).then_some(sum)
 }
 
+/// `out[r] = sum(weights[c, r] for set columns c)` of a row for R = `out.len()`
+/// weight columns at once, given their prefix sums `cumulative` ((width + 1) x R
+/// row-major, `cumulative[c * R + r] = sum(weights[..c, r])`). `false` (and
+/// zeros) for an empty row. R = 2, 3, 4 have fixed-size inner loops.
+#[inline]
+pub(crate) fn row_dots(words: &[u64], cumulative: &[f64], out: &mut [f64]) -> bool {
+    match out.len() {
+        2 => row_dots_fixed::<2>(words, cumulative, out.try_into().expect("length 2")),
+        3 => row_dots_fixed::<3>(words, cumulative, out.try_into().expect("length 3")),
+        4 => row_dots_fixed::<4>(words, cumulative, out.try_into().expect("length 4")),
+        _ => row_dots_any(words, cumulative, out),
+    }
+}
+
+#[inline]
+fn row_dots_fixed<const R: usize>(words: &[u64], cumulative: &[f64], out: &mut [f64; R]) -> bool {
+    let mut sum = [0.0; R];
+    let mut carry = 0u64;
+    let mut any = 0u64;
+    for (k, &x) in words.iter().enumerate() {
+        any |= x;
+        let mut transitions = x ^ ((x << 1) | carry);
+        while transitions != 0 {
+            let bit = transitions.trailing_zeros() as usize;
+            let sign = 1.0 - 2.0 * ((x >> bit) & 1) as f64;
+            let at = (k * 64 + bit) * R;
+            let values: &[f64; R] = cumulative[at..at + R].try_into().expect("R values");
+            for (s, c) in sum.iter_mut().zip(values) {
+                *s += sign * c;
+            }
+            transitions &= transitions - 1;
+        }
+        carry = x >> 63;
+    }
+    if carry == 1 {
+        let at = words.len() * 64 * R;
+        for (s, c) in sum.iter_mut().zip(&cumulative[at..at + R]) {
+            *s += c;
+        }
+    }
+    *out = sum;
+    any != 0
+}
+
+fn row_dots_any(words: &[u64], cumulative: &[f64], out: &mut [f64]) -> bool {
+    let terms = out.len();
+    out.fill(0.0);
+    let mut carry = 0u64;
+    let mut any = 0u64;
+    for (k, &x) in words.iter().enumerate() {
+        any |= x;
+        let mut transitions = x ^ ((x << 1) | carry);
+        while transitions != 0 {
+            let bit = transitions.trailing_zeros() as usize;
+            let sign = 1.0 - 2.0 * ((x >> bit) & 1) as f64;
+            let at = (k * 64 + bit) * terms;
+            for (o, c) in out.iter_mut().zip(&cumulative[at..at + terms]) {
+                *o += sign * c;
+            }
+            transitions &= transitions - 1;
+        }
+        carry = x >> 63;
+    }
+    if carry == 1 {
+        let at = words.len() * 64 * terms;
+        for (o, c) in out.iter_mut().zip(&cumulative[at..at + terms]) {
+            *o += c;
+        }
+    }
+    any != 0
+}
+
 /// Prefix sums of `values` with a leading zero: `out[c] = sum(values[..c])`.
+#[cfg(test)]
 pub(crate) fn prefix_sums(values: impl IntoIterator<Item = f64>) -> Vec<f64> {
     let mut out = vec![0.0];
     let mut acc = 0.0;
@@ -106,6 +179,21 @@ mod tests {
                 let dot = row_dot(mask.row_words(row), &cumulative);
                 assert_eq!(dot.is_some(), mask.row_count_ones(row) > 0);
                 assert!((dot.unwrap_or(0.0) - direct).abs() < 1e-12);
+                // R weight columns at once, (width + 1) x R row-major; R = 2..=4
+                // take the fixed-size loops, 1 and 5 the general one.
+                for terms in 1..=5 {
+                    let columns: Vec<Vec<f64>> =
+                        (0..terms).map(|r| (0..width).map(|c| (c as f64 * (r + 1) as f64).cos()).collect()).collect();
+                    let sums: Vec<Vec<f64>> = columns.iter().map(|w| prefix_sums(w.iter().copied())).collect();
+                    let interleaved: Vec<f64> = (0..=width).flat_map(|c| sums.iter().map(move |s| s[c])).collect();
+                    let mut out = vec![f64::NAN; terms];
+                    let nonempty = row_dots(mask.row_words(row), &interleaved, &mut out);
+                    assert_eq!(nonempty, mask.row_count_ones(row) > 0);
+                    for (r, w) in columns.iter().enumerate() {
+                        let direct: f64 = mask.row_ones(row).map(|c| w[c]).sum();
+                        assert!((out[r] - direct).abs() < 1e-12, "width {width}, row {row}, R {terms}, column {r}");
+                    }
+                }
             }
         }
     }

@@ -5,7 +5,7 @@ use vistr_data::Mask;
 use vistr_tensor::ModeRank;
 
 use crate::TrError;
-use crate::als::{AlsSettings, BilinearProblem};
+use crate::als::{AlsSettings, BilinearProblem, check_terms};
 use crate::basis::MaskBasis;
 use crate::gram::{GramAccumulator, check_shape};
 use crate::model::{FitReport, TensorRegression};
@@ -14,7 +14,7 @@ use crate::model::{FitReport, TensorRegression};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub enum Intercept {
     /// `â = B_h X B_w + b`: the projected frames and the angles are centred
-    /// before ALS and `b = mean(a) - C_h mean(V) C_w`. The default: joint angles
+    /// before ALS and `b = mean(a) - sum_r C_h^r mean(V) c^r`. The default: joint angles
     /// have offsets that the paper's form can only absorb through the mask's
     /// mean shape (see `docs/tensor-regression.md` for the comparison).
     #[default]
@@ -34,6 +34,10 @@ pub struct TrSettings {
     pub als: AlsSettings,
     /// The constant term.
     pub intercept: Intercept,
+    /// R, the number of bilinear terms: `â = sum_{r < R} B_h^r X B_w^r + b`
+    /// (default 1, the paper's model). At most `min(Q, J P)`; `R = Q` (with
+    /// `Q <= J P`) is unrestricted linear regression on the projected frames.
+    pub terms: usize,
 }
 
 impl Default for TrSettings {
@@ -43,6 +47,7 @@ impl Default for TrSettings {
             rank_w: ModeRank::Energy(0.95),
             als: AlsSettings::default(),
             intercept: Intercept::default(),
+            terms: 1,
         }
     }
 }
@@ -55,9 +60,11 @@ impl TrSettings {
     ///
     /// # Errors
     /// Mismatched mask sizes or angle counts, non-finite angles, too few frames,
-    /// all-empty masks, bad settings, or a singular ALS system.
+    /// all-empty masks, bad settings (including `terms` outside
+    /// `1..=min(Q, J P)`: [`TrError::Setting`], [`TrError::TooManyTerms`]), or a
+    /// singular ALS system.
     pub fn fit(&self, masks: &[Mask], angles: &[f64], joints: usize) -> Result<TensorRegression, TrError> {
-        self.als.check()?;
+        self.check()?;
         check_targets(masks.len(), angles, joints)?;
         if masks.len() < 2 {
             return Err(TrError::TooFewFrames { got: masks.len(), parameters: 0, needed: 2 });
@@ -82,13 +89,16 @@ impl TrSettings {
         angles: &[f64],
         joints: usize,
     ) -> Result<TensorRegression, TrError> {
-        self.als.check()?;
-        let (p, q) = (basis.rank_h(), basis.rank_w());
+        self.check()?;
+        let (p, q, terms) = (basis.rank_h(), basis.rank_w(), self.terms);
         let n = frames.len() / (p * q);
         check_targets(n, angles, joints)?;
+        check_terms(terms, p, q, joints)?;
         let extra = usize::from(self.intercept == Intercept::Fitted);
-        let parameters = joints * p + q - 1 + extra * joints;
-        let needed = p.max(q) + extra;
+        // The J x P x Q coefficient tensor of R terms is a (J P) x Q matrix of
+        // rank R: R (J P + Q - R) free parameters (J P + Q - 1 for R = 1).
+        let parameters = terms * (joints * p + q - terms) + extra * joints;
+        let needed = (terms * p).max(q) + extra;
         if n < needed || n * joints < parameters {
             return Err(TrError::TooFewFrames { got: n, parameters, needed: needed.max(parameters.div_ceil(joints)) });
         }
@@ -98,15 +108,18 @@ impl TrSettings {
             Intercept::None => (vec![0.0; p * q], vec![0.0; joints]),
         };
         let problem = BilinearProblem { frames: &frames, targets: &targets, p, q, joints };
-        let fit = self.als.solve(&problem)?;
-        // b = mean(a) - C_h mean(V) c.
-        let v_c: Vec<f64> = (0..p).map(|i| (0..q).map(|k| mean_v[i * q + k] * fit.c_w[k]).sum()).collect();
-        let intercept: Vec<f64> =
-            (0..joints).map(|j| mean_a[j] - (0..p).map(|i| fit.c_h[(j, i)] * v_c[i]).sum::<f64>()).collect();
+        let fit = self.als.solve_terms(&problem, terms)?;
+        // b = mean(a) - sum_r C_h^r mean(V) c^r: the coefficient tensor applied
+        // to the mean frame.
+        let coefficients = fit.coefficients();
+        let intercept: Vec<f64> = (0..joints)
+            .map(|j| mean_a[j] - (0..p * q).map(|ia| coefficients[(j, ia)] * mean_v[ia]).sum::<f64>())
+            .collect();
         let report = FitReport {
             frames: n,
             rank_h: p,
             rank_w: q,
+            terms,
             kept_share_h: basis.kept_shares().0,
             kept_share_w: basis.kept_shares().1,
             iterations: fit.iterations,
@@ -114,6 +127,18 @@ impl TrSettings {
             objective: fit.objective.clone(),
         };
         Ok(TensorRegression::from_parts(&basis, &fit.c_h, &fit.c_w, intercept, self.intercept, report))
+    }
+
+    /// Checks the settings that do not depend on the data.
+    ///
+    /// # Errors
+    /// [`TrError::Setting`] for bad ALS settings or `terms == 0`.
+    pub fn check(&self) -> Result<(), TrError> {
+        self.als.check()?;
+        if self.terms == 0 {
+            return Err(TrError::Setting { name: "terms", value: 0.0, reason: "must be at least 1" });
+        }
+        Ok(())
     }
 }
 

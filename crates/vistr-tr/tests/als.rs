@@ -94,6 +94,7 @@ fn objective_never_increases() {
                 rank_w: ModeRank::Energy(0.99),
                 als: AlsSettings { tol: 1e-10, max_iter: 100, ridge, moments_limit },
                 intercept,
+                terms: 1,
             };
             let model = settings.fit(&masks, &angles, 3).unwrap();
             let objective = &model.report().objective;

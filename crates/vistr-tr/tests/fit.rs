@@ -34,6 +34,7 @@ fn exact_settings_with(intercept: Intercept, moments_limit: usize) -> TrSettings
         rank_w: ModeRank::Full,
         als: AlsSettings { tol: 1e-12, max_iter: 10_000, ridge: 0.0, moments_limit },
         intercept,
+        terms: 1,
     }
 }
 

@@ -101,6 +101,9 @@ fn select_runs<'a>(
 fn header(detector: &Detector) -> String {
     let mut h =
         String::from("run,frame,time_s,cycle,phase,statistic,threshold,alarm,degraded,degraded_reason,top_joint");
+    if detector.parts().image.is_some() {
+        h.push_str(",image_statistic,image_threshold");
+    }
     for prefix in ["residual_deg", "estimate_deg", "predicted_deg", "predictive_sd_deg"] {
         for name in &detector.info().joints {
             let _ = write!(h, ",{prefix}_{name}");
@@ -142,6 +145,9 @@ fn stream_run(
             report.degraded.as_ref().map_or("", |d| d.tag()),
             report.top_joint().map_or("", |t| names[t].as_str()),
         );
+        if let Some(threshold) = report.image_threshold {
+            let _ = write!(rows, ",{},{threshold:.6}", opt(report.image_statistic));
+        }
         let degrees = |v: &Option<Vec<f64>>, rows: &mut String| {
             for c in 0..j {
                 let _ = match v {

@@ -12,8 +12,11 @@ use vistr_detect::{DetectorSettings, EstimatorSettings, FitStage, ModelInfo, Tra
 /// The state estimator `vistr fit --estimator` asks for.
 #[derive(Clone, Copy, Debug)]
 pub enum EstimatorChoice {
-    /// The tensor regression with its defaults.
-    TensorRegression,
+    /// The tensor regression with this many bilinear terms and its other defaults.
+    TensorRegression {
+        /// `R` (1: the paper's model).
+        terms: usize,
+    },
     /// The CNN with its measured defaults, which follow the mask width.
     Cnn,
 }
@@ -21,7 +24,7 @@ pub enum EstimatorChoice {
 impl EstimatorChoice {
     fn settings(self, width: usize) -> EstimatorSettings {
         match self {
-            Self::TensorRegression => EstimatorSettings::default(),
+            Self::TensorRegression { terms } => EstimatorSettings::tensor_regression(terms),
             Self::Cnn => EstimatorSettings::Cnn(CnnSettings::for_width(width)),
         }
     }
@@ -81,14 +84,16 @@ fn fit(
         .map_err(|e| e.to_string())?;
     reading.finish_and_clear();
     println!(
-        "fitting on {} nominal runs ({frames} frames of {} x {}, {} joints), residuals {}, threshold {} at alpha = {}",
+        "fitting on {} nominal runs ({frames} frames of {} x {}, {} joints), residuals {}, threshold {} at alpha = {}{}, mask clean-up: {}",
         runs.len(),
         info.height,
         info.width,
         info.joint_count(),
         settings.residuals.name(),
         settings.threshold.name(),
-        settings.alpha
+        settings.alpha,
+        if settings.image.is_some() { " (alpha/2 each for the joint-space test and the image channel)" } else { "" },
+        settings.cleanup.describe()
     );
     let model_info = ModelInfo::of_dataset(info);
     let bars: Mutex<Option<(FitStage, ProgressBar)>> = Mutex::new(None);

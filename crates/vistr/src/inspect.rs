@@ -120,6 +120,10 @@ pub fn describe(detector: &Detector) -> String {
             );
         }
     }
+    if let Some(image) = &p.image {
+        let _ = writeln!(out, "{} (alarm when either channel exceeds its threshold)", image.describe());
+    }
+    let _ = writeln!(out, "mask clean-up: {}", p.cleanup.describe());
     let _ = writeln!(out, "plausible masks: {}..={} foreground pixels", p.plausible_pixels.0, p.plausible_pixels.1);
     let _ = writeln!(
         out,

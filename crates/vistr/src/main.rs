@@ -47,12 +47,16 @@ struct FitArgs {
     /// The vision state estimator.
     #[arg(long, value_enum, default_value_t = EstimatorArg::Tr)]
     estimator: EstimatorArg,
-    /// The paper's method exactly (ViSTR-GP): MVGP residuals, each frame's
-    /// g_t tested on its own. Without it, vistr's recommended detector:
-    /// phase-indexed residuals along the phase tracked from vision, and a
-    /// CUSUM with k 0.5 (docs/detector.md).
-    #[arg(long, conflicts_with_all = ["residuals", "mewma", "cusum", "glr", "per_frame"])]
+    /// The paper's method exactly (ViSTR-GP): one bilinear term, MVGP
+    /// residuals, each frame's g_t tested on its own. Without it, vistr's
+    /// recommended detector: 3 bilinear terms, phase-indexed residuals along
+    /// the phase tracked from vision, and a CUSUM with k 0.5 (docs/detector.md).
+    #[arg(long, conflicts_with_all = ["residuals", "mewma", "cusum", "glr", "per_frame", "terms"])]
     paper: bool,
+    /// The tensor regression's number of bilinear terms R (the paper's model
+    /// has 1) [default: 3].
+    #[arg(long, value_name = "R")]
+    terms: Option<usize>,
     /// The residual model [default: phase].
     #[arg(long, value_enum)]
     residuals: Option<ResidualsArg>,
@@ -79,6 +83,16 @@ struct FitArgs {
     /// Test the windowed GLR of a mean shift begun within the last W frames.
     #[arg(long, value_name = "W")]
     glr: Option<usize>,
+    /// Clean every mask before the estimator: a comma-separated list of
+    /// `medianN` (causal temporal median of N frames, N odd), `open` and
+    /// `close` (3 x 3), applied in that order, or `none`.
+    #[arg(long, value_name = "STEPS", value_parser = parse_cleanup)]
+    clean: Option<vistr_data::MaskCleanup>,
+    /// Add the image-space channel (the mask's Tucker coefficients against
+    /// their nominal model at the tracked phase, CUSUM), fused with the
+    /// joint-space test at alpha/2 each. Needs the phase-indexed residuals.
+    #[arg(long, conflicts_with = "paper")]
+    image: bool,
     /// Target false-alarm rate per frame.
     #[arg(long, default_value_t = 0.005)]
     alpha: f64,
@@ -207,7 +221,9 @@ fn main() -> ExitCode {
                 (None, None) => None,
             };
             let estimator = match args.estimator {
-                EstimatorArg::Tr => fit::EstimatorChoice::TensorRegression,
+                EstimatorArg::Tr => fit::EstimatorChoice::TensorRegression {
+                    terms: args.terms.unwrap_or(if args.paper { 1 } else { vistr_detect::RECOMMENDED_TERMS }),
+                },
                 EstimatorArg::Cnn => fit::EstimatorChoice::Cnn,
             };
             let base = if args.paper {
@@ -235,6 +251,8 @@ fn main() -> ExitCode {
                     (None, None, None, true) => vistr_detect::Accumulation::PerFrame,
                     (None, None, None, false) => base.accumulation,
                 },
+                cleanup: args.clean.unwrap_or(base.cleanup),
+                image: if args.image { Some(vistr_detect::ImageChannelSettings::default()) } else { base.image },
                 ..base
             };
             fit::run(&args.data, &args.out, estimator, &settings, args.cache.location())
@@ -242,4 +260,25 @@ fn main() -> ExitCode {
         Command::Detect(args) => detect::run(&args.model, &args.data, &args.runs, &args.out, args.cache.location()),
         Command::Inspect(args) => inspect::run(&args.model),
     }
+}
+
+/// `--clean`: `none`, or a comma-separated list of `medianN`, `open`, `close`.
+fn parse_cleanup(text: &str) -> Result<vistr_data::MaskCleanup, String> {
+    let mut cleanup = vistr_data::MaskCleanup::NONE;
+    for step in text.split(',').map(str::trim) {
+        match step {
+            "none" => {}
+            "open" => cleanup.open = true,
+            "close" => cleanup.close = true,
+            _ => {
+                let frames = step
+                    .strip_prefix("median")
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .ok_or_else(|| format!("unknown clean-up step `{step}`: use medianN, open, close or none"))?;
+                cleanup.median_frames = frames;
+            }
+        }
+    }
+    cleanup.check()?;
+    Ok(cleanup)
 }

@@ -13,7 +13,7 @@ use super::Method;
 use super::score::RunScores;
 
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
-const COLORS: [RGBColor; 11] = [
+const COLORS: [RGBColor; 14] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -25,6 +25,9 @@ const COLORS: [RGBColor; 11] = [
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
     RGBColor(0, 0, 128),
+    RGBColor(128, 0, 0),
+    RGBColor(0, 100, 0),
+    RGBColor(0, 0, 0),
 ];
 
 type DrawResult<T> = Result<T, String>;
@@ -153,10 +156,10 @@ pub fn residuals(
         let (title, body) = root.split_vertically(40);
         title.titled(&format!("{}: residual (black), predictive mean and ±2σ (colour), statistic and threshold; onset at frame {onset}", run.id()), ("sans-serif", 22)).map_err(err)?;
         let columns = body.split_evenly((1, methods.len()));
-        for ((m, method), column) in methods.iter().zip(&columns) {
+        for (position, ((m, method), column)) in methods.iter().zip(&columns).enumerate() {
             let rows = column.split_evenly((j + 1, 1));
             let series = &scores.methods[*m].series;
-            let color = COLORS[*m];
+            let color = COLORS[position % COLORS.len()];
             for c in 0..j {
                 let points: Vec<(f64, f64, f64, f64)> = (from..to)
                     .filter_map(|k| {
@@ -287,7 +290,7 @@ pub fn alarms(
                 .draw()
                 .map_err(err)?;
             for (m, name) in methods.iter().enumerate() {
-                let color = COLORS[m];
+                let color = COLORS[m % COLORS.len()];
                 chart
                     .draw_series(values[m].iter().enumerate().map(|(g, &v)| {
                         let x0 = g as f64 + 0.1 + m as f64 * width;

@@ -1,10 +1,10 @@
 //! `cargo xtask eval`: the paper's evaluation end to end.
 //!
-//! Simulates (or opens) a dataset, cross-fits the two state estimators (TR
-//! and CNN) on the `fit` runs, fits the four methods (each estimator with the
-//! MVGP and with i.i.d. residuals) on the same cross-fitted residuals, streams
-//! every other run through all four detectors at once, and writes
-//! `report.json` and `report.md`.
+//! Simulates (or opens) a dataset, fits the state estimators (the paper's
+//! TR and CNN, and two TR variants: cleaned masks, R bilinear terms) on the
+//! `fit` runs, fits every method (an estimator, a residual model, a test) on
+//! its estimator's out-of-sample residuals, streams every other run through
+//! all detectors at once, and writes `report.json` and `report.md`.
 
 mod figures;
 mod report;
@@ -15,10 +15,10 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use vistr_cnn::CnnSettings;
-use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
+use vistr_data::{CacheLocation, Dataset, MaskCleanup, OpenOptions, Run};
 use vistr_detect::{
-    Accumulation, Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ModelInfo, ResidualKind, ThresholdRule,
-    TrainingRun,
+    Accumulation, Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ImageChannelSettings, ModelInfo,
+    ResidualKind, ThresholdRule, TrainingRun,
 };
 
 pub use report::Report;
@@ -37,14 +37,41 @@ pub struct EvalOptions {
     pub seed: u64,
 }
 
-/// One of the four methods.
+/// One evaluated method: an estimator, a residual model, a test.
 pub struct Method {
-    /// `vistr-gp`, `tr-iid`, `cnn-mvgp`, `cnn-iid`.
+    /// `vistr-gp`, `tr-iid`, `cnn-mvgp`, `cnn-iid`, then vistr's extensions.
     pub name: &'static str,
-    /// 0 for TR, 1 for the CNN.
+    /// Its estimator's index in the evaluation's [`EvalEstimator`]s.
     pub estimator: usize,
     /// The fitted detector.
     pub detector: Detector,
+}
+
+/// A state estimator of the evaluation, fitted once and shared by its methods.
+pub struct EvalEstimator {
+    /// `tr`, `cnn`, or a TR variant.
+    pub name: &'static str,
+    /// In words, for the report.
+    pub what: &'static str,
+    /// The fit and its out-of-sample estimates.
+    pub fit: EstimatorFit,
+    /// The clean-up its masks get (fit and evaluation alike).
+    pub cleanup: MaskCleanup,
+    /// The fit runs as this estimator saw them (cleaned or not).
+    pub runs: Option<Vec<TrainingRun>>,
+    /// Seconds its fit took.
+    pub seconds: f64,
+    /// The paper's RMSE / MAE for it, if the paper has one.
+    pub paper: Option<(f64, f64)>,
+    /// The method whose phase model measures its gain on the physical deviation.
+    pub gain_method: &'static str,
+}
+
+impl EvalEstimator {
+    /// The fit runs it was fitted on.
+    pub fn runs<'a>(&'a self, raw: &'a [TrainingRun]) -> &'a [TrainingRun] {
+        self.runs.as_deref().unwrap_or(raw)
+    }
 }
 
 /// The CNN's settings for the evaluation: its measured defaults for the
@@ -101,37 +128,44 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         info.cycle_length
     );
 
-    let t = Instant::now();
-    let tr = fit_estimator("TR cross-fit", &EstimatorSettings::default(), &runs, j)?;
-    let tr_seconds = t.elapsed().as_secs_f64();
-    timings.push(("tr_cross_fit", tr_seconds));
-    let t = Instant::now();
-    let cnn_settings = EstimatorSettings::Cnn(cnn_settings(options.quick, info.width));
-    let cnn = fit_estimator("CNN training (hold-out)", &cnn_settings, &runs, j)?;
-    let cnn_seconds = t.elapsed().as_secs_f64();
-    timings.push(("cnn_training", cnn_seconds));
+    let estimators = fit_estimators(options, &runs, info.width, j, &mut timings)?;
 
     let t = Instant::now();
     let mut methods = Vec::new();
-    // The paper's four methods, then vistr's extensions (issue 9).
-    for (name, estimator, residuals, accumulation) in [
-        ("vistr-gp", 0, ResidualKind::Mvgp, Accumulation::PerFrame),
-        ("tr-iid", 0, ResidualKind::Iid, Accumulation::PerFrame),
-        ("cnn-mvgp", 1, ResidualKind::Mvgp, Accumulation::PerFrame),
-        ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame),
-        ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
-        ("vistr-gp-cusum", 0, ResidualKind::Mvgp, Accumulation::Cusum { k: CUSUM_K }),
-        ("tr-phase", 0, ResidualKind::Phase, Accumulation::PerFrame),
-        ("tr-phase-mewma", 0, ResidualKind::Phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
-        ("tr-phase-cusum", 0, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
-        ("tr-phase-glr", 0, ResidualKind::Phase, Accumulation::Glr { window: GLR_WINDOW }),
-        ("cnn-phase-cusum", 1, ResidualKind::Phase, Accumulation::Cusum { k: CUSUM_K }),
+    let cusum = Accumulation::Cusum { k: CUSUM_K };
+    let image = Some(ImageChannelSettings::default());
+    // The paper's four methods, then vistr's extensions (issue 9). Estimators:
+    // 0 TR, 1 CNN, 2 TR on cleaned masks, 3 TR with 3 bilinear terms
+    // (`tr3-phase-cusum` is vistr's default detector).
+    for (name, estimator, residuals, accumulation, image) in [
+        ("vistr-gp", 0, ResidualKind::Mvgp, Accumulation::PerFrame, None),
+        ("tr-iid", 0, ResidualKind::Iid, Accumulation::PerFrame, None),
+        ("cnn-mvgp", 1, ResidualKind::Mvgp, Accumulation::PerFrame, None),
+        ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame, None),
+        ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }, None),
+        ("vistr-gp-cusum", 0, ResidualKind::Mvgp, cusum, None),
+        ("tr-phase", 0, ResidualKind::Phase, Accumulation::PerFrame, None),
+        ("tr-phase-mewma", 0, ResidualKind::Phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }, None),
+        ("tr-phase-cusum", 0, ResidualKind::Phase, cusum, None),
+        ("tr-phase-glr", 0, ResidualKind::Phase, Accumulation::Glr { window: GLR_WINDOW }, None),
+        ("cnn-phase-cusum", 1, ResidualKind::Phase, cusum, None),
+        ("tr-clean-phase-cusum", 2, ResidualKind::Phase, cusum, None),
+        ("tr3-gp", 3, ResidualKind::Mvgp, Accumulation::PerFrame, None),
+        ("tr3-phase", 3, ResidualKind::Phase, Accumulation::PerFrame, None),
+        ("tr3-phase-cusum", 3, ResidualKind::Phase, cusum, None),
+        ("tr3-phase-cusum-image", 3, ResidualKind::Phase, cusum, image),
     ] {
-        let (fitted, seconds) = if estimator == 0 { (&tr, tr_seconds) } else { (&cnn, cnn_seconds) };
-        let settings =
-            DetectorSettings { residuals, accumulation, threshold: options.threshold, ..DetectorSettings::paper() };
+        let e = &estimators[estimator];
+        let settings = DetectorSettings {
+            residuals,
+            accumulation,
+            threshold: options.threshold,
+            cleanup: e.cleanup,
+            image,
+            ..DetectorSettings::paper()
+        };
         let detector = settings
-            .fit_on_estimates(model_info.clone(), &runs, fitted.clone(), seconds, &|_, _, _| {})
+            .fit_on_estimates(model_info.clone(), e.runs(&runs), e.fit.clone(), e.seconds, &|_, _, _| {})
             .map_err(|e| format!("{name}: {e}"))?;
         methods.push(Method { name, estimator, detector });
     }
@@ -139,18 +173,97 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
 
     let t = Instant::now();
     let eval_runs: Vec<&Run> = dataset.runs().iter().filter(|r| !r.info().is_fit()).collect();
-    let scores = score::score_runs(&eval_runs, &methods)?;
+    let scores = score::score_runs(&eval_runs, &methods, &estimators)?;
     timings.push(("detection", t.elapsed().as_secs_f64()));
     timings.push(("total", started.elapsed().as_secs_f64()));
 
-    let mut report = Report::new(&dataset, &runs, [&tr, &cnn], &methods, &eval_runs, &scores, options, timings);
+    let mut report = Report::new(&dataset, &runs, &estimators, &methods, &eval_runs, &scores, options, timings);
     std::fs::create_dir_all(&options.out).map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
-    let figures = draw_figures(&options.out, &runs, [&tr, &cnn], &methods, &eval_runs, &scores, &info.joints)?;
+    let fitted = [&estimators[0].fit, &estimators[1].fit];
+    let figures = draw_figures(&options.out, &runs, fitted, &methods, &eval_runs, &scores, &info.joints)?;
     report.add_figures(&figures);
     report.write(&options.out)?;
     print!("{}", report.markdown());
     println!("wrote {}", options.out.display());
     Ok(())
+}
+
+/// The clean-up of the `tr-clean` estimator: a causal 3-frame temporal
+/// median (tracker noise is independent from frame to frame), then a 3 x 3
+/// opening and closing.
+pub const EVAL_CLEANUP: MaskCleanup = MaskCleanup { median_frames: 3, open: true, close: true };
+
+/// The bilinear terms of the `tr3` estimator (vistr's recommended TR).
+pub const EVAL_TERMS: usize = vistr_detect::RECOMMENDED_TERMS;
+
+/// The evaluation's estimators: TR and the CNN (the paper's), TR on cleaned
+/// masks and TR with [`EVAL_TERMS`] bilinear terms.
+fn fit_estimators(
+    options: &EvalOptions,
+    runs: &[TrainingRun],
+    width: usize,
+    j: usize,
+    timings: &mut Vec<(&'static str, f64)>,
+) -> Result<Vec<EvalEstimator>, String> {
+    let mut estimators = Vec::new();
+    let t = Instant::now();
+    let fit = fit_estimator("TR cross-fit", &EstimatorSettings::default(), runs, j)?;
+    let seconds = t.elapsed().as_secs_f64();
+    timings.push(("tr_cross_fit", seconds));
+    let tr = |name, what, fit, runs, cleanup, seconds| EvalEstimator {
+        name,
+        what,
+        fit,
+        cleanup,
+        runs,
+        seconds,
+        paper: None,
+        gain_method: "",
+    };
+    estimators.push(EvalEstimator {
+        paper: Some((2.79, 2.09)),
+        gain_method: "tr-phase",
+        ..tr("tr", "the paper's tensor regression", fit, None, MaskCleanup::NONE, seconds)
+    });
+
+    let t = Instant::now();
+    let cnn_settings = EstimatorSettings::Cnn(cnn_settings(options.quick, width));
+    let fit = fit_estimator("CNN training (hold-out)", &cnn_settings, runs, j)?;
+    let seconds = t.elapsed().as_secs_f64();
+    timings.push(("cnn_training", seconds));
+    estimators.push(EvalEstimator {
+        paper: Some((6.19, 4.99)),
+        gain_method: "cnn-phase-cusum",
+        ..tr("cnn", "the paper's CNN baseline", fit, None, MaskCleanup::NONE, seconds)
+    });
+
+    let t = Instant::now();
+    let cleaned: Vec<TrainingRun> =
+        runs.iter().map(|r| TrainingRun { masks: EVAL_CLEANUP.clean_run(&r.masks), ..r.clone() }).collect();
+    let fit = fit_estimator("TR on cleaned masks", &EstimatorSettings::default(), &cleaned, j)?;
+    let seconds = t.elapsed().as_secs_f64();
+    timings.push(("tr_clean_cross_fit", seconds));
+    estimators.push(EvalEstimator {
+        gain_method: "tr-clean-phase-cusum",
+        ..tr(
+            "tr-clean",
+            "TR on masks cleaned by a 3-frame median, opening and closing",
+            fit,
+            Some(cleaned),
+            EVAL_CLEANUP,
+            seconds,
+        )
+    });
+
+    let t = Instant::now();
+    let fit = fit_estimator("TR with 3 terms", &EstimatorSettings::tensor_regression(EVAL_TERMS), runs, j)?;
+    let seconds = t.elapsed().as_secs_f64();
+    timings.push(("tr3_cross_fit", seconds));
+    estimators.push(EvalEstimator {
+        gain_method: "tr3-phase",
+        ..tr("tr3", "TR with 3 bilinear terms", fit, None, MaskCleanup::NONE, seconds)
+    });
+    Ok(estimators)
 }
 
 /// Fits an estimator with its own residual source (cross-fit for TR, hold-out for the CNN).
@@ -215,6 +328,19 @@ fn replay_groups(runs: &[&Run]) -> Vec<(f64, Vec<usize>)> {
     groups
 }
 
+/// The methods `alarms.png` shows.
+const ALARM_FIGURE_METHODS: [&str; 9] = [
+    "vistr-gp",
+    "tr-iid",
+    "cnn-mvgp",
+    "cnn-iid",
+    "vistr-gp-cusum",
+    "tr-phase-cusum",
+    "cnn-phase-cusum",
+    "tr3-phase-cusum",
+    "tr3-phase-cusum-image",
+];
+
 fn draw_figures(
     out: &Path,
     runs: &[TrainingRun],
@@ -230,17 +356,20 @@ fn draw_figures(
     let tr_methods: Vec<(usize, &Method)> = methods
         .iter()
         .enumerate()
-        .filter(|(_, m)| ["vistr-gp", "tr-iid", "tr-phase-cusum"].contains(&m.name))
+        .filter(|(_, m)| ["vistr-gp", "tr-iid", "tr3-phase-cusum"].contains(&m.name))
         .collect();
     for (severity, members) in &groups {
         let k = members[0];
         let name = format!("residuals-replay-{severity}cm.png");
         files.push(figures::residuals(out, eval_runs[k], &scores[k], &tr_methods, names, &name)?);
     }
-    let method_names: Vec<&str> = methods.iter().map(|m| m.name).collect();
+    // The alarm figure: the paper's four and the main extensions (all are in report.md).
+    let shown: Vec<usize> = (0..methods.len()).filter(|&m| ALARM_FIGURE_METHODS.contains(&methods[m].name)).collect();
+    let method_names: Vec<&str> = shown.iter().map(|&m| methods[m].name).collect();
     // Per method and severity: the group's summary (alarm frequency on false data, delay from the deviation).
-    let summaries: Vec<Vec<vistr_detect::AttackSummary>> = (0..methods.len())
-        .map(|m| {
+    let summaries: Vec<Vec<vistr_detect::AttackSummary>> = shown
+        .iter()
+        .map(|&m| {
             groups
                 .iter()
                 .map(|(severity, ks)| {
@@ -255,8 +384,9 @@ fn draw_figures(
         summaries.iter().map(|g| g.iter().map(|s| s.deviating_alarm_frequency.unwrap_or(0.0)).collect()).collect();
     let delay: Vec<Vec<f64>> =
         summaries.iter().map(|g| g.iter().map(|s| s.deviation_delay_frames.unwrap_or(0.0)).collect()).collect();
-    let false_alarm: Vec<f64> = (0..methods.len())
-        .map(|m| {
+    let false_alarm: Vec<f64> = shown
+        .iter()
+        .map(|&m| {
             let nominal = eval_runs
                 .iter()
                 .zip(scores)

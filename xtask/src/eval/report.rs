@@ -6,13 +6,12 @@ use std::path::Path;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
 use vistr_detect::metrics::estimate_errors_deg;
-use vistr_detect::{EstimatorFit, RunTally, TrainingRun, arl0_frames, attack_summaries, false_alarm_rate};
+use vistr_detect::{RunTally, TrainingRun, arl0_frames, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
-use super::{EvalOptions, Method, cnn_settings};
+use super::{EvalEstimator, EvalOptions, Method, cnn_settings};
 
 /// The paper's published figures (its Tables 2 and 3), for comparison.
-const PAPER_ESTIMATORS: [(&str, f64, f64); 2] = [("tr", 2.79, 2.09), ("cnn", 6.19, 4.99)];
 const PAPER_METHODS: [(&str, f64, f64); 4] =
     [("vistr-gp", 4.67, -9.85), ("tr-iid", 4.75, -3.76), ("cnn-mvgp", 6.50, -3.92), ("cnn-iid", 10.14, 1.63)];
 
@@ -28,7 +27,7 @@ impl Report {
     pub fn new(
         dataset: &Dataset,
         fit_runs: &[TrainingRun],
-        fitted: [&EstimatorFit; 2],
+        estimators: &[EvalEstimator],
         methods: &[Method],
         eval_runs: &[&Run],
         scores: &[RunScores],
@@ -40,21 +39,26 @@ impl Report {
         let count = |f: &dyn Fn(&Run) -> bool| dataset.runs().iter().filter(|r| f(r)).count();
         let holdout = count(&|r| r.info().kind == RunKind::Nominal { split: Split::Holdout });
         let attacks = count(&|r| r.info().attack().is_some());
-        let mut estimators = serde_json::Map::new();
-        for (e, name) in ["tr", "cnn"].iter().enumerate() {
-            let out_of_sample = fitted[e].out_of_sample_runs(fit_runs);
-            let in_sample = fitted[e].in_sample_runs(fit_runs);
+        let mut estimator_values = serde_json::Map::new();
+        for e in estimators {
+            let (name, fitted) = (e.name, &e.fit);
+            let fit_runs = e.runs(fit_runs);
+            let out_of_sample = fitted.out_of_sample_runs(fit_runs);
+            let in_sample = fitted.in_sample_runs(fit_runs);
             let (rmse, mae) = estimate_errors_deg(&out_of_sample, j);
             let (in_rmse, in_mae) = estimate_errors_deg(&in_sample, j);
-            estimators.insert(
+            estimator_values.insert(
                 name.to_string(),
                 json!({
                     "rmse_deg": rmse, "mae_deg": mae, "rmse_deg_mean": mean(&rmse), "mae_deg_mean": mean(&mae),
                     "in_sample_rmse_deg_mean": mean(&in_rmse), "in_sample_mae_deg_mean": mean(&in_mae),
                     "in_sample_rmse_deg": in_rmse, "in_sample_mae_deg": in_mae,
-                    "out_of_sample": fitted[e].source.describe(fit_runs.len()),
+                    "out_of_sample": fitted.source.describe(fit_runs.len()),
                     "out_of_sample_runs": out_of_sample.len(), "in_sample_runs": in_sample.len(),
-                    "description": fitted[e].estimator.describe(),
+                    "description": fitted.estimator.describe(),
+                    "what": e.what, "mask_cleanup": e.cleanup.describe(),
+                    "paper_rmse_mae_deg": e.paper.map(|(r, m)| [r, m]),
+                    "gain_method": e.gain_method,
                 }),
             );
         }
@@ -81,14 +85,15 @@ impl Report {
             method_values.insert(
                 method.name.to_string(),
                 json!({
-                    "estimator": if method.estimator == 0 { "tr" } else { "cnn" },
+                    "estimator": estimators[method.estimator].name,
+                    "image_channel": parts.image.as_ref().map(|c| c.describe()),
                     "residuals": parts.residuals.kind().name(),
                     "nll": nll, "log_vol": log_vol, "nll_frames": tested,
                     "threshold": parts.threshold.value, "chi2_threshold": parts.threshold.chi2,
                     "false_alarm_rate": false_alarm_rate(nominal.iter().copied()),
                     "arl0_frames": arl0_frames(nominal.iter().copied()),
                     "false_alarm_rate_all_clean_frames": false_alarm_rate(tallies.iter().copied()),
-                    "attacks": attack_groups(eval_runs, &tallies),
+                    "attacks": attack_groups(eval_runs, &tallies, &early_alarm_chances(eval_runs, scores, m)),
                     "residual_model": parts.residuals.describe(),
                     "tested_statistic": parts.accumulation.describe(),
                     "deviation_gain": gain,
@@ -112,7 +117,8 @@ impl Report {
                 "batch_size": settings.batch_size, "learning_rate": settings.learning_rate,
                 "max_epochs": settings.max_epochs, "patience": settings.patience,
             },
-            "estimators": estimators,
+            "estimators": estimator_values,
+            "estimator_order": estimators.iter().map(|e| e.name).collect::<Vec<_>>(),
             "methods": method_values,
             "method_order": methods.iter().map(|m| m.name).collect::<Vec<_>>(),
             "timings_s": timings.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
@@ -147,17 +153,82 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
+/// A group's key: attack type, profile, severity.
+type GroupKey = (String, String, Option<u64>);
+
+fn group_key(run: &Run) -> Option<GroupKey> {
+    let a = run.info().attack()?;
+    let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
+    Some((a.kind.as_str().to_string(), profile, a.severity_cm.map(f64::to_bits)))
+}
+
+/// Per attack group, for method `m`: for each run whose first alarm after
+/// the onset came before its first false-data frame, the chance that a
+/// nominal stream raises an alarm that soon: the share of windows of that
+/// many frames (onset to alarm, inclusive) in the holdout runs that hold an
+/// alarm. Small values mean the early alarm is not chance.
+fn early_alarm_chances(
+    runs: &[&Run],
+    scores: &[RunScores],
+    m: usize,
+) -> std::collections::BTreeMap<GroupKey, Vec<f64>> {
+    let nominal: Vec<Vec<bool>> = runs
+        .iter()
+        .zip(scores)
+        .filter(|(r, _)| matches!(r.info().kind, RunKind::Nominal { .. }))
+        .map(|(_, s)| s.methods[m].series.iter().map(|f| f.alarm).collect())
+        .collect();
+    let mut out: std::collections::BTreeMap<GroupKey, Vec<f64>> = Default::default();
+    for (run, s) in runs.iter().zip(scores) {
+        let tally = &s.methods[m].tally;
+        let (Some(key), Some(onset), Some(alarm)) = (group_key(run), tally.onset, tally.first_alarm_after_onset) else {
+            continue;
+        };
+        if tally.alarmed_before_deviation() {
+            out.entry(key).or_default().push(chance_within(&nominal, (alarm - onset + 1) as usize));
+        }
+    }
+    out
+}
+
+/// The share of windows of `length` consecutive frames of the `nominal`
+/// alarm sequences that hold at least one alarm.
+fn chance_within(nominal: &[Vec<bool>], length: usize) -> f64 {
+    let (mut windows, mut alarmed) = (0usize, 0usize);
+    for alarms in nominal {
+        // next[t]: the first alarm at or after t.
+        let mut next = vec![usize::MAX; alarms.len() + 1];
+        for t in (0..alarms.len()).rev() {
+            next[t] = if alarms[t] { t } else { next[t + 1] };
+        }
+        let starts = alarms.len().saturating_sub(length - 1);
+        for (start, first) in next.iter().take(starts).enumerate() {
+            windows += 1;
+            alarmed += usize::from(*first < start + length);
+        }
+    }
+    if windows == 0 { f64::NAN } else { alarmed as f64 / windows as f64 }
+}
+
 /// The attack groups of `runs`, as the schema's `attacks` list.
-fn attack_groups(runs: &[&Run], tallies: &[&RunTally]) -> Vec<Value> {
+fn attack_groups(
+    runs: &[&Run],
+    tallies: &[&RunTally],
+    early: &std::collections::BTreeMap<GroupKey, Vec<f64>>,
+) -> Vec<Value> {
     attack_summaries(runs, tallies)
         .into_iter()
         .map(|s| {
+            let key = (s.kind.clone(), s.profile.clone(), s.severity_cm.map(f64::to_bits));
+            let chances = early.get(&key).cloned().unwrap_or_default();
             json!({
                 "type": s.kind, "profile": s.profile, "severity_cm": s.severity_cm, "runs": s.runs,
                 "detected_runs": s.detected_runs, "alarm_frequency": s.alarm_frequency,
                 "false_data_alarm_frequency": s.deviating_alarm_frequency, "false_data_frames": s.deviating_frames,
                 "detection_delay_frames": s.detection_delay_frames,
                 "detected_in_deviation_runs": s.detected_in_deviation_runs,
+                "alarmed_before_deviation_runs": s.alarmed_before_deviation_runs,
+                "early_alarm_chances": chances,
                 "deviation_delay_frames": s.deviation_delay_frames,
             })
         })
@@ -206,12 +277,19 @@ fn markdown(r: &Value) -> String {
         joints.iter().map(|j| format!("RMSE {j}")).collect::<Vec<_>>().join(" | ")
     );
     let _ = writeln!(md, "|---|---|{}---|---|---|---|---|", "---|".repeat(joints.len()));
-    for ((name, paper_rmse, paper_mae), phased) in PAPER_ESTIMATORS.into_iter().zip(["tr-phase", "cnn-phase-cusum"]) {
+    let estimator_order: Vec<&str> =
+        r["estimator_order"].as_array().into_iter().flatten().filter_map(|v| v.as_str()).collect();
+    for name in estimator_order {
         let e = &r["estimators"][name];
+        let phased = e["gain_method"].as_str().unwrap_or("");
+        let paper = match e["paper_rmse_mae_deg"].as_array() {
+            Some(p) => format!("{} / {}", num(&p[0]), num(&p[1])),
+            None => "–".to_string(),
+        };
         let per_joint: Vec<String> = e["rmse_deg"].as_array().map(|a| a.iter().map(num).collect()).unwrap_or_default();
         let _ = writeln!(
             md,
-            "| {name} | {} | {} | {} | {} | {} / {} | {paper_rmse} / {paper_mae} | {} |",
+            "| {name} | {} | {} | {} | {} | {} / {} | {paper} | {} |",
             e["out_of_sample"].as_str().unwrap_or(""),
             per_joint.join(" | "),
             num(&e["rmse_deg_mean"]),
@@ -223,13 +301,13 @@ fn markdown(r: &Value) -> String {
     }
     let _ = writeln!(
         md,
-        "\nThe gain is the share of the physical deviation (executed − reported angles, from `truth.csv`, on the replays' false-data frames) that the estimate passes on, `Σ (â − m̂)·δ / Σ δ²` pooled over joints, against the phase-indexed model's nominal mean `m̂` (from `tr-phase` and `cnn-phase-cusum`); 1 passes all of it."
+        "\nThe gain is the share of the physical deviation (executed − reported angles, from `truth.csv`, on the replays' false-data frames) that the estimate passes on, `Σ (â − m̂)·δ / Σ δ²` pooled over joints, against the phase-indexed model's nominal mean `m̂` (from each estimator's phase-indexed method); 1 passes all of it. `tr-clean` is TR fitted and run on masks cleaned by a causal 3-frame temporal median, a 3 x 3 opening and a closing; `tr3` is TR with 3 bilinear terms (the paper's model has 1)."
     );
     let order: Vec<&str> = r["method_order"].as_array().into_iter().flatten().filter_map(|v| v.as_str()).collect();
     let _ = writeln!(md, "\n## Residual models on the holdout runs\n");
     let _ = writeln!(
         md,
-        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL); `tr-phase` is the phase-indexed residual model along the phase tracked from vision, tested frame by frame, `tr-phase-mewma`, `tr-phase-cusum` (vistr's default) and `tr-phase-glr` (window 120 frames) accumulate its innovations, `cnn-phase-cusum` is the same on the CNN's estimates.\n"
+        "The paper's four methods, then vistr's extensions: `vistr-gp-mewma` tests the MEWMA (lambda 0.1) and `vistr-gp-cusum` Crosier's multivariate CUSUM (k 0.5) of ViSTR-GP's standardized one-step innovations instead of each frame's g_t (same residual model, so the same NLL and log-VOL); `tr-phase` is the phase-indexed residual model along the phase tracked from vision, tested frame by frame, `tr-phase-mewma`, `tr-phase-cusum` and `tr-phase-glr` (window 120 frames) accumulate its innovations, `cnn-phase-cusum` and `tr-clean-phase-cusum` are the same on the CNN's and the cleaned-mask TR's estimates. `tr3-gp` is the paper's MVGP test on the 3-term TR, `tr3-phase` and `tr3-phase-cusum` (vistr's default) the phase-indexed model on it, per frame and with the CUSUM; `tr3-phase-cusum-image` fuses `tr3-phase-cusum` with the image-space channel (the masks' Tucker coefficients against their phase-indexed nominal model, CUSUM with k = sqrt(K)/2), each channel calibrated at alpha/2.\n"
     );
     let _ = writeln!(
         md,
@@ -289,7 +367,7 @@ fn markdown(r: &Value) -> String {
         }
     }
     summary_table(&mut md, r, &order);
-    done_criteria(&mut md, r, "tr-phase-cusum");
+    done_criteria(&mut md, r, "tr3-phase-cusum");
     let c = &r["cnn_settings"];
     let _ = writeln!(
         md,
@@ -356,9 +434,22 @@ fn done_criteria(md: &mut String, r: &Value, method: &str) {
             a["profile"].as_str().unwrap_or(""),
             a["severity_cm"].as_f64().map_or(String::new(), |s| format!(" {s} cm"))
         );
+        let early = a["alarmed_before_deviation_runs"].as_u64().unwrap_or(0);
+        let chances: Vec<String> = a["early_alarm_chances"]
+            .as_array()
+            .map(|c| c.iter().filter_map(Value::as_f64).map(|p| format!("{p:.3}")).collect())
+            .unwrap_or_default();
+        let early_note = if early > 0 {
+            format!(
+                " ({early} more alarmed after the onset, before the deviation passed the false-data limit; chance of a nominal alarm that soon: {})",
+                chances.join(", ")
+            )
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             md,
-            "| {name}: every run detected in deviation | {detected}/{runs} | {} |",
+            "| {name}: every run detected in deviation | {detected}/{runs}{early_note} | {} |",
             mark(detected == runs)
         );
         let delay = a["deviation_delay_frames"].as_f64().unwrap_or(f64::INFINITY);
@@ -375,5 +466,20 @@ fn done_criteria(md: &mut String, r: &Value, method: &str) {
                 mark(delay <= limit)
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::chance_within;
+
+    #[test]
+    fn the_chance_counts_windows_that_hold_an_alarm() {
+        let alarms = vec![vec![false, false, true, false, false, false]];
+        // Windows of 2: [0,1] [1,2] [2,3] [3,4] [4,5]; two hold the alarm.
+        assert!((chance_within(&alarms, 2) - 0.4).abs() < 1e-12);
+        assert!((chance_within(&alarms, 6) - 1.0).abs() < 1e-12);
+        assert!(chance_within(&[vec![false; 4]], 1).abs() < 1e-12);
+        assert!(chance_within(&[vec![true; 2]], 3).is_nan());
     }
 }

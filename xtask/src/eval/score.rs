@@ -1,11 +1,11 @@
-//! Streams the evaluation runs through the four detectors at once: masks are
+//! Streams the evaluation runs through every detector at once: masks are
 //! decoded once and each estimator runs once per frame (the CNN in batches).
 
 use rayon::prelude::*;
-use vistr_data::{Mask, Run, RunKind};
+use vistr_data::{Mask, MaskCleaner, Run, RunKind};
 use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
 
-use super::Method;
+use super::{EvalEstimator, Method};
 
 /// Frames decoded and estimated together.
 const CHUNK: usize = 256;
@@ -35,6 +35,8 @@ pub struct MethodRun {
 pub struct FrameSeries {
     /// `g_t`.
     pub statistic: Option<f64>,
+    /// Whether the frame raised an alarm (either channel).
+    pub alarm: bool,
     /// Residual, degrees.
     pub residual: Option<Vec<f64>>,
     /// Predictive mean, degrees.
@@ -51,11 +53,11 @@ pub struct RunScores {
 }
 
 /// Scores every run (in parallel over runs).
-pub fn score_runs(runs: &[&Run], methods: &[Method]) -> Result<Vec<RunScores>, String> {
+pub fn score_runs(runs: &[&Run], methods: &[Method], estimators: &[EvalEstimator]) -> Result<Vec<RunScores>, String> {
     let limit = metrics::false_data_limit_deg(runs);
     let frames: usize = runs.iter().map(|r| r.len()).sum();
     let progress = super::bar(frames as u64, &format!("detecting ({} methods)", methods.len()));
-    let scores = runs.par_iter().map(|run| score_run(run, methods, limit, &progress)).collect();
+    let scores = runs.par_iter().map(|run| score_run(run, methods, estimators, limit, &progress)).collect();
     progress.finish_and_clear();
     scores
 }
@@ -63,6 +65,7 @@ pub fn score_runs(runs: &[&Run], methods: &[Method]) -> Result<Vec<RunScores>, S
 fn score_run(
     run: &Run,
     methods: &[Method],
+    estimators: &[EvalEstimator],
     limit: Option<f64>,
     progress: &indicatif::ProgressBar,
 ) -> Result<RunScores, String> {
@@ -83,18 +86,13 @@ fn score_run(
             gain: vec![(0.0, 0.0); j],
         })
         .collect();
-    let estimators: Vec<&Estimator> = [0, 1]
-        .iter()
-        .map(|&e| {
-            &methods
-                .iter()
-                .find(|m| m.estimator == e)
-                .expect("both estimators are evaluated")
-                .detector
-                .parts()
-                .estimator
+    // Each estimator's deployed model (from any of its methods) and the clean-up of its masks.
+    let deployed: Vec<&Estimator> = (0..estimators.len())
+        .map(|e| {
+            &methods.iter().find(|m| m.estimator == e).expect("every estimator is evaluated").detector.parts().estimator
         })
         .collect();
+    let mut cleaners: Vec<MaskCleaner> = estimators.iter().map(|e| e.cleanup.cleaner()).collect();
     let mut masks = run.masks();
     let mut k = 0usize;
     loop {
@@ -102,7 +100,19 @@ fn score_run(
         if chunk.is_empty() {
             break;
         }
-        let estimates: Vec<Vec<Vec<f64>>> = estimators.iter().map(|e| estimate_batch(e, &chunk, j)).collect();
+        let estimates: Vec<Vec<Vec<f64>>> = deployed
+            .iter()
+            .zip(estimators)
+            .zip(&mut cleaners)
+            .map(|((model, e), cleaner)| {
+                if e.cleanup.is_none() {
+                    estimate_batch(model, &chunk, j)
+                } else {
+                    let cleaned: Vec<Mask> = chunk.iter().map(|m| cleaner.push(m)).collect();
+                    estimate_batch(model, &cleaned, j)
+                }
+            })
+            .collect();
         for (i, mask) in chunk.iter().enumerate() {
             let input = FrameInput { mask, reported: run.reported().frame(k), time_s: run.times()[k] };
             let deviating = metrics::is_false_data(run, k, limit);
@@ -175,6 +185,7 @@ fn record(out: &mut MethodRun, k: usize, report: &FrameReport, deviating: bool, 
     }
     out.series.push(FrameSeries {
         statistic: report.statistic,
+        alarm: report.alarm,
         residual: deg(&report.residual),
         mean: deg(&report.predictive_mean),
         sd,
