@@ -117,9 +117,22 @@ pub struct Comparison {
     pub regressions: Vec<(String, f64)>,
 }
 
+/// Figures whose run-to-run spread on the 2-core machine is itself near 2x,
+/// and the extra factor they are allowed. CNN inference goes through
+/// candle's own CPU thread pool: within one hour on an otherwise idle
+/// machine, `cnn_predict/one_frame` measured 210–395 µs and 1.0–2.3x the
+/// baseline's normalised value with no change to the CNN (2026-12-14).
+const NOISY_FIGURES: [(&str, f64); 1] = [("cnn_predict/", 1.5)];
+
+/// The factor a figure may exceed its baseline by.
+fn allowed_factor(name: &str, factor: f64) -> f64 {
+    NOISY_FIGURES.iter().find(|(prefix, _)| name.starts_with(prefix)).map_or(factor, |(_, extra)| factor * extra)
+}
+
 /// Compares `new` with `baseline`: a figure regresses when its normalised
-/// value exceeds the baseline's by more than `factor`. Figures present in one
-/// file only are listed and do not fail.
+/// value exceeds the baseline's by more than `factor` (more for the
+/// `NOISY_FIGURES`). Figures present in one file only are listed and do
+/// not fail.
 pub fn compare(new: &BenchFile, baseline: &BenchFile, factor: f64) -> Comparison {
     let mut table =
         String::from("| figure | baseline | now | unit | normalised ratio | |\n|---|---|---|---|---|---|\n");
@@ -130,7 +143,7 @@ pub fn compare(new: &BenchFile, baseline: &BenchFile, factor: f64) -> Comparison
             continue;
         };
         let ratio = figure.normalised / old.normalised;
-        let verdict = if ratio > factor {
+        let verdict = if ratio > allowed_factor(&figure.name, factor) {
             regressions.push((figure.name.clone(), ratio));
             "**worse**"
         } else {
@@ -151,6 +164,12 @@ pub fn compare(new: &BenchFile, baseline: &BenchFile, factor: f64) -> Comparison
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn noisy_figures_get_a_wider_allowance_and_others_do_not() {
+        assert!((allowed_factor("cnn_predict/one_frame/480x640", 2.0) - 3.0).abs() < 1e-12);
+        assert!((allowed_factor("predict/one_thread/480x640", 2.0) - 2.0).abs() < 1e-12);
+    }
 
     /// A run on a machine `machine` times slower than the baseline's, with
     /// TR prediction made `slowdown` times slower.
