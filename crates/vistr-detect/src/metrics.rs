@@ -268,17 +268,26 @@ impl AttackSummary {
     }
 }
 
+/// An attack run's group: type, the manifest's `profile` (empty if none),
+/// and the severity's bits (severities are non-negative, so their bits sort
+/// like their values).
+pub type AttackGroup = (String, String, Option<u64>);
+
+/// The group of an attack run, `None` for a nominal run.
+pub fn attack_group(run: &vistr_data::Run) -> Option<AttackGroup> {
+    let a = run.info().attack()?;
+    let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
+    Some((a.kind.as_str().to_string(), profile, a.severity_cm.map(f64::to_bits)))
+}
+
 /// The attack runs among `runs` (with their tallies), grouped by type,
 /// profile and severity, in that order.
 pub fn attack_summaries(runs: &[&vistr_data::Run], tallies: &[&RunTally]) -> Vec<AttackSummary> {
-    type Key = (String, String, Option<u64>);
-    let mut groups: std::collections::BTreeMap<Key, (Option<f64>, Vec<&RunTally>)> = Default::default();
+    let mut groups: std::collections::BTreeMap<AttackGroup, (Option<f64>, Vec<&RunTally>)> = Default::default();
     for (run, tally) in runs.iter().zip(tallies) {
-        if let Some(a) = run.info().attack() {
-            let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
-            // Severities are non-negative, so their bits sort like their values.
-            let key = (a.kind.as_str().to_string(), profile, a.severity_cm.map(f64::to_bits));
-            groups.entry(key).or_insert((a.severity_cm, Vec::new())).1.push(tally);
+        if let Some(key) = attack_group(run) {
+            let severity = run.info().attack().and_then(|a| a.severity_cm);
+            groups.entry(key).or_insert((severity, Vec::new())).1.push(tally);
         }
     }
     groups

@@ -32,31 +32,39 @@ pub(crate) fn for_each_run(words: &[u64], mut f: impl FnMut(usize, usize)) {
     }
 }
 
-/// `sum(weights[c] for set columns c)` of a row, given the prefix sums
-/// `cumulative[c] = sum(weights[..c])` (length `width + 1`): each run
-/// `[s, e)` adds `cumulative[e] - cumulative[s]`. `None` for an empty row.
-#[inline]
-pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> Option<f64> {
+/// Calls `f(column, sign)` for every run boundary of a row, in order: `sign`
+/// is `-1` where a run of set bits starts at `column` and `+1` where one ends
+/// (`column` one past its last pixel), branch-free, as transitions are
+/// unpredictable. Returns whether the row has a set bit.
+#[inline(always)]
+fn for_each_boundary(words: &[u64], mut f: impl FnMut(usize, f64)) -> bool {
     let mut carry = 0u64;
     let mut any = 0u64;
-    let mut sum = 0.0;
     for (k, &x) in words.iter().enumerate() {
         any |= x;
         let mut transitions = x ^ ((x << 1) | carry);
         while transitions != 0 {
             let bit = transitions.trailing_zeros() as usize;
-            // A transition onto a set bit starts a run (minus), onto a clear bit
-            // ends one (plus); branch-free, as transitions are unpredictable.
             let starts = ((x >> bit) & 1) as f64;
-            sum += (1.0 - 2.0 * starts) * cumulative[k * 64 + bit];
+            f(k * 64 + bit, 1.0 - 2.0 * starts);
             transitions &= transitions - 1;
         }
         carry = x >> 63;
     }
     if carry == 1 {
-        sum += cumulative[words.len() * 64];
+        f(words.len() * 64, 1.0);
     }
-    (any != 0).then_some(sum)
+    any != 0
+}
+
+/// `sum(weights[c] for set columns c)` of a row, given the prefix sums
+/// `cumulative[c] = sum(weights[..c])` (length `width + 1`): each run
+/// `[s, e)` adds `cumulative[e] - cumulative[s]`. `None` for an empty row.
+#[inline]
+pub(crate) fn row_dot(words: &[u64], cumulative: &[f64]) -> Option<f64> {
+    let mut sum = 0.0;
+    let any = for_each_boundary(words, |column, sign| sum += sign * cumulative[column]);
+    any.then_some(sum)
 }
 
 /// `out[r] = sum(weights[c, r] for set columns c)` of a row for R = `out.len()`
@@ -76,59 +84,24 @@ pub(crate) fn row_dots(words: &[u64], cumulative: &[f64], out: &mut [f64]) -> bo
 #[inline]
 fn row_dots_fixed<const R: usize>(words: &[u64], cumulative: &[f64], out: &mut [f64; R]) -> bool {
     let mut sum = [0.0; R];
-    let mut carry = 0u64;
-    let mut any = 0u64;
-    for (k, &x) in words.iter().enumerate() {
-        any |= x;
-        let mut transitions = x ^ ((x << 1) | carry);
-        while transitions != 0 {
-            let bit = transitions.trailing_zeros() as usize;
-            let sign = 1.0 - 2.0 * ((x >> bit) & 1) as f64;
-            let at = (k * 64 + bit) * R;
-            let values: &[f64; R] = cumulative[at..at + R].try_into().expect("R values");
-            for (s, c) in sum.iter_mut().zip(values) {
-                *s += sign * c;
-            }
-            transitions &= transitions - 1;
+    let any = for_each_boundary(words, |column, sign| {
+        let values: &[f64; R] = cumulative[column * R..(column + 1) * R].try_into().expect("R values");
+        for (s, c) in sum.iter_mut().zip(values) {
+            *s += sign * c;
         }
-        carry = x >> 63;
-    }
-    if carry == 1 {
-        let at = words.len() * 64 * R;
-        for (s, c) in sum.iter_mut().zip(&cumulative[at..at + R]) {
-            *s += c;
-        }
-    }
+    });
     *out = sum;
-    any != 0
+    any
 }
 
 fn row_dots_any(words: &[u64], cumulative: &[f64], out: &mut [f64]) -> bool {
     let terms = out.len();
     out.fill(0.0);
-    let mut carry = 0u64;
-    let mut any = 0u64;
-    for (k, &x) in words.iter().enumerate() {
-        any |= x;
-        let mut transitions = x ^ ((x << 1) | carry);
-        while transitions != 0 {
-            let bit = transitions.trailing_zeros() as usize;
-            let sign = 1.0 - 2.0 * ((x >> bit) & 1) as f64;
-            let at = (k * 64 + bit) * terms;
-            for (o, c) in out.iter_mut().zip(&cumulative[at..at + terms]) {
-                *o += sign * c;
-            }
-            transitions &= transitions - 1;
+    for_each_boundary(words, |column, sign| {
+        for (o, c) in out.iter_mut().zip(&cumulative[column * terms..(column + 1) * terms]) {
+            *o += sign * c;
         }
-        carry = x >> 63;
-    }
-    if carry == 1 {
-        let at = words.len() * 64 * terms;
-        for (o, c) in out.iter_mut().zip(&cumulative[at..at + terms]) {
-            *o += c;
-        }
-    }
-    any != 0
+    })
 }
 
 /// Prefix sums of `values` with a leading zero: `out[c] = sum(values[..c])`.

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
-use vistr_detect::metrics::estimate_errors_deg;
+use vistr_detect::metrics::{self, AttackGroup, estimate_errors_deg};
 use vistr_detect::{RunTally, TrainingRun, arl0_frames, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
@@ -153,15 +153,6 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-/// A group's key: attack type, profile, severity.
-type GroupKey = (String, String, Option<u64>);
-
-fn group_key(run: &Run) -> Option<GroupKey> {
-    let a = run.info().attack()?;
-    let profile = a.extra.get("profile").and_then(|v| v.as_str()).unwrap_or("").to_string();
-    Some((a.kind.as_str().to_string(), profile, a.severity_cm.map(f64::to_bits)))
-}
-
 /// Per attack group, for method `m`: for each run whose first alarm after
 /// the onset came before its first false-data frame, the chance that a
 /// nominal stream raises an alarm that soon: the share of windows of that
@@ -171,17 +162,19 @@ fn early_alarm_chances(
     runs: &[&Run],
     scores: &[RunScores],
     m: usize,
-) -> std::collections::BTreeMap<GroupKey, Vec<f64>> {
+) -> std::collections::BTreeMap<AttackGroup, Vec<f64>> {
     let nominal: Vec<Vec<bool>> = runs
         .iter()
         .zip(scores)
         .filter(|(r, _)| matches!(r.info().kind, RunKind::Nominal { .. }))
         .map(|(_, s)| s.methods[m].series.iter().map(|f| f.alarm).collect())
         .collect();
-    let mut out: std::collections::BTreeMap<GroupKey, Vec<f64>> = Default::default();
+    let mut out: std::collections::BTreeMap<AttackGroup, Vec<f64>> = Default::default();
     for (run, s) in runs.iter().zip(scores) {
         let tally = &s.methods[m].tally;
-        let (Some(key), Some(onset), Some(alarm)) = (group_key(run), tally.onset, tally.first_alarm_after_onset) else {
+        let (Some(key), Some(onset), Some(alarm)) =
+            (metrics::attack_group(run), tally.onset, tally.first_alarm_after_onset)
+        else {
             continue;
         };
         if tally.alarmed_before_deviation() {
@@ -214,12 +207,12 @@ fn chance_within(nominal: &[Vec<bool>], length: usize) -> f64 {
 fn attack_groups(
     runs: &[&Run],
     tallies: &[&RunTally],
-    early: &std::collections::BTreeMap<GroupKey, Vec<f64>>,
+    early: &std::collections::BTreeMap<AttackGroup, Vec<f64>>,
 ) -> Vec<Value> {
     attack_summaries(runs, tallies)
         .into_iter()
         .map(|s| {
-            let key = (s.kind.clone(), s.profile.clone(), s.severity_cm.map(f64::to_bits));
+            let key: AttackGroup = (s.kind.clone(), s.profile.clone(), s.severity_cm.map(f64::to_bits));
             let chances = early.get(&key).cloned().unwrap_or_default();
             json!({
                 "type": s.kind, "profile": s.profile, "severity_cm": s.severity_cm, "runs": s.runs,

@@ -2,7 +2,7 @@
 //! decoded once and each estimator runs once per frame (the CNN in batches).
 
 use rayon::prelude::*;
-use vistr_data::{Mask, MaskCleaner, Run, RunKind};
+use vistr_data::{Mask, Run, RunKind};
 use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
 
 use super::{EvalEstimator, Method};
@@ -86,13 +86,12 @@ fn score_run(
             gain: vec![(0.0, 0.0); j],
         })
         .collect();
-    // Each estimator's deployed model (from any of its methods) and the clean-up of its masks.
+    // Each estimator's deployed model (from any of its methods).
     let deployed: Vec<&Estimator> = (0..estimators.len())
         .map(|e| {
             &methods.iter().find(|m| m.estimator == e).expect("every estimator is evaluated").detector.parts().estimator
         })
         .collect();
-    let mut cleaners: Vec<MaskCleaner> = estimators.iter().map(|e| e.cleanup.cleaner()).collect();
     let mut masks = run.masks();
     let mut k = 0usize;
     loop {
@@ -100,18 +99,16 @@ fn score_run(
         if chunk.is_empty() {
             break;
         }
+        // An estimator on cleaned masks is left to its streams, which clean
+        // each frame (with their own state) before estimating it.
         let estimates: Vec<Vec<Vec<f64>>> = deployed
             .iter()
             .zip(estimators)
-            .zip(&mut cleaners)
-            .map(|((model, e), cleaner)| {
-                if e.cleanup.is_none() {
-                    estimate_batch(model, &chunk, j)
-                } else {
-                    let cleaned: Vec<Mask> = chunk.iter().map(|m| cleaner.push(m)).collect();
-                    estimate_batch(model, &cleaned, j)
-                }
-            })
+            .map(
+                |(model, e)| {
+                    if e.cleanup.is_none() { estimate_batch(model, &chunk, j) } else { vec![Vec::new(); chunk.len()] }
+                },
+            )
             .collect();
         for (i, mask) in chunk.iter().enumerate() {
             let input = FrameInput { mask, reported: run.reported().frame(k), time_s: run.times()[k] };
