@@ -93,7 +93,7 @@ impl Report {
                     "false_alarm_rate": false_alarm_rate(nominal.iter().copied()),
                     "arl0_frames": arl0_frames(nominal.iter().copied()),
                     "false_alarm_rate_all_clean_frames": false_alarm_rate(tallies.iter().copied()),
-                    "attacks": attack_groups(eval_runs, &tallies, &early_alarm_chances(eval_runs, scores, m)),
+                    "attacks": attack_groups(eval_runs, &tallies, &early_alarms(eval_runs, scores, m)),
                     "residual_model": parts.residuals.describe(),
                     "tested_statistic": parts.accumulation.describe(),
                     "deviation_gain": gain,
@@ -109,6 +109,8 @@ impl Report {
                 "cycle_length": info.cycle_length, "fit_runs": fit_runs.len(), "holdout_runs": holdout,
                 "attack_runs": attacks, "path": dataset.root().display().to_string(),
                 "simulated_seed": options.data.is_none().then_some(options.seed),
+                "false_data_limit_deg": metrics::false_data_limit_deg(eval_runs),
+                "clean_false_data_mean_deg": clean_false_data_mean_deg(eval_runs),
             },
             "alpha": methods[0].detector.threshold().alpha,
             "threshold_rule": options.threshold.name(),
@@ -153,23 +155,37 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
-/// Per attack group, for method `m`: for each run whose first alarm after
-/// the onset came before its first false-data frame, the chance that a
-/// nominal stream raises an alarm that soon: the share of windows of that
-/// many frames (onset to alarm, inclusive) in the holdout runs that hold an
-/// alarm. Small values mean the early alarm is not chance.
-fn early_alarm_chances(
+/// One run's first alarm after the onset that came before its deviation
+/// passed the false-data limit.
+#[derive(Clone, Copy, Debug)]
+struct EarlyAlarm {
+    /// Frames from the onset to the alarm, inclusive.
+    frames: u64,
+    /// The share of nominal windows that long holding an alarm: small values
+    /// mean the alarm is not chance.
+    chance: f64,
+    /// The mean over the frames from the onset to the alarm of `max_j
+    /// |reported − truth|` (degrees): above the clean frames' mean, the
+    /// attack was already acting when the alarm came.
+    false_data_mean_deg: Option<f64>,
+}
+
+/// Per attack group, the runs that alarmed after the onset but before their
+/// deviation passed the false-data limit, with the chance that a nominal run
+/// alarms within as many frames (from the holdout nominal runs' alarms of
+/// method `m`) and the size of the false data at the alarm.
+fn early_alarms(
     runs: &[&Run],
     scores: &[RunScores],
     m: usize,
-) -> std::collections::BTreeMap<AttackGroup, Vec<f64>> {
+) -> std::collections::BTreeMap<AttackGroup, Vec<EarlyAlarm>> {
     let nominal: Vec<Vec<bool>> = runs
         .iter()
         .zip(scores)
         .filter(|(r, _)| matches!(r.info().kind, RunKind::Nominal { .. }))
         .map(|(_, s)| s.methods[m].series.iter().map(|f| f.alarm).collect())
         .collect();
-    let mut out: std::collections::BTreeMap<AttackGroup, Vec<f64>> = Default::default();
+    let mut out: std::collections::BTreeMap<AttackGroup, Vec<EarlyAlarm>> = Default::default();
     for (run, s) in runs.iter().zip(scores) {
         let tally = &s.methods[m].tally;
         let (Some(key), Some(onset), Some(alarm)) =
@@ -178,10 +194,31 @@ fn early_alarm_chances(
             continue;
         };
         if tally.alarmed_before_deviation() {
-            out.entry(key).or_default().push(chance_within(&nominal, (alarm - onset + 1) as usize));
+            let frames = alarm - onset + 1;
+            out.entry(key).or_default().push(EarlyAlarm {
+                frames,
+                chance: chance_within(&nominal, frames as usize),
+                false_data_mean_deg: run.truth().map(|truth| {
+                    let sum: f64 = (onset..=alarm).map(|k| metrics::false_data_deg(run, truth, k as usize)).sum();
+                    sum / frames as f64
+                }),
+            });
         }
     }
     out
+}
+
+/// The mean over the frames of the nominal `runs` of `max_j |reported −
+/// truth|` (degrees): the encoder noise an early alarm's false data is read
+/// against. `None` without truth.
+fn clean_false_data_mean_deg(runs: &[&Run]) -> Option<f64> {
+    let sizes: Vec<f64> = runs
+        .iter()
+        .filter(|r| matches!(r.info().kind, RunKind::Nominal { .. }))
+        .filter_map(|r| r.truth().map(|truth| (r, truth)))
+        .flat_map(|(r, truth)| (0..r.len()).map(move |k| metrics::false_data_deg(r, truth, k)))
+        .collect();
+    (!sizes.is_empty()).then(|| sizes.iter().sum::<f64>() / sizes.len() as f64)
 }
 
 /// The share of windows of `length` consecutive frames of the `nominal`
@@ -207,13 +244,21 @@ fn chance_within(nominal: &[Vec<bool>], length: usize) -> f64 {
 fn attack_groups(
     runs: &[&Run],
     tallies: &[&RunTally],
-    early: &std::collections::BTreeMap<AttackGroup, Vec<f64>>,
+    early: &std::collections::BTreeMap<AttackGroup, Vec<EarlyAlarm>>,
 ) -> Vec<Value> {
     attack_summaries(runs, tallies)
         .into_iter()
         .map(|s| {
             let key: AttackGroup = (s.kind.clone(), s.profile.clone(), s.severity_cm.map(f64::to_bits));
-            let chances = early.get(&key).cloned().unwrap_or_default();
+            let early: Vec<Value> = early
+                .get(&key)
+                .map(|alarms| {
+                    alarms
+                        .iter()
+                        .map(|a| json!({"frames": a.frames, "chance": a.chance, "false_data_mean_deg": a.false_data_mean_deg}))
+                        .collect()
+                })
+                .unwrap_or_default();
             json!({
                 "type": s.kind, "profile": s.profile, "severity_cm": s.severity_cm, "runs": s.runs,
                 "detected_runs": s.detected_runs, "alarm_frequency": s.alarm_frequency,
@@ -221,7 +266,7 @@ fn attack_groups(
                 "detection_delay_frames": s.detection_delay_frames,
                 "detected_in_deviation_runs": s.detected_in_deviation_runs,
                 "alarmed_before_deviation_runs": s.alarmed_before_deviation_runs,
-                "early_alarm_chances": chances,
+                "early_alarms": early,
                 "deviation_delay_frames": s.deviation_delay_frames,
             })
         })
@@ -428,14 +473,21 @@ fn done_criteria(md: &mut String, r: &Value, method: &str) {
             a["severity_cm"].as_f64().map_or(String::new(), |s| format!(" {s} cm"))
         );
         let early = a["alarmed_before_deviation_runs"].as_u64().unwrap_or(0);
-        let chances: Vec<String> = a["early_alarm_chances"]
-            .as_array()
-            .map(|c| c.iter().filter_map(Value::as_f64).map(|p| format!("{p:.3}")).collect())
-            .unwrap_or_default();
+        let deg = |v: &Value| v.as_f64().map_or("-".into(), |x| format!("{x:.4}"));
+        let describe = |e: &Value| {
+            let size =
+                e["false_data_mean_deg"].as_f64().map_or(String::new(), |d| format!(", mean false data {d:.4}°"));
+            format!("{} frames, chance {}{size}", e["frames"], num(&e["chance"]))
+        };
+        let alarms: Vec<String> =
+            a["early_alarms"].as_array().map(|v| v.iter().map(describe).collect()).unwrap_or_default();
         let early_note = if early > 0 {
+            let dataset = &r["dataset"];
             format!(
-                " ({early} more alarmed after the onset, before the deviation passed the false-data limit; chance of a nominal alarm that soon: {})",
-                chances.join(", ")
+                " ({early} more alarmed after the onset, before the deviation passed the false-data limit of {}°; mean on clean frames {}°: {})",
+                deg(&dataset["false_data_limit_deg"]),
+                deg(&dataset["clean_false_data_mean_deg"]),
+                alarms.join("; ")
             )
         } else {
             String::new()
