@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vistr_data::Mask;
+use vistr_data::{Mask, MaskCleanup};
 use vistr_tr::{GramAccumulator, MaskBasis, TensorRegression, TrSettings, project_all};
 
 use crate::error::{DetectError, Result};
@@ -153,6 +153,12 @@ impl TrainingRun {
     /// The number of frames.
     pub fn frames(&self) -> usize {
         self.masks.len()
+    }
+
+    /// The run with its masks cleaned as a stream would clean them
+    /// ([`MaskCleanup::clean_run`]).
+    pub fn cleaned(&self, cleanup: &MaskCleanup) -> Self {
+        Self { masks: cleanup.clean_run(&self.masks), ..self.clone() }
     }
 }
 

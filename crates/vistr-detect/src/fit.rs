@@ -184,8 +184,7 @@ impl DetectorSettings {
         let runs = if self.cleanup.is_none() {
             runs
         } else {
-            cleaned =
-                runs.par_iter().map(|r| TrainingRun { masks: self.cleanup.clean_run(&r.masks), ..r.clone() }).collect();
+            cleaned = runs.par_iter().map(|r| r.cleaned(&self.cleanup)).collect();
             &cleaned
         };
         let source = self.residual_source.unwrap_or_else(|| self.estimator.default_source());
@@ -275,7 +274,7 @@ impl DetectorSettings {
         let image = match (&self.image, &phased, &folds) {
             (Some(settings), Some(aligned), Some(folds)) => {
                 let masks: Vec<&[vistr_data::Mask]> = modelled_runs.iter().map(|(r, _)| r.masks.as_slice()).collect();
-                let fold_phases: Vec<Vec<Vec<usize>>> = folds.iter().map(|f| f.phases.clone()).collect();
+                let fold_phases: Vec<&[Vec<usize>]> = folds.iter().map(|f| f.phases.as_slice()).collect();
                 let fold_phase_counts: Vec<usize> = folds.iter().map(|f| f.count).collect();
                 let data = ImageFitData {
                     masks: &masks,

@@ -75,7 +75,7 @@ pub struct ImageFitData<'a> {
     /// Per run, each frame's phase along the deployed template.
     pub phases: &'a [Vec<usize>],
     /// `fold_phases[i][k]`: run `k`'s phases along the template fitted without run `i`.
-    pub fold_phases: &'a [Vec<Vec<usize>>],
+    pub fold_phases: &'a [&'a [Vec<usize>]],
     /// The number of phases of the deployed template.
     pub phase_count: usize,
     /// The number of phases of each leave-one-run-out template.

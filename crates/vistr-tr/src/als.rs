@@ -376,15 +376,7 @@ impl Moments {
         // N[(a, b), (r, s)] = c^r_a c^s_b.
         let outer =
             Mat::from_fn(q * q, terms * terms, |ab, rs| c[(rs / terms) * q + ab / q] * c[(rs % terms) * q + ab % q]);
-        let mut contracted = Mat::<f64>::zeros(p * p, terms * terms);
-        faer::linalg::matmul::matmul(
-            contracted.as_mut(),
-            Accum::Replace,
-            self.s_pq.as_ref(),
-            outer.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let contracted = product_seq(self.s_pq.as_ref(), outer.as_ref());
         let gram = Mat::from_fn(terms * p, terms * p, |ri, sk| {
             let (r, i, s, k) = (ri / p, ri % p, sk / p, sk % p);
             contracted[(i * p + k, r * terms + s)]
@@ -405,15 +397,7 @@ impl Moments {
         // M'[(i, k), (r, s)] = M[(r, i), (s, k)].
         let m_pq =
             Mat::from_fn(p * p, terms * terms, |ik, rs| m[((rs / terms) * p + ik / p, (rs % terms) * p + ik % p)]);
-        let mut contracted = Mat::<f64>::zeros(q * q, terms * terms);
-        faer::linalg::matmul::matmul(
-            contracted.as_mut(),
-            Accum::Replace,
-            self.s_pq.transpose(),
-            m_pq.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        let contracted = product_seq(self.s_pq.transpose(), m_pq.as_ref());
         let gram = Mat::from_fn(terms * q, terms * q, |ra, sb| {
             let (r, a, s, b) = (ra / q, ra % q, sb / q, sb % q);
             contracted[(a * q + b, r * terms + s)]
@@ -490,11 +474,16 @@ fn coefficients(c_h: &Mat<f64>, c: &[f64], terms: usize) -> Mat<f64> {
 
 /// Multiplies columns `start .. start + len` of `m` by `s`.
 fn scale_columns(m: &mut Mat<f64>, start: usize, len: usize, s: f64) {
-    for j in start..start + len {
-        for i in 0..m.nrows() {
-            m[(i, j)] *= s;
-        }
-    }
+    let mut block = m.as_mut().subcols_mut(start, len);
+    block *= faer::Scale(s);
+}
+
+/// `a b` on the calling thread: the moments engine's products are small and
+/// run once per sweep, where a thread pool costs more than it saves.
+fn product_seq(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Mat<f64> {
+    let mut out = Mat::<f64>::zeros(a.nrows(), b.ncols());
+    faer::linalg::matmul::matmul(out.as_mut(), Accum::Replace, a, b, 1.0, Par::Seq);
+    out
 }
 
 /// A slice as a column.

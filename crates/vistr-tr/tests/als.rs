@@ -97,16 +97,7 @@ fn objective_never_increases() {
                 terms: 1,
             };
             let model = settings.fit(&masks, &angles, 3).unwrap();
-            let objective = &model.report().objective;
-            assert!(objective.len() > 5, "too few sweeps to test: {}", objective.len());
-            for (k, pair) in objective.windows(2).enumerate() {
-                assert!(
-                    pair[1] <= pair[0] * (1.0 + 1e-12) + 1e-12,
-                    "ridge {ridge}: sweep {k}: {} -> {}",
-                    pair[0],
-                    pair[1]
-                );
-            }
+            common::assert_never_increases(&model.report().objective, &format!("ridge {ridge}"));
         }
     }
 }

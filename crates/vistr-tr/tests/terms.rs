@@ -133,16 +133,7 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
         let moments = arm_settings(ridge, 1024, 200, 3).fit(&masks, &angles, 3).unwrap();
         let frames = arm_settings(ridge, 0, 200, 3).fit(&masks, &angles, 3).unwrap();
         for model in [&moments, &frames] {
-            let objective = &model.report().objective;
-            assert!(objective.len() > 5, "too few sweeps to test: {}", objective.len());
-            for (k, pair) in objective.windows(2).enumerate() {
-                assert!(
-                    pair[1] <= pair[0] * (1.0 + 1e-12) + 1e-12,
-                    "ridge {ridge}: sweep {k}: {} -> {}",
-                    pair[0],
-                    pair[1]
-                );
-            }
+            common::assert_never_increases(&model.report().objective, &format!("ridge {ridge}"));
         }
         assert_eq!(moments.report().iterations, frames.report().iterations, "ridge {ridge}");
         for (a, b) in moments.report().objective.iter().zip(&frames.report().objective) {

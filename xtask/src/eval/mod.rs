@@ -238,8 +238,7 @@ fn fit_estimators(
     });
 
     let t = Instant::now();
-    let cleaned: Vec<TrainingRun> =
-        runs.iter().map(|r| TrainingRun { masks: EVAL_CLEANUP.clean_run(&r.masks), ..r.clone() }).collect();
+    let cleaned: Vec<TrainingRun> = runs.iter().map(|r| r.cleaned(&EVAL_CLEANUP)).collect();
     let fit = fit_estimator("TR on cleaned masks", &EstimatorSettings::default(), &cleaned, j)?;
     let seconds = t.elapsed().as_secs_f64();
     timings.push(("tr_clean_cross_fit", seconds));

@@ -33,3 +33,13 @@ pub fn random_masks(rng: &mut Rng, n: usize, h: usize, w: usize) -> Vec<Mask> {
         })
         .collect()
 }
+
+/// Asserts that an ALS objective never increases from sweep to sweep (to
+/// rounding), over enough sweeps to mean something; `label` names the case.
+#[track_caller]
+pub fn assert_never_increases(objective: &[f64], label: &str) {
+    assert!(objective.len() > 5, "too few sweeps to test: {}", objective.len());
+    for (k, pair) in objective.windows(2).enumerate() {
+        assert!(pair[1] <= pair[0] * (1.0 + 1e-12) + 1e-12, "{label}: sweep {k}: {} -> {}", pair[0], pair[1]);
+    }
+}
