@@ -161,7 +161,7 @@ const CHUNK: usize = 512;
 /// Per detector, the statistics of every frame of `run` (`None` where
 /// degraded): each mask is decoded once for all detectors.
 fn statistics(detectors: &[&Detector], run: &Run) -> Result<Vec<Vec<Option<f64>>>, String> {
-    let mut streams = detectors.iter().map(|d| d.stream()).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let mut streams = detectors.iter().map(|d| d.stream()).collect::<Vec<_>>();
     let mut out: Vec<Vec<Option<f64>>> = vec![Vec::with_capacity(run.len()); detectors.len()];
     for start in (0..run.len()).step_by(CHUNK) {
         let frames: Vec<usize> = (start..(start + CHUNK).min(run.len())).collect();

@@ -84,8 +84,9 @@ impl MaskCleanup {
     }
 }
 
-/// The state of a [`MaskCleanup`] along one stream: the last raw frames.
-#[derive(Clone, Debug)]
+/// The state of a [`MaskCleanup`] along one stream: the last raw frames
+/// (serializable, so a stream's state can be checkpointed).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MaskCleaner {
     cleanup: MaskCleanup,
     recent: VecDeque<Mask>,

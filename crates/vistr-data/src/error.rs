@@ -107,6 +107,14 @@ impl DataError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: io::Error) -> Self {
         Self::Io { path: path.into(), source }
     }
+
+    /// A model-file error about bytes in memory, re-pointed at the file they were for.
+    pub(crate) fn at(self, file: &std::path::Path) -> Self {
+        match self {
+            Self::ModelFile { message, .. } => Self::ModelFile { path: file.to_path_buf(), message },
+            other => other,
+        }
+    }
 }
 
 /// Shorthand for results of this crate.

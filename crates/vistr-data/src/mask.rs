@@ -2,6 +2,8 @@
 
 use std::fmt;
 
+use serde::{Deserialize, Serialize};
+
 /// A binary foreground mask of `height` x `width` pixels, bit-packed.
 ///
 /// Row `r` occupies `words_per_row = ceil(width / 64)` consecutive `u64` words;
@@ -10,7 +12,11 @@ use std::fmt;
 /// popcounts and comparisons can work on whole words.
 ///
 /// A 480 x 640 mask takes 38,400 bytes, against 2.4 MB as dense `f64`.
-#[derive(Clone, PartialEq, Eq, Hash)]
+/// Serialized as its size and packed words; a deserialized mask is checked
+/// like [`Mask::from_words`] (a wrong word count or a set padding bit is an
+/// error, not a panic).
+#[derive(Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "PackedMask", into = "PackedMask")]
 pub struct Mask {
     height: usize,
     width: usize,
@@ -61,15 +67,22 @@ impl Mask {
     /// If `words` has the wrong length or sets a padding bit past `width`.
     #[track_caller]
     pub fn from_words(height: usize, width: usize, words: Vec<u64>) -> Self {
+        Self::try_from_words(height, width, words).unwrap_or_else(|message| panic!("{message}"))
+    }
+
+    /// [`Mask::from_words`] without the panics.
+    fn try_from_words(height: usize, width: usize, words: Vec<u64>) -> Result<Self, String> {
         let words_per_row = width.div_ceil(64);
-        assert_eq!(words.len(), height * words_per_row, "{} words for a {height} x {width} mask", words.len());
+        let expected = height.checked_mul(words_per_row).ok_or("mask size overflows")?;
+        if words.len() != expected {
+            return Err(format!("{} words for a {height} x {width} mask, expected {expected}", words.len()));
+        }
         let mask = Self { height, width, words_per_row, words };
         let padding = mask.padding_mask();
-        assert!(
-            padding == 0 || (0..height).all(|row| mask.row_words(row)[words_per_row - 1] & padding == 0),
-            "padding bits past column {width} must be zero"
-        );
-        mask
+        if padding != 0 && (0..height).any(|row| mask.row_words(row)[words_per_row - 1] & padding != 0) {
+            return Err(format!("padding bits past column {width} must be zero"));
+        }
+        Ok(mask)
     }
 
     /// Bits of a row's last word that lie past `width`.
@@ -195,6 +208,28 @@ impl Mask {
     }
 }
 
+/// A mask as stored: its size and packed words.
+#[derive(Serialize, Deserialize)]
+struct PackedMask {
+    height: usize,
+    width: usize,
+    words: Vec<u64>,
+}
+
+impl From<Mask> for PackedMask {
+    fn from(mask: Mask) -> Self {
+        Self { height: mask.height, width: mask.width, words: mask.words }
+    }
+}
+
+impl TryFrom<PackedMask> for Mask {
+    type Error = String;
+
+    fn try_from(packed: PackedMask) -> Result<Self, String> {
+        Mask::try_from_words(packed.height, packed.width, packed.words)
+    }
+}
+
 impl fmt::Debug for Mask {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("Mask")
@@ -265,6 +300,23 @@ mod tests {
         let mask = Mask::from_fn(4, 70, |_, _| true);
         assert_eq!(mask.count_ones(), 4 * 70);
         assert_eq!(mask.row_words(2)[1], (1u64 << 6) - 1);
+    }
+
+    #[test]
+    fn masks_round_trip_through_serde_and_bad_words_are_refused() {
+        let mask = sample(5, 70);
+        let config = bincode::config::standard();
+        let bytes = bincode::serde::encode_to_vec(&mask, config).unwrap();
+        let (back, _): (Mask, usize) = bincode::serde::decode_from_slice(&bytes, config).unwrap();
+        assert_eq!(back, mask);
+        let bad = PackedMask { height: 1, width: 70, words: vec![0, 1 << 63] };
+        let bytes = bincode::serde::encode_to_vec(&bad, config).unwrap();
+        let error = bincode::serde::decode_from_slice::<Mask, _>(&bytes, config).unwrap_err().to_string();
+        assert!(error.contains("padding bits past column 70"), "{error}");
+        let short = PackedMask { height: 2, width: 70, words: vec![0; 3] };
+        let bytes = bincode::serde::encode_to_vec(&short, config).unwrap();
+        let error = bincode::serde::decode_from_slice::<Mask, _>(&bytes, config).unwrap_err().to_string();
+        assert!(error.contains("3 words for a 2 x 70 mask, expected 4"), "{error}");
     }
 
     #[test]

@@ -28,10 +28,18 @@ fn config() -> bincode::config::Configuration {
 /// If serialization or the write fails; the old file, if any, is then left as it was.
 pub fn save<T: Serialize>(path: impl AsRef<Path>, kind: &str, version: u32, value: &T) -> Result<()> {
     let path = path.as_ref();
-    let model_error = |message: String| DataError::ModelFile { path: path.to_path_buf(), message };
-    let payload = bincode::serde::encode_to_vec(value, config())
-        .map_err(|e| model_error(format!("cannot encode the model: {e}")))?;
-    let kind_len = u16::try_from(kind.len()).map_err(|_| model_error("model kind name too long".into()))?;
+    let bytes = to_bytes(kind, version, value).map_err(|e| e.at(path))?;
+    write_atomically(path, &bytes)
+}
+
+/// `value` as the bytes of a model file of `kind` at payload `version` (what [`save`]
+/// writes), for state kept elsewhere than in a file (a checkpoint sent over a network, say).
+///
+/// # Errors
+/// If `value` does not serialize or `kind` is longer than 65,535 bytes.
+pub fn to_bytes<T: Serialize>(kind: &str, version: u32, value: &T) -> Result<Vec<u8>> {
+    let payload = encode_payload(value)?;
+    let kind_len = u16::try_from(kind.len()).map_err(|_| in_memory("model kind name too long".into()))?;
     let mut bytes = Vec::with_capacity(payload.len() + 64);
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&CONTAINER_VERSION.to_le_bytes());
@@ -41,7 +49,36 @@ pub fn save<T: Serialize>(path: impl AsRef<Path>, kind: &str, version: u32, valu
     bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
     bytes.extend_from_slice(&payload);
-    write_atomically(path, &bytes)
+    Ok(bytes)
+}
+
+/// Decodes bytes made by [`to_bytes`]; errors name `origin` (a file, or a label such as
+/// `"<checkpoint>"`).
+///
+/// # Errors
+/// As [`load`].
+pub fn from_bytes<T: DeserializeOwned>(origin: impl AsRef<Path>, bytes: &[u8], kind: &str, version: u32) -> Result<T> {
+    decode(origin.as_ref(), bytes, kind, version)
+}
+
+/// The CRC-32 and length of `value`'s payload: what identifies a model's content (two
+/// values with the same payload are the same model), e.g. to bind state to the model it
+/// was computed with.
+///
+/// # Errors
+/// If `value` does not serialize.
+pub fn fingerprint<T: Serialize>(value: &T) -> Result<(u32, u64)> {
+    let payload = encode_payload(value)?;
+    Ok((crc32fast::hash(&payload), payload.len() as u64))
+}
+
+fn encode_payload<T: Serialize>(value: &T) -> Result<Vec<u8>> {
+    bincode::serde::encode_to_vec(value, config()).map_err(|e| in_memory(format!("cannot encode the model: {e}")))
+}
+
+/// An error about bytes not (yet) tied to a file.
+fn in_memory(message: String) -> DataError {
+    DataError::ModelFile { path: "<in memory>".into(), message }
 }
 
 /// Loads a model of `kind` at payload `version` from `path`.

@@ -39,7 +39,7 @@ fn bench_stream(c: &mut Criterion) {
     for (name, detector) in [("stream_cycle/480x640", &detector), ("stream_cycle_default/480x640", &default)] {
         group.bench_function(name, |b| {
             b.iter(|| {
-                let mut stream = detector.stream().expect("stream");
+                let mut stream = detector.stream();
                 let mut alarms = 0usize;
                 for (t, mask) in masks.iter().enumerate() {
                     let reported = &angles[t * j..(t + 1) * j];

@@ -80,7 +80,7 @@ fn simulate(rule: Accumulation, clip: Clip, noise: Noise, delta: f64, top: f64, 
                             *x = scale * z;
                         }
                         e[0] += delta;
-                        let statistic = acc.update(&e, 1.0, &sigma_inverse, &mut parts);
+                        let statistic = acc.update(&e, &sigma_inverse, &mut parts);
                         if statistic > best {
                             best = statistic;
                             records.push((statistic, t));

@@ -15,7 +15,7 @@ use vistr_detect::{Detector, DetectorParts, FrameInput, RunTally, attack_summari
 
 fn tally(detector: &Detector, run: &Run, limit: Option<f64>) -> RunTally {
     let mut t = RunTally::of_run(run);
-    let mut stream = detector.stream().expect("a stream");
+    let mut stream = detector.stream();
     for (k, mask) in run.masks().enumerate() {
         let mask = mask.expect("a readable mask");
         let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s: run.times()[k] });

@@ -32,7 +32,7 @@
 //! [`Accumulation::start_with`] and [`Clip::Off`]) gives the textbook form.
 //!
 //! **Checked against published ARL tables** (`tests/arl.rs`; the tables are
-//! in `docs/detector.md`): by Monte Carlo through this accumulator, unclipped,
+//! in `docs/measurements/2026-12-17-arl-tables.md`): by Monte Carlo through this accumulator, unclipped,
 //! the MEWMA's average run lengths agree within 3 Monte Carlo standard errors
 //! with Rigdon's integral equations and with the tables of Runger & Prabhu
 //! (1996), Molnau et al. (2001) and Prabhu & Runger (1997), up to those
@@ -122,7 +122,7 @@ impl Accumulation {
 /// Kept out of [`Accumulation`] on purpose: the model file stores the
 /// `Accumulation`, and the detector always clips; the unclipped form is for
 /// checking the accumulators against the literature and measuring the clip.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Clip {
     /// Huber: an innovation longer than `2√J` (Mahalanobis norm, `J` the
     /// dimension) is shortened to that length before it is accumulated
@@ -133,7 +133,7 @@ pub enum Clip {
 }
 
 /// The running state of an [`Accumulation`] (fixed size).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Accumulator {
     rule: Accumulation,
     clip: Clip,
@@ -145,17 +145,17 @@ pub struct Accumulator {
 }
 
 impl Accumulator {
-    /// Takes frame `t`'s innovation `e = r_t − m̂_t` with predictive factor
-    /// `omega` (covariance `omega · Σ`), and returns the tested statistic;
-    /// `contributions` receives its additive per-joint parts. `sigma_inverse`
+    /// Takes frame `t`'s standardized innovation `u` (covariance `Σ` under the model:
+    /// the stream divides `r_t − m̂_t` by the predictive sd), and returns the tested
+    /// statistic; `contributions` receives its additive per-joint parts. `sigma_inverse`
     /// is `Σ⁻¹`, `J x J` row-major.
-    pub fn update(&mut self, e: &[f64], omega: f64, sigma_inverse: &[f64], contributions: &mut [f64]) -> f64 {
+    pub fn update(&mut self, e: &[f64], sigma_inverse: &[f64], contributions: &mut [f64]) -> f64 {
         let j = e.len();
         // Huber: accumulated innovations are at most 2√J long (module docs).
         let clip = match (self.rule, self.clip) {
             (Accumulation::PerFrame, _) | (_, Clip::Off) => 1.0,
             (_, Clip::Huber) => {
-                let length = (quadratic(e, sigma_inverse) / omega).max(0.0).sqrt();
+                let length = quadratic(e, sigma_inverse).max(0.0).sqrt();
                 let limit = 2.0 * (j as f64).sqrt();
                 if length > limit { limit / length } else { 1.0 }
             }
@@ -165,19 +165,17 @@ impl Accumulator {
                 for (s, x) in self.state.iter_mut().zip(e) {
                     *s = *x;
                 }
-                (&self.state, 1.0 / omega)
+                (&self.state, 1.0)
             }
             Accumulation::Mewma { lambda } => {
-                let root = omega.sqrt();
                 for (s, x) in self.state.iter_mut().zip(e) {
-                    *s = (1.0 - lambda) * *s + lambda * clip * x / root;
+                    *s = (1.0 - lambda) * *s + lambda * clip * x;
                 }
                 (&self.state, (2.0 - lambda) / lambda)
             }
             Accumulation::Cusum { k } => {
-                let root = omega.sqrt();
                 for (s, x) in self.state.iter_mut().zip(e) {
-                    *s += clip * x / root;
+                    *s += clip * x;
                 }
                 let c = quadratic(&self.state, sigma_inverse).max(0.0).sqrt();
                 let keep = if c <= k { 0.0 } else { 1.0 - k / c };
@@ -185,10 +183,9 @@ impl Accumulator {
                 (&self.state, 1.0)
             }
             Accumulation::Glr { window } => {
-                let root = omega.sqrt();
                 let slot = self.seen % window;
                 for (h, x) in self.history[slot * j..(slot + 1) * j].iter_mut().zip(e) {
-                    *h = clip * x / root;
+                    *h = clip * x;
                 }
                 self.seen += 1;
                 // Sums of the last k innovations, newest first; keep the best k.
@@ -250,15 +247,15 @@ mod tests {
         let sigma_inverse = [2.0, 0.5, 0.5, 1.0];
         let mut acc = Accumulation::PerFrame.start(2);
         let mut parts = [0.0; 2];
-        let g = acc.update(&[1.0, -2.0], 0.5, &sigma_inverse, &mut parts);
-        // eᵀ Σ⁻¹ e / Ω = (2·1 − 2·0.5·2 + 1·4) / 0.5
-        assert!((g - 8.0).abs() < 1e-12);
+        let g = acc.update(&[1.0, -2.0], &sigma_inverse, &mut parts);
+        // uᵀ Σ⁻¹ u = 2·1 − 2·0.5·2 + 1·4
+        assert!((g - 4.0).abs() < 1e-12);
         assert!((parts[0] + parts[1] - g).abs() < 1e-12);
     }
 
     #[test]
     fn mewma_is_chi2_j_at_stationarity_for_independent_innovations() {
-        // Σ = diag(1, 4), Ω = 2: u = e/√2 has covariance Σ.
+        // Σ = diag(1, 4).
         let sigma_inverse = [1.0, 0.0, 0.0, 0.25];
         let mut next = normals(7);
         for lambda in [0.05, 0.2] {
@@ -266,8 +263,8 @@ mod tests {
             let mut parts = [0.0; 2];
             let (mut sum, mut above, mut n) = (0.0, 0usize, 0usize);
             for t in 0..200_000 {
-                let e = [2f64.sqrt() * next(), 2.0 * 2f64.sqrt() * next()];
-                let t2 = acc.update(&e, 2.0, &sigma_inverse, &mut parts);
+                let e = [next(), 2.0 * next()];
+                let t2 = acc.update(&e, &sigma_inverse, &mut parts);
                 if t > 1_000 {
                     sum += t2;
                     above += usize::from(t2 > 5.991); // the 0.95 quantile of χ²_2
@@ -291,8 +288,8 @@ mod tests {
         // A shift of half a standard deviation, for 2,000 frames.
         for _ in 0..2_000 {
             let e = [0.5 + next()];
-            g_mean += per_frame.update(&e, 1.0, &sigma_inverse, &mut parts) / 2_000.0;
-            t2_mean += mewma.update(&e, 1.0, &sigma_inverse, &mut parts) / 2_000.0;
+            g_mean += per_frame.update(&e, &sigma_inverse, &mut parts) / 2_000.0;
+            t2_mean += mewma.update(&e, &sigma_inverse, &mut parts) / 2_000.0;
         }
         // In control both have mean 1 (χ²_1); the shift adds 0.25 to g_t and
         // (2 − λ)/λ · 0.25 ≈ 9.75 to T².
@@ -307,12 +304,12 @@ mod tests {
         let mut parts = [0.0; 2];
         // Innovations below k leave nothing.
         for _ in 0..10 {
-            assert!(cusum.update(&[0.3, -0.2], 1.0, &sigma_inverse, &mut parts).abs() < 1e-15);
+            assert!(cusum.update(&[0.3, -0.2], &sigma_inverse, &mut parts).abs() < 1e-15);
         }
         // A steady shift of 1 along the first joint: ‖S‖ grows by 1 − k = 0.5 a frame.
         let mut norms = Vec::new();
         for _ in 0..6 {
-            norms.push(cusum.update(&[1.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt());
+            norms.push(cusum.update(&[1.0, 0.0], &sigma_inverse, &mut parts).sqrt());
         }
         for (t, n) in norms.iter().enumerate() {
             assert!((n - 0.5 * (t + 1) as f64).abs() < 1e-12, "frame {t}: {n}");
@@ -320,7 +317,7 @@ mod tests {
         assert!(parts[1].abs() < 1e-12 && parts[0] > 0.0, "the shifted joint carries it: {parts:?}");
         // Without the shift it drains by k a frame: from 3 to 0 in 6 frames.
         for t in 0..6 {
-            let n = cusum.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt();
+            let n = cusum.update(&[0.0, 0.0], &sigma_inverse, &mut parts).sqrt();
             assert!((n - (2.5 - 0.5 * t as f64)).abs() < 1e-12, "draining frame {t}: {n}");
         }
     }
@@ -333,22 +330,22 @@ mod tests {
         let (k, limit) = (0.5, 2.0 * 2f64.sqrt());
         let mut parts = [0.0; 2];
         let rule = Accumulation::Cusum { k };
-        let clipped = rule.start(2).update(&[10.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt();
+        let clipped = rule.start(2).update(&[10.0, 0.0], &sigma_inverse, &mut parts).sqrt();
         assert!((clipped - (limit - k)).abs() < 1e-12, "{clipped}");
         assert_eq!(rule.start(2), rule.start_with(2, Clip::Huber));
-        let unclipped = rule.start_unclipped(2).update(&[10.0, 0.0], 1.0, &sigma_inverse, &mut parts).sqrt();
+        let unclipped = rule.start_unclipped(2).update(&[10.0, 0.0], &sigma_inverse, &mut parts).sqrt();
         assert!((unclipped - (10.0 - k)).abs() < 1e-12, "{unclipped}");
         // The same for the MEWMA: T² = (2 − λ)/λ · λ² u² = λ (2 − λ) u².
         let lambda = 0.1;
         let rule = Accumulation::Mewma { lambda };
-        let clipped = rule.start(2).update(&[10.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+        let clipped = rule.start(2).update(&[10.0, 0.0], &sigma_inverse, &mut parts);
         assert!((clipped - lambda * (2.0 - lambda) * limit * limit).abs() < 1e-12, "{clipped}");
-        let unclipped = rule.start_unclipped(2).update(&[10.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+        let unclipped = rule.start_unclipped(2).update(&[10.0, 0.0], &sigma_inverse, &mut parts);
         assert!((unclipped - lambda * (2.0 - lambda) * 100.0).abs() < 1e-12, "{unclipped}");
         // Innovations inside the limit are untouched either way.
         let (a, b) = (
-            rule.start(2).update(&[1.0, -2.0], 1.0, &sigma_inverse, &mut parts),
-            rule.start_unclipped(2).update(&[1.0, -2.0], 1.0, &sigma_inverse, &mut parts),
+            rule.start(2).update(&[1.0, -2.0], &sigma_inverse, &mut parts),
+            rule.start_unclipped(2).update(&[1.0, -2.0], &sigma_inverse, &mut parts),
         );
         assert!((a - b).abs() < 1e-15, "{a} vs {b}");
     }
@@ -373,11 +370,11 @@ mod tests {
         // Ten zero innovations, then five of (1, 0): the best onset is five
         // frames back, k ū² = 5 · 1 = 5, all of it on joint 0.
         for _ in 0..10 {
-            assert!(glr.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts).abs() < 1e-15);
+            assert!(glr.update(&[0.0, 0.0], &sigma_inverse, &mut parts).abs() < 1e-15);
         }
         let mut g = 0.0;
         for _ in 0..5 {
-            g = glr.update(&[1.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+            g = glr.update(&[1.0, 0.0], &sigma_inverse, &mut parts);
         }
         assert!((g - 5.0).abs() < 1e-12, "{g}");
         assert!((parts[0] - 5.0).abs() < 1e-12 && parts[1].abs() < 1e-12, "{parts:?}");
@@ -386,12 +383,12 @@ mod tests {
         let mut next = normals(11);
         let (mut sum, n) = (0.0, 50_000);
         for _ in 0..n {
-            sum += one.update(&[next(), next()], 1.0, &sigma_inverse, &mut parts);
+            sum += one.update(&[next(), next()], &sigma_inverse, &mut parts);
         }
         assert!((sum / n as f64 - 2.0).abs() < 0.05, "{}", sum / n as f64);
         // It forgets a shift older than its window.
         for _ in 0..20 {
-            g = glr.update(&[0.0, 0.0], 1.0, &sigma_inverse, &mut parts);
+            g = glr.update(&[0.0, 0.0], &sigma_inverse, &mut parts);
         }
         assert!(g.abs() < 1e-12, "{g}");
     }

@@ -181,7 +181,7 @@ pub(crate) fn threshold(
             for _ in 0..settings.cycles {
                 let cycle = generator.sample(&mut rng);
                 for u in scorer.innovations(&cycle)?.chunks_exact(j) {
-                    statistics.push(accumulator.update(u, 1.0, scorer.metric(), &mut parts));
+                    statistics.push(accumulator.update(u, scorer.metric(), &mut parts));
                 }
             }
             statistics.sort_by(f64::total_cmp);

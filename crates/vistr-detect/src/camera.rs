@@ -17,7 +17,8 @@
 //!   mask under integer shifts is sharply peaked at the shift the camera moved by, so a
 //!   bumped camera is found to the pixel, and each detector stream shifts its masks back.
 //!
-//! docs/detector.md ("Camera faults") has the measurements behind the defaults.
+//! docs/detector.md ("Camera faults") says why; docs/measurements/2026-12-17-eval-seed0.md
+//! has the measurements behind the defaults.
 
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
@@ -329,7 +330,7 @@ pub struct EdgeSample {
 }
 
 /// What the base's rim says about a frame ([`CameraTemplate::rim`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Rim {
     dx: Option<f64>,
     dy: Option<f64>,
@@ -775,7 +776,7 @@ pub(crate) struct CameraCheck {
 }
 
 /// One stream's camera state: the registration in force and a move being established.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub(crate) struct CameraStream {
     /// The camera's image moved by this since the fit: masks are moved back by it.
     registered: (i32, i32),

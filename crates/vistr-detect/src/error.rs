@@ -44,6 +44,30 @@ pub enum DetectError {
         /// What disagrees.
         reason: String,
     },
+    /// A model file written by an older (or newer) build, whose parts this build does not read.
+    #[error(
+        "{path}: a detector of model version {version}; this build (vistr-detect {}) reads version {reads}: refit it with this build (`vistr fit`)",
+        env!("CARGO_PKG_VERSION")
+    )]
+    ModelVersion {
+        /// The file.
+        path: PathBuf,
+        /// The version it holds.
+        version: u32,
+        /// The version this build reads.
+        reads: u32,
+    },
+    /// A stream checkpoint was taken on another model than the one it is resumed on.
+    #[error("the checkpoint was taken on another model ({checkpoint}) than this detector ({model})")]
+    CheckpointOfAnotherModel {
+        /// The model the checkpoint was taken on.
+        checkpoint: crate::fingerprint::ModelFingerprint,
+        /// The detector it was to be resumed on.
+        model: crate::fingerprint::ModelFingerprint,
+    },
+    /// A stream checkpoint decoded but does not fit its model.
+    #[error("the checkpoint does not fit its model: {0}")]
+    Checkpoint(String),
 }
 
 /// `Result` with [`DetectError`].

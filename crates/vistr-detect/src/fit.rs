@@ -31,14 +31,15 @@ use crate::accumulate::Accumulation;
 use crate::bootstrap::{self, BootstrapSettings, CycleScorer};
 use crate::camera::CameraSettings;
 use crate::cycle::CycleModel;
-use crate::detector::{Detector, DetectorParts, ModelInfo, Predicted, standardized};
+use crate::detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
 use crate::error::{DetectError, Result};
 use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
 use crate::generator::GeneratorSettings;
 use crate::image_channel::{ImageChannelSettings, ImageFitData};
 use crate::metrics::estimate_errors_deg;
 use crate::phase::PhaseTemplate;
-use crate::residuals::{Prototype, ResidualFit, ResidualKind, Residuals};
+use crate::predictor::{ResidualPredictor, standardized};
+use crate::residuals::{ResidualFit, ResidualKind, Residuals};
 use crate::summary::FitSummary;
 use crate::threshold::{Threshold, ThresholdRule};
 
@@ -257,15 +258,16 @@ impl DetectorSettings {
             ThresholdRule::Bootstrap => {
                 // The generator is fitted on the cycles the residual model was fitted on.
                 let generator = self.generator.fit(cycles)?;
-                let deployed = model.prototype()?;
+                let deployed = model.predictor()?;
                 let refit = |simulated: &[Mat<f64>]| -> Result<Box<dyn CycleScorer>> {
                     // The MVGP keeps its kernel (and so its predictive weights);
                     // every other part of every model is refitted as in the fit.
-                    if let (Residuals::Mvgp { model, config }, Prototype::Mvgp(predictor)) = (&model, &deployed) {
+                    if let (Residuals::Mvgp { model, config }, ResidualPredictor::Mvgp(predictor)) = (&model, &deployed)
+                    {
                         let refitted = model.with_kernel_held(simulated)?;
                         let predictor = predictor.sharing_weights(&refitted, config)?;
                         let residuals = Residuals::Mvgp { model: refitted, config: *config };
-                        return Ok(Box::new(ResidualScorer::with(residuals, Prototype::Mvgp(predictor))?));
+                        return Ok(Box::new(ResidualScorer::with(residuals, ResidualPredictor::Mvgp(predictor))?));
                     }
                     let data = ResidualFit {
                         unified: simulated,
@@ -310,13 +312,7 @@ impl DetectorSettings {
                     if self.threshold == ThresholdRule::Bootstrap { ThresholdRule::Calibrated } else { self.threshold };
                 Some(settings.fit(&data, rule, alpha)?)
             }
-            (Some(_), _, _) => {
-                return Err(DetectError::InvalidSetting {
-                    name: "image",
-                    value: self.residuals.name().to_string(),
-                    reason: "the image channel is indexed by the phase tracked from vision: it needs the phase-indexed residual model",
-                });
-            }
+            (Some(_), _, _) => unreachable!("DetectorSettings::check refuses an image channel without phase residuals"),
             (None, _, _) => None,
         };
         let calibrated = t0.elapsed().as_secs_f64();
@@ -362,8 +358,12 @@ impl DetectorSettings {
             residuals: model,
             accumulation: self.accumulation,
             threshold,
-            cycle,
-            phase: phased.map(|aligned| aligned.template),
+            phase: match phased {
+                Some(aligned) => {
+                    PhaseSource::Vision { template: aligned.template, nominal_length: cycle.nominal_length }
+                }
+                None => PhaseSource::FrameCount(cycle),
+            },
             image,
             cleanup: self.cleanup,
             plausible_pixels,
@@ -385,6 +385,14 @@ impl DetectorSettings {
                 name: "accumulation",
                 value: format!("{:?}", self.accumulation),
                 reason: "MEWMA lambda must lie in (0, 1], CUSUM k must be finite and >= 0, the GLR window >= 1",
+            });
+        }
+        if self.image.is_some() && self.residuals != ResidualKind::Phase {
+            // Refused before any data is read (the fit would refuse it only at the end).
+            return Err(DetectError::InvalidSetting {
+                name: "image",
+                value: self.residuals.name().to_string(),
+                reason: "the image channel is indexed by the phase tracked from vision: it needs the phase-indexed residual model",
             });
         }
         let (lo, hi) = self.plausible_pixels;
@@ -472,7 +480,7 @@ impl DetectorSettings {
         let mut statistics = Vec::new();
         for (innovations, correlation_inverse) in &per_run {
             for u in innovations.chunks_exact(j) {
-                statistics.push(accumulator.update(u, 1.0, correlation_inverse, &mut parts));
+                statistics.push(accumulator.update(u, correlation_inverse, &mut parts));
             }
         }
         Ok(statistics)
@@ -481,22 +489,21 @@ impl DetectorSettings {
 
 /// A fitted residual model scoring a run or a simulated cycle frame by frame.
 struct ResidualScorer {
-    model: Residuals,
-    prototype: Prototype,
+    prototype: ResidualPredictor,
     /// `C⁻¹`, the metric of its standardized innovations.
     metric: Vec<f64>,
 }
 
 impl ResidualScorer {
     fn new(model: Residuals) -> Result<Self> {
-        let prototype = model.prototype()?;
+        let prototype = model.predictor()?;
         Self::with(model, prototype)
     }
 
     /// With a predictor already built for `model`.
-    fn with(model: Residuals, prototype: Prototype) -> Result<Self> {
+    fn with(model: Residuals, prototype: ResidualPredictor) -> Result<Self> {
         let (metric, _) = model.correlation_inverse()?;
-        Ok(Self { model, prototype, metric })
+        Ok(Self { prototype, metric })
     }
 
     /// The standardized innovations of `rows` (`T × J`): the phase-indexed
@@ -504,21 +511,16 @@ impl ResidualScorer {
     /// their one-step predictor through the rows.
     fn score(&self, rows: &Mat<f64>, phases: Option<&[usize]>) -> Result<Vec<f64>> {
         let j = rows.ncols();
-        let mut predictor = self.prototype.fresh();
+        let mut predictor = self.prototype.clone();
+        predictor.restart();
         let mut innovations = Vec::with_capacity(rows.nrows() * j);
         let mut row = vec![0.0; j];
         for t in 0..rows.nrows() {
             for (c, x) in row.iter_mut().enumerate() {
                 *x = rows[(t, c)];
             }
-            let predicted = match &self.model {
-                Residuals::Phase { model, .. } => Predicted::at_phase(model, phases.map_or(t, |p| p[t])),
-                _ => {
-                    let prediction = predictor.predict()?;
-                    predictor.step(&row)?;
-                    Predicted::of(prediction)
-                }
-            };
+            let predicted = predictor.predict(phases.map_or(t, |p| p[t]))?;
+            predictor.observe(Some(&row))?;
             innovations.extend(standardized(&row, &predicted.mean, &predicted.sd));
         }
         Ok(innovations)

@@ -146,7 +146,7 @@ impl ImageChannelSettings {
         let mut statistics = Vec::new();
         for innovations in &per_run {
             for u in innovations.chunks_exact(k) {
-                statistics.push(accumulator.update(u, 1.0, &identity, &mut parts));
+                statistics.push(accumulator.update(u, &identity, &mut parts));
             }
         }
         let threshold = Threshold::choose(rule, alpha, k, &statistics)?;
@@ -251,7 +251,7 @@ pub(crate) struct ImageRuntime {
 }
 
 /// One stream's state in the channel.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct ImageStream {
     accumulator: Accumulator,
     coefficients: Vec<f64>,
@@ -274,7 +274,7 @@ impl ImageStream {
     ) -> Option<f64> {
         runtime.basis.project_into(mask, 0, &mut self.coefficients).ok()?;
         let u = standardized_frame(&channel.model, &self.coefficients, phase);
-        Some(self.accumulator.update(&u, 1.0, &runtime.identity, &mut self.parts))
+        Some(self.accumulator.update(&u, &runtime.identity, &mut self.parts))
     }
 
     /// Forgets the accumulated evidence (after a long gap).

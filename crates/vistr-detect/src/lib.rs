@@ -13,7 +13,11 @@
 //! | cycle boundaries from the vision estimate | [`cycle`] |
 //! | fitting a detector on nominal runs | [`fit`] |
 //! | a frame in, a report out | [`frame`] |
-//! | the detector and its online stream | [`detector`] |
+//! | the fitted detector and its parts | [`detector`] |
+//! | the residual's one-step predictive at a frame's phase (private) | `predictor` |
+//! | the online stream: validate, estimate, score, accumulate, fuse | [`stream`] |
+//! | checkpoints of a stream, resumed exactly | [`checkpoint`] |
+//! | what identifies a model's content | [`fingerprint`] |
 //! | model files | [`store`] |
 //! | false-alarm rate, alarm frequency, delay | [`metrics`] |
 //! | the cycle phase from vision (online alignment to a template) | [`phase`] |
@@ -25,38 +29,45 @@
 pub mod accumulate;
 pub mod bootstrap;
 pub mod camera;
+pub mod checkpoint;
 pub mod cycle;
 pub mod detector;
 pub mod error;
 pub mod estimator;
+pub mod fingerprint;
 pub mod fit;
 pub mod frame;
 pub mod generator;
 pub mod image_channel;
 pub mod metrics;
 pub mod phase;
+mod predictor;
 mod quantile;
 mod recent;
 pub mod residuals;
 pub mod stealth;
 pub mod store;
+pub mod stream;
 pub mod summary;
 pub mod threshold;
 
 pub use accumulate::Accumulation;
 pub use bootstrap::{BootstrapSettings, BootstrapSummary};
 pub use camera::{CameraSettings, CameraTemplate};
+pub use checkpoint::{STREAM_KIND, STREAM_VERSION};
 pub use cycle::CycleModel;
-pub use detector::{Detector, DetectorParts, DetectorStream, ModelInfo};
+pub use detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
 pub use error::{DetectError, Result};
 pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
+pub use fingerprint::ModelFingerprint;
 pub use fit::{DetectorSettings, FitStage, RECOMMENDED_TERMS};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use generator::{CycleGenerator, GeneratorSettings};
 pub use image_channel::{ImageChannel, ImageChannelSettings};
 pub use metrics::{AttackSummary, CameraTally, FaultTally, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 pub use phase::{PhaseTemplate, PhaseTracker};
-pub use residuals::{Prototype, ResidualFit, ResidualKind, Residuals};
+pub use residuals::{ResidualFit, ResidualKind, Residuals};
 pub use store::{MODEL_KIND, MODEL_VERSION};
+pub use stream::DetectorStream;
 pub use summary::FitSummary;
 pub use threshold::{Calibration, Threshold, ThresholdRule};

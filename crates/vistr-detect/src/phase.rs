@@ -128,7 +128,7 @@ const BEHIND: usize = 16;
 const AHEAD: usize = 48;
 
 /// A stream's position along the template.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PhaseTracker {
     /// `D_{t−1}(p)`, shifted so that its minimum is 0.
     cost: Vec<f64>,

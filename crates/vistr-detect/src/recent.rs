@@ -1,8 +1,10 @@
 //! A fixed-size ring of the stream's most recent frames (estimate and the
 //! residual fed to the predictor), so memory does not grow with the stream.
 
+use serde::{Deserialize, Serialize};
+
 /// The last `capacity` frames, oldest first; frame indices are consecutive.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct Recent {
     joints: usize,
     capacity: usize,

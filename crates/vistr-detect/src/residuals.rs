@@ -2,14 +2,15 @@
 //! or the phase-indexed Gaussian, behind `vistr-gp`'s one-step predictive
 //! interface.
 
+use std::sync::Arc;
+
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{
-    IidGaussian, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor, PhaseIndexed, PhaseSettings, ResidualModel,
-};
+use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, PhaseIndexed, PhaseSettings, ResidualModel};
 
 use crate::error::{DetectError, Result};
+use crate::predictor::ResidualPredictor;
 
 /// Which residual model to fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -152,28 +153,16 @@ impl Residuals {
         Ok(((0..j * j).map(|k| inverse[(k / j, k % j)]).collect(), half_log_det))
     }
 
-    /// A one-step predictor for a new cycle.
+    /// The one-step predictor a stream starts from: the MVGP's weights are computed
+    /// once (an `O(w³)` step) and shared by its clones.
     ///
     /// # Errors
     /// Numerical failure while precomputing the predictive weights.
-    pub fn predictor(&self) -> Result<Box<dyn OneStepPredictor>> {
+    pub(crate) fn predictor(&self) -> Result<ResidualPredictor> {
         Ok(match self {
-            Self::Mvgp { model, config } => model.predictor(config)?,
-            Self::Iid(m) => m.predictor(&OneStepConfig::default())?,
-            Self::Phase { model, extra_frames } => Box::new(model.one_step(*extra_frames)?),
-        })
-    }
-
-    /// A predictor to clone for every new stream: the MVGP's weights are
-    /// precomputed once (an `O(w³)` step) and shared by the clones.
-    ///
-    /// # Errors
-    /// As [`Residuals::predictor`].
-    pub fn prototype(&self) -> Result<Prototype> {
-        Ok(match self {
-            Self::Mvgp { model, config } => Prototype::Mvgp(model.one_step(config)?),
-            Self::Iid(m) => Prototype::Iid(m.one_step()?),
-            Self::Phase { model, extra_frames } => Prototype::Phase(model.one_step(*extra_frames)?),
+            Self::Mvgp { model, config } => ResidualPredictor::Mvgp(model.one_step(config)?),
+            Self::Iid(m) => ResidualPredictor::Iid(m.one_step()?),
+            Self::Phase { model, .. } => ResidualPredictor::Phase(Arc::new(model.clone())),
         })
     }
 
@@ -207,29 +196,5 @@ impl Residuals {
                 )
             }
         }
-    }
-}
-
-/// A fresh one-step predictor, cheap to clone.
-#[derive(Clone, Debug)]
-pub enum Prototype {
-    /// The MVGP's (its weight table is shared between clones).
-    Mvgp(vistr_gp::MvgpPredictor),
-    /// The i.i.d. model's.
-    Iid(vistr_gp::IidPredictor),
-    /// The phase-indexed model's (its tables are shared between clones).
-    Phase(vistr_gp::PhasePredictor),
-}
-
-impl Prototype {
-    /// A predictor at frame 0 of a new cycle.
-    pub fn fresh(&self) -> Box<dyn OneStepPredictor> {
-        let mut p: Box<dyn OneStepPredictor> = match self {
-            Self::Mvgp(p) => Box::new(p.clone()),
-            Self::Iid(p) => Box::new(p.clone()),
-            Self::Phase(p) => Box::new(p.clone()),
-        };
-        p.reset();
-        p
     }
 }

@@ -164,7 +164,7 @@ impl Recording {
         let keep_all = parts.image.is_some();
         let image = parts.image.as_ref().map(|c| c.threshold().clone());
         let mut cleaner = parts.cleanup.cleaner();
-        let mut stream = detector.stream()?;
+        let mut stream = detector.stream();
         let (mut masks_kept, mut mask_of) = (Vec::new(), Vec::with_capacity(frames));
         let (mut estimates, mut baseline) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
         let (mut stand_in, mut empty) = (None::<u32>, None::<u32>);
@@ -299,7 +299,7 @@ impl Recording {
     }
 
     /// Pushes frame `t` with `reported` angles.
-    fn push(&self, stream: &mut crate::DetectorStream<'_>, t: usize, reported: &[f64]) -> FrameReport {
+    fn push(&self, stream: &mut crate::DetectorStream, t: usize, reported: &[f64]) -> FrameReport {
         let input = FrameInput { mask: &self.masks[self.mask_of[t] as usize], reported, time_s: self.times[t] };
         stream.push_estimated(input, &self.estimates[t])
     }
@@ -307,7 +307,7 @@ impl Recording {
     /// The first frame where the search's stream on the stand-ins does not
     /// give the clean stream's innovations, and why.
     fn check_stand_ins(&self) -> Result<Option<(usize, String)>> {
-        let mut stream = self.detector.stream()?;
+        let mut stream = self.detector.stream();
         for (t, b) in self.baseline.iter().enumerate() {
             let copy = baseline_of(&self.push(&mut stream, t, self.reported(t)), false);
             let same = copy.scored == b.scored
@@ -385,7 +385,7 @@ impl Recording {
                 stretch.len()
             )));
         }
-        let mut stream = self.detector.stream()?;
+        let mut stream = self.detector.stream();
         let mut evidence = Evidence::new(self);
         let mut check = StreamCheck { added_alarms: 0, first_added: None, nominal_alarms: 0 };
         let start = stretch.start;
@@ -493,7 +493,7 @@ impl<'a> Evidence<'a> {
             self.saved.push((t, self.accumulator.clone()));
         }
         let d = &self.recording.detector;
-        Some(self.accumulator.update(u, 1.0, d.correlation_inverse(), &mut self.contributions))
+        Some(self.accumulator.update(u, d.correlation_inverse(), &mut self.contributions))
     }
 }
 
@@ -986,7 +986,7 @@ impl<'a> Replay<'a> {
             Residuals::Phase { .. } => Response::Exact,
             _ => {
                 // One stream of the unit pattern gives the slope.
-                let mut stream = detector.stream()?;
+                let mut stream = detector.stream();
                 let mut b = vec![0.0; stretch.len() * j];
                 for t in 0..stretch.end {
                     if t < stretch.start {

@@ -12,8 +12,9 @@ use crate::error::{DetectError, Result};
 pub const MODEL_KIND: &str = "vistr-detect/detector";
 /// The payload version (2: the detector records its `Accumulation`; 3: and
 /// its phase template; 4: and its mask clean-up and image channel; 5: the
-/// bootstrap threshold and its summary; 6: the camera template).
-pub const MODEL_VERSION: u32 = 6;
+/// bootstrap threshold and its summary; 6: the camera template; 7: one phase source,
+/// from vision or by frame count, instead of both).
+pub const MODEL_VERSION: u32 = 7;
 
 impl Detector {
     /// Saves the detector (a temporary file renamed into place, so a failed
@@ -29,10 +30,18 @@ impl Detector {
     ///
     /// # Errors
     /// [`DetectError::Data`] for a missing, damaged or foreign file;
-    /// [`DetectError::CorruptModel`] if its parts disagree.
+    /// [`DetectError::ModelVersion`] for a detector saved by a build of another model
+    /// version (it says to refit); [`DetectError::CorruptModel`] if its parts disagree.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
+        if let (kind, version) = model_file::peek(path)?
+            && kind == MODEL_KIND
+            && version != MODEL_VERSION
+        {
+            return Err(DetectError::ModelVersion { path: path.to_path_buf(), version, reads: MODEL_VERSION });
+        }
         let parts: DetectorParts = model_file::load(path, MODEL_KIND, MODEL_VERSION)?;
-        Self::try_from(parts).map_err(|reason| DetectError::CorruptModel { path: path.to_path_buf(), reason })
+        Self::from_parts(parts)
+            .map_err(|e| DetectError::CorruptModel { path: path.to_path_buf(), reason: e.to_string() })
     }
 }

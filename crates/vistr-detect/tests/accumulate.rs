@@ -5,7 +5,7 @@
 
 mod common;
 
-use vistr_detect::{Accumulation, Detector, DetectorSettings, ModelInfo, TrainingRun};
+use vistr_detect::{Accumulation, DetectError, Detector, DetectorSettings, DetectorStream, ModelInfo, TrainingRun};
 use vistr_gp::Window;
 use vistr_tr::SyntheticArm;
 
@@ -55,7 +55,8 @@ fn the_accumulation_survives_a_save_and_load() {
     let loaded = Detector::load(&path).unwrap();
     assert_eq!(loaded.parts().accumulation, Accumulation::Mewma { lambda: 0.1 });
     let per_frame = detector(Accumulation::PerFrame, Window::All);
-    assert!(per_frame.stream().unwrap().continue_on(&loaded).is_err());
+    let refused = DetectorStream::resume(&loaded, &per_frame.stream().checkpoint().unwrap()).unwrap_err();
+    assert!(matches!(refused, DetectError::CheckpointOfAnotherModel { .. }), "{refused}");
 }
 
 #[test]

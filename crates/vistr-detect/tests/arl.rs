@@ -21,8 +21,8 @@
 //! depends on `μ` only through `δ = √(μᵀ Σ⁻¹ μ)` (both schemes are invariant
 //! under `u → A u`), which `arl_depends_on_the_shift_only_through_its_mahalanobis_length`
 //! checks. The last test checks what the Huber clip of vistr's default
-//! accumulator does, as measured by `examples/arl_clip.rs`. docs/detector.md
-//! ("Checked against published ARL tables") has the measured tables.
+//! accumulator does, as measured by `examples/arl_clip.rs`.
+//! docs/measurements/2026-12-17-arl-tables.md has the measured tables.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -47,9 +47,6 @@ struct Setup {
     sigma: Vec<f64>,
     /// `μ`, the shift of the standardized innovation.
     mean: Vec<f64>,
-    /// The predictive factor handed to the accumulator: the raw innovation is
-    /// `√ω u_t` and the accumulator divides it out again.
-    omega: f64,
     noise: Noise,
     /// Test the MEWMA against its exact covariance at frame t,
     /// `λ/(2 − λ) [1 − (1 − λ)^{2t}] Σ`, instead of the steady-state one: the
@@ -61,15 +58,7 @@ impl Setup {
     /// Textbook (unclipped) `rule` in `p` dimensions, Gaussian, `Σ = I`, no shift.
     fn new(rule: Accumulation, p: usize) -> Self {
         let sigma = (0..p * p).map(|i| if i / p == i % p { 1.0 } else { 0.0 }).collect();
-        Self {
-            rule,
-            clip: Clip::Off,
-            sigma,
-            mean: vec![0.0; p],
-            omega: 1.0,
-            noise: Noise::Gaussian,
-            time_varying: false,
-        }
+        Self { rule, clip: Clip::Off, sigma, mean: vec![0.0; p], noise: Noise::Gaussian, time_varying: false }
     }
 
     /// A shift of Mahalanobis length `delta` along the first coordinate (`Σ = I`).
@@ -79,13 +68,12 @@ impl Setup {
     }
 
     /// `Σ` and `μ` replaced by [`correlated`] and a shift of length `delta`
-    /// along `direction`, with `ω = omega`.
-    fn correlated(mut self, delta: f64, direction: &[f64], omega: f64) -> Self {
+    /// along `direction`.
+    fn correlated(mut self, delta: f64, direction: &[f64]) -> Self {
         let p = self.mean.len();
         self.sigma = correlated(p);
         let length = quadratic(direction, &inverse(&self.sigma, p)).sqrt();
         self.mean = direction.iter().map(|d| delta * d / length).collect();
-        self.omega = omega;
         self
     }
 }
@@ -120,7 +108,6 @@ fn arl(setup: &Setup, thresholds: &[f64], runs: usize, seed: u64) -> Vec<Arl> {
         Noise::Gaussian => None,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let root_omega = setup.omega.sqrt();
     let (mut z, mut e, mut parts) = (vec![0.0; p], vec![0.0; p], vec![0.0; p]);
     let (mut sum, mut sum_sq) = (vec![0.0; thresholds.len()], vec![0.0; thresholds.len()]);
     let mut first = vec![0usize; thresholds.len()];
@@ -135,9 +122,9 @@ fn arl(setup: &Setup, thresholds: &[f64], runs: usize, seed: u64) -> Vec<Arl> {
             let scale = chi2.as_ref().map_or(1.0, |(nu, c)| ((nu - 2.0) / c.sample(&mut rng)).sqrt());
             for (r, x) in e.iter_mut().enumerate() {
                 let noise: f64 = lower[r * p..r * p + r + 1].iter().zip(&z).map(|(l, z)| l * z).sum();
-                *x = root_omega * (setup.mean[r] + scale * noise);
+                *x = setup.mean[r] + scale * noise;
             }
-            let mut statistic = acc.update(&e, setup.omega, &sigma_inverse, &mut parts);
+            let mut statistic = acc.update(&e, &sigma_inverse, &mut parts);
             if setup.time_varying {
                 decay *= (1.0 - lambda) * (1.0 - lambda);
                 statistic /= 1.0 - decay;
@@ -227,7 +214,7 @@ fn quadratic(x: &[f64], a: &[f64]) -> f64 {
 }
 
 /// Runs per Monte Carlo ARL: 20,000 (for an ARL of 200, SE about 1.4, 0.7 %),
-/// or `VISTR_ARL_RUNS` for a closer look (docs/detector.md quotes 400,000,
+/// or `VISTR_ARL_RUNS` for a closer look (docs/measurements quotes 400,000,
 /// `--release`, about three minutes on 2 cores).
 fn runs() -> usize {
     std::env::var("VISTR_ARL_RUNS").map_or(20_000, |n| n.parse().expect("VISTR_ARL_RUNS: a number of runs"))
@@ -237,7 +224,7 @@ fn runs() -> usize {
 /// integral equations of Rigdon (1995a, in control; 1995b, shifted), solved by
 /// Nyström quadrature (Gauss–Legendre: 80 nodes in control, 40 a dimension
 /// shifted, each unchanged in the third decimal with up to 160 / 60; the
-/// script is in docs/detector.md).
+/// script is fixtures/arl/integral_equations.py).
 type Row = (f64, f64, f64);
 
 /// Checks a MEWMA table two ways: against the integral equation's value
@@ -269,8 +256,7 @@ fn mewma_p4_matches_runger_and_prabhu() {
         (2.0, 5.19, 5.177),
         (3.0, 3.42, 3.408),
     ];
-    let setup =
-        |delta| Setup::new(Accumulation::Mewma { lambda: 0.1 }, 4).correlated(delta, &[1.0, -1.0, 2.0, 0.5], 1.0);
+    let setup = |delta| Setup::new(Accumulation::Mewma { lambda: 0.1 }, 4).correlated(delta, &[1.0, -1.0, 2.0, 0.5]);
     check_mewma_table(4, 12.73, &rows, 0.005, 100, setup);
 }
 
@@ -352,8 +338,8 @@ fn mewma_is_the_steady_state_form_the_tables_use() {
 }
 
 /// The ARL depends on the shift only through `δ`: a shift along the first
-/// axis with `Σ = I` and `ω = 1` against one along another direction with
-/// the correlated `Σ` and `ω = 2.5`. Independent runs, so the difference is
+/// axis with `Σ = I` against one along another direction with the
+/// correlated `Σ`. Independent runs, so the difference is
 /// tested against the combined SE.
 #[test]
 fn arl_depends_on_the_shift_only_through_its_mahalanobis_length() {
@@ -365,7 +351,7 @@ fn arl_depends_on_the_shift_only_through_its_mahalanobis_length() {
     for (i, (rule, p, h, delta)) in cases.into_iter().enumerate() {
         let plain = Setup::new(rule, p).shifted(delta);
         let direction: Vec<f64> = (0..p).map(|j| [0.3, 1.0, -0.7, 2.0][j]).collect();
-        let skewed = Setup::new(rule, p).correlated(delta, &direction, 2.5);
+        let skewed = Setup::new(rule, p).correlated(delta, &direction);
         let seed = 600 + 2 * i as u64;
         let (a, b) = (arl(&plain, &[h], runs(), seed)[0], arl(&skewed, &[h], runs(), seed + 1)[0]);
         let se = a.se.hypot(b.se);

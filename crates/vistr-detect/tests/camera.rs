@@ -12,7 +12,8 @@
 
 use vistr_data::Mask;
 use vistr_detect::{
-    Degradation, Detector, DetectorParts, DetectorSettings, FrameInput, FrameReport, ModelInfo, TrainingRun,
+    Degradation, DetectError, Detector, DetectorParts, DetectorSettings, DetectorStream, FrameInput, FrameReport,
+    ModelInfo, TrainingRun,
 };
 
 const H: usize = 60;
@@ -97,7 +98,7 @@ fn shifted(mask: &Mask, (dx, dy): (isize, isize)) -> Mask {
 
 /// Streams `masks` with `reported` (frames x J) at 30 fps.
 fn stream(d: &Detector, masks: &[Mask], reported: &[f64]) -> Vec<FrameReport> {
-    let mut s = d.stream().unwrap();
+    let mut s = d.stream();
     masks
         .iter()
         .enumerate()
@@ -303,17 +304,18 @@ fn the_camera_template_survives_a_model_file_and_so_does_a_registered_stream() {
     let moved: Vec<Mask> =
         masks.iter().enumerate().map(|(t, m)| if t >= 50 { shifted(m, (1, 1)) } else { m.clone() }).collect();
     let whole = stream(&d, &moved, &reported);
-    let mut s = d.stream().unwrap();
+    let mut s = d.stream();
     let mut cut = Vec::new();
     for (t, mask) in moved.iter().enumerate() {
         if t == 120 {
             assert_eq!(s.camera_shift(), (1, 1));
-            s = s.continue_on(&loaded).unwrap();
+            s = DetectorStream::resume(&loaded, &s.checkpoint().unwrap()).unwrap();
         }
         cut.push(s.push(FrameInput { mask, reported: &reported[t * J..(t + 1) * J], time_s: t as f64 / FPS }));
     }
     assert_eq!(cut, whole);
     // A model without a camera template is another model.
     let other = Detector::from_parts(DetectorParts { camera: None, ..d.parts().clone() }).unwrap();
-    assert!(d.stream().unwrap().continue_on(&other).is_err());
+    let refused = DetectorStream::resume(&other, &d.stream().checkpoint().unwrap()).unwrap_err();
+    assert!(matches!(refused, DetectError::CheckpointOfAnotherModel { .. }), "{refused}");
 }

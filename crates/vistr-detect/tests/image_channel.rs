@@ -36,7 +36,7 @@ fn settings(image: bool) -> DetectorSettings {
 /// the nominal angles.
 fn replay(detector: &Detector, shift: f64) -> Vec<(bool, bool, bool)> {
     let arm = arm();
-    let mut stream = detector.stream().unwrap();
+    let mut stream = detector.stream();
     let mut out = Vec::new();
     for (c, run) in (20..26).enumerate() {
         for t in 0..arm.cycle_length {
@@ -96,11 +96,23 @@ fn the_image_channel_survives_a_save_and_load() {
 }
 
 #[test]
-fn the_image_channel_needs_the_phase_indexed_model() {
+fn the_image_channel_needs_the_phase_indexed_model_and_is_refused_before_any_data_is_read() {
     let mvgp =
         DetectorSettings { residuals: ResidualKind::Mvgp, accumulation: Accumulation::PerFrame, ..settings(true) };
     let error = mvgp.fit(common::synthetic_cell(48, 64), &runs(), &|_, _, _| {}).unwrap_err().to_string();
     assert!(error.contains("image") && error.contains("phase-indexed"), "{error}");
+    // No run at all: the settings are refused first, before the runs are looked at.
+    let fit_stages = std::sync::atomic::AtomicUsize::new(0);
+    let refused = mvgp
+        .fit(common::synthetic_cell(48, 64), &[], &|_, _, _| {
+            fit_stages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap_err();
+    assert!(
+        matches!(refused, vistr_detect::DetectError::InvalidSetting { name: "image", ref value, .. } if value == "mvgp"),
+        "{refused}"
+    );
+    assert_eq!(fit_stages.into_inner(), 0, "no fit stage ran");
 }
 
 #[test]
@@ -116,7 +128,7 @@ fn the_clean_up_is_stored_and_applied_before_the_estimator() {
     speckled.set(1, 1, true);
     assert!(!masks[10].get(1, 1));
     let estimate = |mask: &Mask| {
-        let mut stream = detector.stream().unwrap();
+        let mut stream = detector.stream();
         stream.push(FrameInput { mask, reported: &angles[10 * JOINTS..11 * JOINTS], time_s: 0.0 }).estimate.unwrap()
     };
     assert_eq!(estimate(&speckled), estimate(&masks[10].opened().closed()));

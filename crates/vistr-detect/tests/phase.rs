@@ -48,7 +48,7 @@ fn the_phase_follows_the_arm_not_the_frame_count_or_the_controller() {
     let d = detector(ResidualKind::Phase, Accumulation::PerFrame);
     let (masks, angles) = delayed_run(30, 6);
     let phases = |frozen: bool| -> Vec<u64> {
-        let mut stream = d.stream().unwrap();
+        let mut stream = d.stream();
         masks
             .iter()
             .enumerate()
@@ -71,7 +71,7 @@ fn the_phase_follows_the_arm_not_the_frame_count_or_the_controller() {
 #[test]
 fn the_phase_template_survives_a_save_and_load() {
     let d = detector(ResidualKind::Phase, Accumulation::Cusum { k: 0.5 });
-    assert!(d.parts().phase.is_some());
+    assert!(d.parts().phase.template().is_some());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.vmodel");
     d.save(&path).unwrap();
@@ -79,7 +79,7 @@ fn the_phase_template_survives_a_save_and_load() {
     assert_eq!(loaded.parts().phase, d.parts().phase);
     assert_eq!(loaded.parts().residuals.kind(), ResidualKind::Phase);
     // The MVGP is indexed by frame and has no template.
-    assert!(detector(ResidualKind::Mvgp, Accumulation::PerFrame).parts().phase.is_none());
+    assert!(detector(ResidualKind::Mvgp, Accumulation::PerFrame).parts().phase.template().is_none());
 }
 
 #[test]

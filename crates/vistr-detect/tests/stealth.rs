@@ -193,7 +193,7 @@ const DROPOUTS: [usize; 4] = [120, 121, 200, 290];
 /// synthetic recording with [`DROPOUTS`], through a real stream on the real masks.
 fn added_alarms(detector: &Detector, s: &Stretch, delta_deg: &[f64]) -> usize {
     let (masks, angles) = inputs(&DROPOUTS);
-    let (mut clean, mut attacked) = (detector.stream().unwrap(), detector.stream().unwrap());
+    let (mut clean, mut attacked) = (detector.stream(), detector.stream());
     let mut added = 0;
     for (t, mask) in masks.iter().enumerate().take(s.end) {
         let reported = &angles[t * JOINTS..(t + 1) * JOINTS];
@@ -243,7 +243,7 @@ fn masks(run: &Run) -> Vec<Mask> {
 
 /// Alarms per frame of `run` streamed through a fresh stream as `vistr detect` does.
 fn detect(detector: &Detector, run: &Run) -> Vec<bool> {
-    let mut stream = detector.stream().unwrap();
+    let mut stream = detector.stream();
     masks(run)
         .iter()
         .enumerate()

@@ -5,7 +5,8 @@ mod common;
 
 use vistr_data::Mask;
 use vistr_detect::{
-    Detector, DetectorSettings, FrameInput, FrameReport, ModelInfo, ResidualKind, ThresholdRule, TrainingRun,
+    DetectError, Detector, DetectorSettings, DetectorStream, FrameInput, FrameReport, ModelInfo, PhaseSource,
+    ResidualKind, ThresholdRule, TrainingRun,
 };
 use vistr_tr::SyntheticArm;
 
@@ -19,24 +20,9 @@ fn info() -> ModelInfo {
     common::synthetic_cell(48, 64)
 }
 
-/// One cycle of run `run`: the arm holds its first pose for `hold` frames
-/// (hold times vary from cycle to cycle, as a controller waits on I/O), then
-/// moves for 60 frames.
+/// One cycle of run `run` with its first pose held `hold` frames, then 60 frames of motion.
 fn cycle(run: usize, hold: usize) -> (Vec<Mask>, Vec<f64>) {
-    let (moving, angles) = arm(60).run(run);
-    let mut masks = vec![moving[0].clone(); hold];
-    let mut reported: Vec<f64> = (0..hold).flat_map(|_| angles[..JOINTS].to_vec()).collect();
-    masks.extend(moving);
-    reported.extend(angles);
-    // Encoder noise, deterministic.
-    let mut state = 0x2545_F491_4F6C_DD1Du64 ^ run as u64;
-    for a in &mut reported {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        *a += 2e-3 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
-    }
-    (masks, reported)
+    common::held_cycle(&arm(60), run, hold)
 }
 
 /// Six nominal cycles whose holds differ.
@@ -76,25 +62,25 @@ fn input<'a>(masks: &'a [Mask], angles: &'a [f64], t: usize) -> FrameInput<'a> {
 fn a_stream_cut_into_pieces_across_a_save_and_load_gives_identical_reports() {
     let detector = detector(ThresholdRule::Calibrated);
     let (masks, angles) = recording(&[2, 4, 0, 3]);
-    let mut whole = detector.stream().unwrap();
+    let mut whole = detector.stream();
     let expected: Vec<FrameReport> = (0..masks.len()).map(|t| whole.push(input(&masks, &angles, t))).collect();
 
     let folder = tempfile::tempdir().unwrap();
     let path = folder.path().join("detector.vmodel");
     let mut got = Vec::new();
-    let mut stream = detector.stream().unwrap();
+    let mut stream = detector.stream();
     for t in 0..97 {
         got.push(stream.push(input(&masks, &angles, t)));
     }
     detector.save(&path).unwrap();
     let reloaded = Detector::load(&path).unwrap();
-    let mut stream = stream.continue_on(&reloaded).unwrap();
+    let mut stream = DetectorStream::resume(&reloaded, &stream.checkpoint().unwrap()).unwrap();
     for t in 97..150 {
         got.push(stream.push(input(&masks, &angles, t)));
     }
     detector.save(&path).unwrap();
     let again = Detector::load(&path).unwrap();
-    let mut stream = stream.continue_on(&again).unwrap();
+    let mut stream = DetectorStream::resume(&again, &stream.checkpoint().unwrap()).unwrap();
     for t in 150..masks.len() {
         got.push(stream.push(input(&masks, &angles, t)));
     }
@@ -103,7 +89,7 @@ fn a_stream_cut_into_pieces_across_a_save_and_load_gives_identical_reports() {
         assert_eq!(a, b, "frame {}", b.frame);
     }
     // A fresh stream on the reloaded model is the same stream.
-    let mut fresh = again.stream().unwrap();
+    let mut fresh = again.stream();
     for (t, b) in expected.iter().enumerate() {
         assert_eq!(&fresh.push(input(&masks, &angles, t)), b);
     }
@@ -114,14 +100,15 @@ fn a_stream_cut_into_pieces_across_a_save_and_load_gives_identical_reports() {
 fn a_stream_refuses_to_continue_on_another_model() {
     let a = detector(ThresholdRule::Calibrated);
     let b = detector(ThresholdRule::Chi2);
-    assert!(a.stream().unwrap().continue_on(&b).is_err());
+    let refused = DetectorStream::resume(&b, &a.stream().checkpoint().unwrap()).unwrap_err();
+    assert!(matches!(refused, DetectError::CheckpointOfAnotherModel { .. }), "{refused}");
 }
 
 #[test]
 fn bad_frames_are_reported_as_degraded_and_the_stream_goes_on() {
     let detector = detector(ThresholdRule::Calibrated);
     let (masks, angles) = recording(&[2, 2]);
-    let mut stream = detector.stream().unwrap();
+    let mut stream = detector.stream();
     let empty = Mask::new(48, 64);
     let wrong_size = Mask::new(24, 32);
     let mut tags = Vec::new();
@@ -177,7 +164,7 @@ fn falsified_angles_raise_alarms_that_point_at_the_joint() {
     }
     for residuals in [ResidualKind::Iid, ResidualKind::Mvgp] {
         let detector = detector_with(ThresholdRule::Calibrated, residuals);
-        let mut stream = detector.stream().unwrap();
+        let mut stream = detector.stream();
         let reports: Vec<FrameReport> = (0..masks.len()).map(|t| stream.push(input(&masks, &angles, t))).collect();
         for r in &reports {
             let c: f64 = r.contributions.as_ref().unwrap().iter().sum();
@@ -204,9 +191,10 @@ fn cycle_boundaries_come_from_the_camera() {
     // The controller's stream is frozen (a replay of one frame): the
     // boundaries must not depend on it.
     let frozen: Vec<f64> = (0..masks.len()).flat_map(|_| angles[..JOINTS].to_vec()).collect();
-    let mut stream = detector.stream().unwrap();
+    let mut stream = detector.stream();
     let reports: Vec<FrameReport> = (0..masks.len()).map(|t| stream.push(input(&masks, &frozen, t))).collect();
-    let search = detector.parts().cycle.search;
+    let PhaseSource::FrameCount(cycle) = &detector.parts().phase else { panic!("the MVGP counts frames") };
+    let search = cycle.search;
     let mut start = 0;
     for (c, &hold) in holds.iter().enumerate() {
         let n = hold + 60;
@@ -215,7 +203,7 @@ fn cycle_boundaries_come_from_the_camera() {
         // own run-to-run timing variation (a phase shift of up to 2 frames);
         // the holds vary by 5.
         // (Past the nominal length less the search, the next cycle has begun provisionally.)
-        let nominal = detector.parts().cycle.nominal_length;
+        let nominal = cycle.nominal_length;
         let (from, to) = (start + search + 1, (start + n).min(start + nominal - search));
         for (t, r) in reports.iter().enumerate().take(to).skip(from) {
             assert_eq!(r.cycle, c as u64, "frame {t}");
@@ -223,4 +211,21 @@ fn cycle_boundaries_come_from_the_camera() {
         }
         start += n;
     }
+}
+
+#[test]
+fn a_model_file_of_an_older_version_is_refused_with_the_version_to_refit_with() {
+    let detector = detector(ThresholdRule::Calibrated);
+    let folder = tempfile::tempdir().unwrap();
+    let path = folder.path().join("old.vmodel");
+    let older = vistr_detect::MODEL_VERSION - 1;
+    vistr_data::model_file::save(&path, vistr_detect::MODEL_KIND, older, detector.parts()).unwrap();
+    let refused = Detector::load(&path).unwrap_err();
+    assert!(
+        matches!(refused, DetectError::ModelVersion { version, reads, .. } if version == older && reads == vistr_detect::MODEL_VERSION),
+        "{refused}"
+    );
+    let message = refused.to_string();
+    assert!(message.contains(&format!("reads version {}", vistr_detect::MODEL_VERSION)), "{message}");
+    assert!(message.contains("refit it with this build"), "{message}");
 }

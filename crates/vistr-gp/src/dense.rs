@@ -1,9 +1,39 @@
-//! Matrices in a serialisable form: rows, columns and row-major values.
+//! Matrices as plain row-major values, and back.
 //!
-//! faer's `Mat` has no serde support, so fitted models store their matrices
-//! as [`RowMajor`] and hand out `Mat`s.
+//! The fits take faer `Mat<f64>`s (one frame a row, one joint a column);
+//! [`mat_from_row_major`] builds one from a plain row-major slice, checking
+//! its length. faer's `Mat` has no serde support, so fitted models store
+//! their matrices as [`RowMajor`] and hand out `Mat`s.
 
 use faer::{Mat, MatRef};
+
+use crate::error::{GpError, Result};
+
+/// A `rows × cols` matrix from `data`, row after row: entry `(i, j)` is
+/// `data[i · cols + j]`. For a cycle of residuals that is `T` frames of `J`
+/// joints, frame after frame.
+///
+/// ```
+/// let m = vistr_gp::mat_from_row_major(2, 3, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])?;
+/// assert_eq!((m.nrows(), m.ncols(), m[(1, 0)]), (2, 3, 4.0));
+/// let short = vistr_gp::mat_from_row_major(2, 3, &[1.0; 5]).unwrap_err();
+/// assert_eq!(short.to_string(), "invalid data: 5 row-major values given for a 2x3 matrix, which needs 6");
+/// # Ok::<(), vistr_gp::GpError>(())
+/// ```
+///
+/// # Errors
+/// [`GpError::InvalidData`] if `data.len() != rows · cols` (values are not
+/// checked here; the fits refuse non-finite ones, naming frame and joint).
+pub fn mat_from_row_major(rows: usize, cols: usize, data: &[f64]) -> Result<Mat<f64>> {
+    if rows.checked_mul(cols) != Some(data.len()) {
+        return Err(GpError::InvalidData(format!(
+            "{} row-major values given for a {rows}x{cols} matrix, which needs {}",
+            data.len(),
+            rows.saturating_mul(cols)
+        )));
+    }
+    Ok(Mat::from_fn(rows, cols, |i, j| data[i * cols + j]))
+}
 
 /// A dense matrix as `rows`, `cols` and a flat row-major `data` vector.
 #[derive(Debug, Clone, PartialEq)]

@@ -10,7 +10,9 @@ use faer::Mat;
 
 use crate::dense::RowMajor;
 use crate::error::{GpError, Result};
-use crate::predictive::{FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor};
+use crate::predictive::{
+    FrameScore, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, SigmaFactor,
+};
 
 /// The fitted i.i.d. model.
 #[derive(Debug, Clone, PartialEq)]
@@ -144,6 +146,22 @@ impl OneStepPredictor for IidPredictor {
 
     fn skip(&mut self) -> Result<()> {
         self.frame += 1;
+        Ok(())
+    }
+
+    fn state(&self) -> PredictorState {
+        PredictorState { frame: self.frame, observed: 0, history: Vec::new() }
+    }
+
+    fn restore(&mut self, state: PredictorState) -> Result<()> {
+        if !state.history.is_empty() {
+            return Err(GpError::InvalidData(format!(
+                "a predictor state at frame {} with {} history values does not fit this i.i.d. predictor",
+                state.frame,
+                state.history.len()
+            )));
+        }
+        self.frame = state.frame;
         Ok(())
     }
 }

@@ -8,6 +8,7 @@
 //! | Cholesky with escalating, reported jitter | [`cholesky`] |
 //! | the matrix normal `MN(M, V, U)` | [`matrix_normal`] |
 //! | the time grid, length unification | [`grid`], [`unify`] |
+//! | plain row-major values to and from faer matrices | [`dense`] |
 //! | replications centred on the prior mean | [`data`] |
 //! | Levinson–Durbin for the Toeplitz `K'` (private) | `toeplitz` |
 //! | profiled log-likelihood, gradient, scale convention | [`likelihood`] |
@@ -41,7 +42,7 @@ pub mod unify;
 
 pub use cholesky::{JitterPolicy, JitteredCholesky};
 pub use data::{Centered, MeanSource};
-pub use dense::RowMajor;
+pub use dense::{RowMajor, mat_from_row_major};
 pub use error::{GpError, Result};
 pub use fit::{CheckedMvgpSettings, MvgpSettings};
 pub use grid::TimeGrid;
@@ -55,5 +56,7 @@ pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp, SigmaEstimate};
 pub use one_step::{MvgpPredictor, WeightTable};
 pub use phased::{PhaseIndexed, PhasePredictor, PhaseSettings};
-pub use predictive::{FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, Window};
+pub use predictive::{
+    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, Window,
+};
 pub use unify::{Unified, UnifySettings, unify_lengths};

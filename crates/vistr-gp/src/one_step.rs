@@ -24,7 +24,8 @@ use crate::data::MeanSource;
 use crate::error::{GpError, Result};
 use crate::model::Mvgp;
 use crate::predictive::{
-    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor, Window,
+    FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel,
+    SigmaFactor, Window,
 };
 use crate::toeplitz::toeplitz;
 
@@ -342,6 +343,29 @@ impl OneStepPredictor for MvgpPredictor {
         self.check_frame()?;
         self.frame += 1;
         self.observed = 0;
+        Ok(())
+    }
+
+    fn state(&self) -> PredictorState {
+        PredictorState { frame: self.frame, observed: self.observed, history: self.buffer.clone() }
+    }
+
+    fn restore(&mut self, state: PredictorState) -> Result<()> {
+        if state.history.len() != self.buffer.len() || state.frame > self.shared.horizon || state.observed > state.frame
+        {
+            return Err(GpError::InvalidData(format!(
+                "an MVGP predictor state at frame {} ({} observed) with {} history values does not fit a predictor \
+                 of horizon {} with {} history values",
+                state.frame,
+                state.observed,
+                state.history.len(),
+                self.shared.horizon,
+                self.buffer.len()
+            )));
+        }
+        self.frame = state.frame;
+        self.observed = state.observed;
+        self.buffer = state.history;
         Ok(())
     }
 }

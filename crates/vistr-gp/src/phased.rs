@@ -31,7 +31,9 @@ use faer::Mat;
 
 use crate::dense::RowMajor;
 use crate::error::{GpError, Result};
-use crate::predictive::{FrameScore, OneStepConfig, OneStepPredictor, Prediction, ResidualModel, SigmaFactor};
+use crate::predictive::{
+    FrameScore, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, SigmaFactor,
+};
 
 /// How a [`PhaseIndexed`] model is fitted.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -305,6 +307,22 @@ impl OneStepPredictor for PhasePredictor {
     fn skip(&mut self) -> Result<()> {
         self.check_horizon()?;
         self.frame += 1;
+        Ok(())
+    }
+
+    fn state(&self) -> PredictorState {
+        PredictorState { frame: self.frame, observed: 0, history: Vec::new() }
+    }
+
+    fn restore(&mut self, state: PredictorState) -> Result<()> {
+        if !state.history.is_empty() || state.frame > self.horizon {
+            return Err(GpError::InvalidData(format!(
+                "a predictor state at frame {} with {} history values does not fit this phase-indexed predictor",
+                state.frame,
+                state.history.len()
+            )));
+        }
+        self.frame = state.frame;
         Ok(())
     }
 }

@@ -99,6 +99,21 @@ pub struct FrameScore {
     pub nll: f64,
 }
 
+/// What of a predictor changes from frame to frame: the frame it is at, how many frames
+/// before it were observed in a row, and the residuals it conditions on. With the fitted
+/// model it came from, this is the whole predictor (what a checkpoint of a stream saves).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PredictorState {
+    /// The frame the next step scores.
+    pub frame: usize,
+    /// Consecutive frames observed right before `frame`.
+    pub observed: usize,
+    /// The predictor's history of centred residuals, in its own layout (empty for the
+    /// models that do not condition on the cycle).
+    pub history: Vec<f64>,
+}
+
 /// A stateful one-step-ahead predictor for one cycle at a time.
 pub trait OneStepPredictor: Send {
     /// Number of joints `J`.
@@ -131,6 +146,16 @@ pub trait OneStepPredictor: Send {
     /// # Errors
     /// [`crate::GpError::FrameOutOfRange`] past the horizon.
     fn skip(&mut self) -> Result<()>;
+
+    /// The state that changes from frame to frame.
+    fn state(&self) -> PredictorState;
+
+    /// Continues from `state`, taken from a predictor of the same model and configuration.
+    ///
+    /// # Errors
+    /// [`crate::GpError::InvalidData`] if `state` cannot be this predictor's (a history of
+    /// another size, a frame past the horizon); the predictor is then unchanged.
+    fn restore(&mut self, state: PredictorState) -> Result<()>;
 }
 
 /// A fitted residual model that hands out one-step predictors.

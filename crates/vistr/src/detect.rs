@@ -190,7 +190,7 @@ fn stream_run(
     let written = |e: csv::Error| format!("{}: {e}", part.path().display());
     let mut rows = csv::Writer::from_writer(std::io::BufWriter::new(part.reopen().map_err(|e| e.to_string())?));
     let mut tally = RunTally::of_run(run);
-    let mut stream = detector.stream().map_err(|e| e.to_string())?;
+    let mut stream = detector.stream();
     let names = &detector.info().joints;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
     let mut record: Vec<String> = Vec::new();

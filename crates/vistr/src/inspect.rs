@@ -136,7 +136,7 @@ pub fn describe(detector: &Detector) -> String {
         t.calibration.frames, t.calibration.quantile, t.calibration.rate_above_chi2, t.calibration.rate_above_threshold
     );
     match &p.phase {
-        Some(template) => {
+        vistr_detect::PhaseSource::Vision { template, .. } => {
             let _ = writeln!(
                 out,
                 "phase: tracked from vision along a {}-frame template of the mean out-of-sample estimate (step penalty {})",
@@ -144,13 +144,13 @@ pub fn describe(detector: &Detector) -> String {
                 template.step_penalty
             );
         }
-        None => {
+        vistr_detect::PhaseSource::FrameCount(cycle) => {
             let _ = writeln!(
                 out,
                 "cycles: nominal length {} frames, boundary searched within +-{} frames with a {}-frame end template",
-                p.cycle.nominal_length,
-                p.cycle.search,
-                p.cycle.template_length()
+                cycle.nominal_length,
+                cycle.search,
+                cycle.template_length()
             );
         }
     }

@@ -190,7 +190,7 @@ pub fn run() -> Result<(), String> {
         let detector = DetectorSettings::paper().fit(info, &data, &|_, _, _| {}).map_err(|e| e.to_string())?;
         let (masks, angles) = arm.run(9);
         let t = time(3, || {
-            let mut stream = detector.stream().expect("a stream");
+            let mut stream = detector.stream();
             for (k, mask) in masks.iter().enumerate() {
                 let input = FrameInput { mask, reported: &angles[k * 6..(k + 1) * 6], time_s: k as f64 / 30.0 };
                 stream.push(input);

@@ -81,8 +81,7 @@ fn score_run(
     // the early-alarm chances need them (not the hour-long stream).
     let nominal = class == super::RunClass::Holdout;
     let keep_series = !matches!(class, super::RunClass::Long | super::RunClass::Fault);
-    let mut streams =
-        methods.iter().map(|m| m.detector.stream()).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+    let mut streams = methods.iter().map(|m| m.detector.stream()).collect::<Vec<_>>();
     let j = methods[0].detector.joints();
     let replay = run.info().attack().is_some_and(|a| a.kind == vistr_data::AttackKind::Replay);
     let mut out: Vec<MethodRun> = methods

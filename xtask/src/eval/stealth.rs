@@ -3,7 +3,8 @@
 //! For a fitted detector: the largest false data on the reported angles
 //! that stays silent for 1, 10 and 100 cycles of the held-out nominal runs
 //! (`vistr_detect::stealth` has the definitions; docs/detector.md, "The
-//! attacker who knows the detector", the numbers), in degrees and at the
+//! attacker who knows the detector", the design; docs/measurements/2026-12-17-eval-seed0.md
+//! the numbers), in degrees and at the
 //! tool (the simulator's GP8 forward kinematics on `truth.csv`). Then,
 //! "both ways", one crafted constant offset per method is simulated as
 //! `vistr_sim::AttackSpec::Offset` at the held-out run's index, which
@@ -623,7 +624,7 @@ impl StealthReport {
 
 /// Each frame's alarm, the run streamed through a fresh stream as `vistr detect` streams it.
 fn alarms(detector: &Detector, run: &Run) -> Result<Vec<bool>, String> {
-    let mut stream = detector.stream().map_err(|e| e.to_string())?;
+    let mut stream = detector.stream();
     run.masks()
         .enumerate()
         .map(|(k, mask)| {
@@ -652,7 +653,7 @@ fn same_mask_files(a: &Run, b: &Run) -> Result<bool, String> {
 mod tests {
     use super::*;
 
-    /// The measurement of docs/detector.md: `VISTR_STEALTH_DATA` (the paper
+    /// The measurement of docs/measurements/2026-12-17-eval-seed0.md: `VISTR_STEALTH_DATA` (the paper
     /// preset, seed `VISTR_STEALTH_SEED`, default 0) and `VISTR_STEALTH_OUT`.
     /// Fits vistr's default (`tr3-phase-cusum`) and the paper's method
     /// (`vistr-gp`) as `vistr fit [--paper]` does, saves them to
