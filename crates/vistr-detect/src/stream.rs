@@ -16,8 +16,8 @@ use vistr_data::{Mask, MaskCleaner};
 use crate::accumulate::Accumulator;
 use crate::camera::{CameraStream, registration_spread};
 use crate::cycle::CycleTracker;
-use crate::detector::{Detector, PhaseSource};
-use crate::estimator::StateEstimator;
+use crate::detector::{Detector, DetectorParts, PhaseSource};
+use crate::estimator::{Estimator, StateEstimator};
 use crate::frame::{Degradation, FrameInput, FrameReport};
 use crate::image_channel::ImageStream;
 use crate::phase::PhaseTracker;
@@ -158,9 +158,7 @@ impl DetectorStream {
 
     /// Tests one frame.
     pub fn push(&mut self, input: FrameInput<'_>) -> FrameReport {
-        let detector = self.detector.clone();
-        let estimator = &detector.parts().estimator;
-        self.push_with(input, |mask, out| estimator.estimate_into(mask, out).is_ok())
+        self.push_with(input, |estimator, mask, out| estimator.estimate_into(mask, out).is_ok())
     }
 
     /// Tests one frame whose vision estimate (radians, `J` values) was
@@ -171,7 +169,7 @@ impl DetectorStream {
     /// re-registered ([`FrameReport::camera_shift`] not zero), `estimate` is of the unshifted
     /// mask and is not used: the detector's own estimator estimates the shifted one.
     pub fn push_estimated(&mut self, input: FrameInput<'_>, estimate: &[f64]) -> FrameReport {
-        self.push_with(input, |_, out| {
+        self.push_with(input, |_, _, out| {
             let fits = estimate.len() == out.len();
             if fits {
                 out.copy_from_slice(estimate);
@@ -183,7 +181,7 @@ impl DetectorStream {
     fn push_with(
         &mut self,
         input: FrameInput<'_>,
-        estimate_into: impl FnOnce(&Mask, &mut [f64]) -> bool,
+        estimate_into: impl FnOnce(&Estimator, &Mask, &mut [f64]) -> bool,
     ) -> FrameReport {
         // A handle, so that the state can change while the parts are read.
         let detector = self.detector.clone();
@@ -192,7 +190,7 @@ impl DetectorStream {
         let j = detector.joints();
 
         // Validate: the timestamp, the mask's size (once), the camera's view.
-        let mut degraded = self.check_time(input.time_s);
+        let mut degraded = self.check_time(parts, input.time_s);
         let expected = (parts.info.height, parts.info.width);
         let got = (input.mask.height(), input.mask.width());
         let fits = got == expected;
@@ -242,7 +240,7 @@ impl DetectorStream {
             Ok(()) => {
                 let mut e = vec![0.0; j];
                 let estimated = if camera_shift == (0, 0) {
-                    estimate_into(mask, &mut e)
+                    estimate_into(&parts.estimator, mask, &mut e)
                 } else {
                     parts.estimator.estimate_into(mask, &mut e).is_ok()
                 };
@@ -257,7 +255,7 @@ impl DetectorStream {
             self.state.relock = self.state.relock.saturating_sub(1);
         }
         let before_vouched = self.state.last_vouched;
-        let vision_lost = self.watch_vision(!degraded.as_ref().is_some_and(Degradation::is_camera));
+        let vision_lost = self.watch_vision(parts, !degraded.as_ref().is_some_and(Degradation::is_camera));
         if input.reported.len() != j {
             degraded.get_or_insert(Degradation::AngleCount { got: input.reported.len(), expected: j });
         } else if let Some(joint) = input.reported.iter().position(|a| !a.is_finite()) {
@@ -353,7 +351,7 @@ impl DetectorStream {
             let _ = self.predictor.observe(None);
         }
         report.degraded = if scored { None } else { degraded.or(Some(Degradation::PastHorizon)) };
-        self.finish_frame(estimate.as_deref(), if scored { residual.as_deref() } else { None });
+        self.finish_frame(parts, estimate.as_deref(), if scored { residual.as_deref() } else { None });
         self.state.expected_phase = report.phase as usize + 1;
         report.estimate = estimate;
         report.residual = residual;
@@ -364,8 +362,8 @@ impl DetectorStream {
     /// camera vouches for this frame (`check_time` has set its time). When vision returns
     /// after such a stretch, the phase tracker re-acquires the phase from scratch: it ran
     /// blind, one frame a frame, and the arm's holds do not keep to that pace.
-    fn watch_vision(&mut self, vouched: bool) -> bool {
-        let Some(limit) = self.detector.parts().camera.as_ref().map(|c| c.settings.vision_lost_s) else {
+    fn watch_vision(&mut self, parts: &DetectorParts, vouched: bool) -> bool {
+        let Some(limit) = parts.camera.as_ref().map(|c| c.settings.vision_lost_s) else {
             return false;
         };
         let s = &mut self.state;
@@ -387,9 +385,7 @@ impl DetectorStream {
     }
 
     /// Validates the timestamp; steps over lost frames.
-    fn check_time(&mut self, time_s: f64) -> Option<Degradation> {
-        let detector = self.detector.clone();
-        let parts = detector.parts();
+    fn check_time(&mut self, parts: &DetectorParts, time_s: f64) -> Option<Degradation> {
         let s = &mut self.state;
         let previous = s.last_time;
         let Some(previous) = previous else {
@@ -441,21 +437,19 @@ impl DetectorStream {
                 {
                     tracker.observe(template, None);
                 }
-                self.finish_frame(None, None);
+                self.finish_frame(parts, None, None);
             }
         }
         Some(Degradation::TimestampGap { missing })
     }
 
     /// Remembers the frame, then lets the cycle tracker move the boundary.
-    fn finish_frame(&mut self, estimate: Option<&[f64]>, residual: Option<&[f64]>) {
-        let detector = self.detector.clone();
+    fn finish_frame(&mut self, parts: &DetectorParts, estimate: Option<&[f64]>, residual: Option<&[f64]>) {
         let s = &mut self.state;
         let index = s.next_index;
         s.next_index += 1;
         // The phase and the cycles come from the vision tracker, or from here.
-        let (Clock::FrameCount { tracker, recent }, PhaseSource::FrameCount(model)) =
-            (&mut s.clock, &detector.parts().phase)
+        let (Clock::FrameCount { tracker, recent }, PhaseSource::FrameCount(model)) = (&mut s.clock, &parts.phase)
         else {
             return;
         };
