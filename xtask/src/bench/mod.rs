@@ -48,7 +48,10 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
     eprintln!("reference workload: {:.2} ms", reference_before * 1e3);
 
     let mut command = Command::new(env!("CARGO"));
-    command.arg("bench");
+    // xtask is selected too (it has no benchmarks) so that cargo unifies the
+    // dependencies' features with xtask's own release build and reuses it:
+    // without it, syn, clap and serde differ and the whole tree is rebuilt.
+    command.args(["bench", "-p", "xtask"]);
     match &options.package {
         Some(package) => command.args(["-p", package]),
         None => command.args(PACKAGES.iter().flat_map(|p| ["-p", p])),
