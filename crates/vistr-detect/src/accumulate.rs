@@ -45,6 +45,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::SettingsError;
+
 /// How the tested statistic is formed from the one-step innovations.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Accumulation {
@@ -85,15 +87,19 @@ impl Accumulation {
     /// Checks the setting.
     ///
     /// # Errors
-    /// A MEWMA `lambda` outside (0, 1] or a negative or non-finite CUSUM
-    /// `k`, in words.
-    pub fn check(&self) -> Result<(), String> {
+    /// A MEWMA `lambda` outside (0, 1], a negative or non-finite CUSUM `k`,
+    /// or a GLR window of 0 frames.
+    pub fn check(&self) -> Result<(), SettingsError> {
         match *self {
             Self::Mewma { lambda } if !(lambda > 0.0 && lambda <= 1.0) => {
-                Err(format!("MEWMA lambda {lambda}: must lie in (0, 1]"))
+                Err(SettingsError::out_of_range("accumulation.lambda", lambda, "a MEWMA's lambda must lie in (0, 1]"))
             }
-            Self::Cusum { k } if !(k >= 0.0 && k.is_finite()) => Err(format!("CUSUM k {k}: must be finite and >= 0")),
-            Self::Glr { window: 0 } => Err("GLR window 0: must be at least 1 frame".into()),
+            Self::Cusum { k } if !(k >= 0.0 && k.is_finite()) => {
+                Err(SettingsError::out_of_range("accumulation.k", k, "a CUSUM's k must be finite and >= 0"))
+            }
+            Self::Glr { window: 0 } => {
+                Err(SettingsError::out_of_range("accumulation.window", 0.0, "a GLR's window must be at least 1 frame"))
+            }
             _ => Ok(()),
         }
     }

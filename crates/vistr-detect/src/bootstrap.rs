@@ -37,7 +37,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::accumulate::Accumulation;
-use crate::error::{DetectError, Result};
+use crate::error::{DetectError, Result, SettingsError};
 use crate::generator::CycleGenerator;
 use crate::quantile::empirical_quantile;
 
@@ -65,29 +65,24 @@ impl BootstrapSettings {
     /// Checks the settings.
     ///
     /// # Errors
-    /// [`DetectError::InvalidSetting`] for fewer than 10 draws, no cycles, or
-    /// a confidence outside (0, 1).
-    pub fn check(&self) -> Result<()> {
+    /// Fewer than 10 draws, no cycles, or a confidence outside (0, 1).
+    pub fn check(&self) -> std::result::Result<(), SettingsError> {
         if self.draws < 10 {
-            return Err(DetectError::InvalidSetting {
-                name: "bootstrap draws",
-                value: self.draws.to_string(),
-                reason: "needs at least 10 draws",
-            });
+            return Err(SettingsError::out_of_range("bootstrap.draws", self.draws as f64, "needs at least 10 draws"));
         }
         if self.cycles == 0 {
-            return Err(DetectError::InvalidSetting {
-                name: "bootstrap cycles",
-                value: "0".into(),
-                reason: "needs at least 1 simulated cycle per draw",
-            });
+            return Err(SettingsError::out_of_range(
+                "bootstrap.cycles",
+                0.0,
+                "needs at least 1 simulated cycle per draw",
+            ));
         }
         if !(self.confidence > 0.0 && self.confidence < 1.0) {
-            return Err(DetectError::InvalidSetting {
-                name: "threshold confidence",
-                value: self.confidence.to_string(),
-                reason: "must lie strictly between 0 and 1",
-            });
+            return Err(SettingsError::out_of_range(
+                "bootstrap.confidence",
+                self.confidence,
+                "must lie strictly between 0 and 1",
+            ));
         }
         Ok(())
     }
@@ -162,11 +157,12 @@ pub(crate) fn threshold(
     let j = generator.joints();
     let frames = generator.frames() * settings.cycles;
     if (frames as f64) * alpha < 5.0 {
-        return Err(DetectError::InvalidSetting {
-            name: "bootstrap cycles",
-            value: settings.cycles.to_string(),
-            reason: "each draw must score enough frames to see at least 5 false alarms at alpha",
-        });
+        return Err(SettingsError::out_of_range(
+            "bootstrap.cycles",
+            settings.cycles as f64,
+            "each draw must score enough frames to see at least 5 false alarms at alpha",
+        )
+        .into());
     }
     let done = std::sync::atomic::AtomicUsize::new(0);
     let per_draw: Vec<Result<Vec<f64>>> = (0..settings.draws)
@@ -203,11 +199,7 @@ pub(crate) fn threshold(
         }
     }
     if failures * 10 > settings.draws {
-        let error = first_error.map_or_else(|| "unknown".to_string(), |e| e.to_string());
-        return Err(DetectError::InvalidData(format!(
-            "the bootstrap's residual model failed on {failures} of {} draws: {error}",
-            settings.draws
-        )));
+        return Err(DetectError::Bootstrap { failures, draws: settings.draws, first: first_error.map(Box::new) });
     }
     let mut thresholds: Vec<f64> = draws.iter_mut().map(|s| empirical_quantile(s, alpha)).collect();
     thresholds.sort_by(f64::total_cmp);

@@ -23,7 +23,7 @@
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
 
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Inconsistency, Result, SettingsError};
 use crate::estimator::{StateEstimator, TrainingRun};
 use crate::frame::Degradation;
 
@@ -95,44 +95,30 @@ impl CameraSettings {
     /// Checks the ranges.
     ///
     /// # Errors
-    /// [`DetectError::InvalidSetting`] naming the first setting out of range.
-    pub fn check(&self) -> Result<()> {
+    /// The first setting out of its range, with its value.
+    pub fn check(&self) -> std::result::Result<(), SettingsError> {
         let share = |x: f64| x > 0.0 && x <= 1.0;
-        let bad = |name: &'static str, value: String, reason: &'static str| {
-            Err(DetectError::InvalidSetting { name, value, reason })
-        };
-        let (on, off) = self.template_shares;
-        if !(share(self.static_share) && share(on) && (0.0..on).contains(&off)) {
-            return bad(
-                "camera.static_share, camera.template_shares",
-                format!("{}, ({on}, {off})", self.static_share),
-                "need shares in (0, 1] and 0 <= the template's lower share < its upper share",
-            );
-        }
-        if !(1..=32).contains(&self.max_shift_px) || self.settle_frames == 0 || self.phase_bins == 0 {
-            return bad(
-                "camera.max_shift_px, settle_frames, phase_bins",
-                format!("{}, {}, {}", self.max_shift_px, self.settle_frames, self.phase_bins),
-                "need a search of 1 to 32 pixels and at least one frame and one bin",
-            );
-        }
         let fraction = |x: f64| (0.0..1.0).contains(&x);
-        if !(fraction(self.count_margin)
-            && share(self.static_present)
-            && share(self.lost_outside)
-            && self.max_rotation_deg.is_finite()
-            && self.max_rotation_deg > 0.0
-            && self.registration_sd.is_finite()
-            && self.registration_sd >= 0.0
-            && self.vision_lost_s.is_finite()
-            && self.vision_lost_s > 0.0)
-        {
-            return bad(
-                "camera thresholds",
-                format!("{self:?}"),
-                "count_margin needs [0, 1), static_present and lost_outside (0, 1], \
-                 max_rotation_deg and vision_lost_s > 0, registration_sd >= 0",
-            );
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        let (on, off) = self.template_shares;
+        let ranges: [(&'static str, f64, bool, &'static str); 11] = [
+            ("camera.static_share", self.static_share, share(self.static_share), "must lie in (0, 1]"),
+            ("camera.template_shares.0", on, share(on), "must lie in (0, 1]"),
+            ("camera.template_shares.1", off, (0.0..on).contains(&off), "must lie in [0, template_shares.0)"),
+            ("camera.max_shift_px", self.max_shift_px as f64, (1..=32).contains(&self.max_shift_px), "must be 1 to 32"),
+            ("camera.settle_frames", self.settle_frames as f64, self.settle_frames > 0, "must be at least 1"),
+            ("camera.phase_bins", self.phase_bins as f64, self.phase_bins > 0, "must be at least 1"),
+            ("camera.count_margin", self.count_margin, fraction(self.count_margin), "must lie in [0, 1)"),
+            ("camera.static_present", self.static_present, share(self.static_present), "must lie in (0, 1]"),
+            ("camera.lost_outside", self.lost_outside, share(self.lost_outside), "must lie in (0, 1]"),
+            ("camera.max_rotation_deg", self.max_rotation_deg, positive(self.max_rotation_deg), "must be > 0"),
+            ("camera.vision_lost_s", self.vision_lost_s, positive(self.vision_lost_s), "must be > 0"),
+        ];
+        if let Some(&(name, value, _, reason)) = ranges.iter().find(|r| !r.2) {
+            return Err(SettingsError::out_of_range(name, value, reason));
+        }
+        if !(self.registration_sd.is_finite() && self.registration_sd >= 0.0) {
+            return Err(SettingsError::out_of_range("camera.registration_sd", self.registration_sd, "must be >= 0"));
         }
         Ok(())
     }
@@ -152,19 +138,22 @@ impl CameraSettings {
     ) -> Result<CameraTemplate> {
         self.check()?;
         let Some(first) = runs.iter().find_map(|r| r.masks.first()) else {
-            return Err(DetectError::InvalidData("the camera template needs fit frames".into()));
+            return Err(FitDataError::TooFew { what: "fit frames for the camera template", need: 1, got: 0 }.into());
         };
         let (height, width) = (first.height(), first.width());
         let mut hits = vec![0u32; height * width];
         let mut frames = 0u32;
-        for mask in runs.iter().flat_map(|r| &r.masks) {
-            if (mask.height(), mask.width()) != (height, width) {
-                return Err(DetectError::InvalidData("the fit runs' masks differ in size".into()));
+        for run in runs {
+            for (frame, mask) in run.masks.iter().enumerate() {
+                if (mask.height(), mask.width()) != (height, width) {
+                    let (got, cell) = ((mask.height(), mask.width()), (height, width));
+                    return Err(FitDataError::MaskSize { run: run.id.clone(), frame, got, cell }.into());
+                }
+                for (row, col) in mask.iter_ones() {
+                    hits[row * width + col] += 1;
+                }
+                frames += 1;
             }
-            for (row, col) in mask.iter_ones() {
-                hits[row * width + col] += 1;
-            }
-            frames += 1;
         }
         let plane = |keep: &dyn Fn(u32) -> bool| Mask::from_fn(height, width, |r, c| keep(hits[r * width + c]));
         let at_least = |share: f64| move |h: u32| f64::from(h) >= share * f64::from(frames);
@@ -178,9 +167,7 @@ impl CameraSettings {
         let never = plane(&|h| f64::from(h) <= EDGE_NEVER * f64::from(frames));
         let edges = edge_samples(&fixed, &never);
         let Some(window) = Window::around(&fixed, self.max_shift_px) else {
-            return Err(DetectError::InvalidData(
-                "no pixel is foreground in nearly every fit frame: the camera template has no static region".into(),
-            ));
+            return Err(FitDataError::NoStaticRegion.into());
         };
 
         // The foreground count by phase bin, over the frames whose phase is known.
@@ -528,26 +515,30 @@ impl CameraTemplate {
     /// Checks that the parts agree with each other and with `height x width` masks.
     ///
     /// # Errors
-    /// A message saying what is malformed.
-    pub fn check(&self, height: usize, width: usize) -> std::result::Result<(), String> {
-        self.settings.check().map_err(|e| e.to_string())?;
+    /// What is malformed.
+    pub fn check(&self, height: usize, width: usize) -> std::result::Result<(), Inconsistency> {
+        self.settings.check()?;
+        if (self.height, self.width) != (height, width) {
+            let (got, expected) = ((self.height, self.width), (height, width));
+            return Err(Inconsistency::MaskSize { what: "the camera template", got, expected });
+        }
         let w = &self.window;
         let planes = w.rows * w.words;
-        if (self.height, self.width) != (height, width)
-            || w.rows == 0
+        if w.rows == 0
             || w.row + w.rows > height
             || w.col + w.cols > width
             || w.words != w.cols.div_ceil(64)
             || [&self.on, &self.off, &self.fixed].iter().any(|p| p.len() != planes)
-            || self.envelope.len() != height * width.div_ceil(64)
         {
-            return Err(format!(
-                "the camera template does not fit {height} x {width} masks (window {w:?}, {} envelope words)",
-                self.envelope.len()
-            ));
+            return Err(Inconsistency::Mismatch("the camera template's window does not fit its masks"));
+        }
+        let envelope_words = height * width.div_ceil(64);
+        if self.envelope.len() != envelope_words {
+            let (got, expected) = (self.envelope.len(), envelope_words);
+            return Err(Inconsistency::Count { what: "the camera template's envelope words", got, expected });
         }
         if self.phases == 0 || self.counts.is_empty() || self.counts.len() > self.phases || self.static_pixels == 0 {
-            return Err("the camera template has no phase bins or no static region".into());
+            return Err(Inconsistency::Mismatch("the camera template has no phase bins or no static region"));
         }
         Ok(())
     }

@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Result};
 
 /// The fitted boundary model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,18 +42,18 @@ impl CycleModel {
     /// # Errors
     /// Fewer than two runs, or runs too short for a template.
     pub fn fit(estimates: &[&[f64]], joints: usize) -> Result<Self> {
-        if estimates.len() < 2 || joints == 0 {
-            return Err(DetectError::InvalidData(format!(
-                "the cycle template needs at least 2 cycles of at least 1 joint, got {} cycles",
-                estimates.len()
-            )));
+        if joints == 0 {
+            return Err(FitDataError::TooFew { what: "joints of the cycle template", need: 1, got: 0 }.into());
+        }
+        if estimates.len() < 2 {
+            let got = estimates.len();
+            return Err(FitDataError::TooFew { what: "cycles for the cycle template", need: 2, got }.into());
         }
         let lengths: Vec<usize> = estimates.iter().map(|e| e.len() / joints).collect();
         let (shortest, longest) = (*lengths.iter().min().unwrap_or(&0), *lengths.iter().max().unwrap_or(&0));
         if shortest < 12 {
-            return Err(DetectError::InvalidData(format!(
-                "the shortest fit cycle has {shortest} frames; at least 12 are needed to find cycle boundaries"
-            )));
+            let what = "frames of the shortest fit cycle (to find cycle boundaries)";
+            return Err(FitDataError::TooFew { what, need: 12, got: shortest }.into());
         }
         let nominal_length = (lengths.iter().sum::<usize>() as f64 / lengths.len() as f64).round() as usize;
         let template_length = (shortest / 5).clamp(3, shortest / 2);

@@ -8,13 +8,14 @@ use vistr_data::{MaskCleanup, model_file};
 use crate::accumulate::Accumulation;
 use crate::camera::CameraTemplate;
 use crate::cycle::CycleModel;
-use crate::error::{DetectError, Result};
+use crate::error::{DetectError, Inconsistency, Result};
 use crate::estimator::{Estimator, StateEstimator};
 use crate::fingerprint::ModelFingerprint;
 use crate::image_channel::{ImageChannel, ImageRuntime};
 use crate::phase::PhaseTemplate;
 use crate::predictor::ResidualPredictor;
 use crate::residuals::Residuals;
+use crate::settings::check_cleanup;
 use crate::summary::FitSummary;
 use crate::threshold::Threshold;
 
@@ -139,58 +140,46 @@ pub(crate) struct Fitted {
 }
 
 /// Why the parts disagree, if they do.
-fn disagreement(parts: &DetectorParts) -> std::result::Result<(), String> {
+fn disagreement(parts: &DetectorParts) -> std::result::Result<(), Inconsistency> {
     let j = parts.info.joints.len();
     let (h, w) = parts.estimator.mask_size();
-    if parts.estimator.joints() != j || parts.residuals.joints() != j {
-        return Err(format!(
-            "{j} joint names, but the estimator has {} and the residual model {} joints",
-            parts.estimator.joints(),
-            parts.residuals.joints(),
-        ));
-    }
-    if (h, w) != (parts.info.height, parts.info.width) {
-        return Err(format!(
-            "the estimator takes {h} x {w} masks, the cell's are {} x {}",
-            parts.info.height, parts.info.width
-        ));
+    let count =
+        |what, got, expected| if got == expected { Ok(()) } else { Err(Inconsistency::Count { what, got, expected }) };
+    count("the estimator's joints (one per joint name)", parts.estimator.joints(), j)?;
+    count("the residual model's joints (one per joint name)", parts.residuals.joints(), j)?;
+    let cell = (parts.info.height, parts.info.width);
+    if (h, w) != cell {
+        return Err(Inconsistency::MaskSize { what: "the estimator", got: (h, w), expected: cell });
     }
     if !(parts.info.fps.is_finite() && parts.info.fps > 0.0) {
-        return Err(format!("frame rate {} is not positive", parts.info.fps));
+        return Err(Inconsistency::NonFinite { what: "the frame rate" });
     }
     if !parts.threshold.value.is_finite() {
-        return Err("the threshold is not finite".into());
+        return Err(Inconsistency::NonFinite { what: "the threshold" });
     }
     parts.accumulation.check()?;
     match (&parts.phase, &parts.residuals) {
         (PhaseSource::Vision { template, .. }, Residuals::Phase { model, .. }) => {
             template.check()?;
-            if template.joints() != j || template.phases() != model.phases() {
-                return Err(format!(
-                    "the phase template has {} phases of {} joints, the residual model {} phases",
-                    template.phases(),
-                    template.joints(),
-                    model.phases()
-                ));
-            }
+            count("the phase template's joints", template.joints(), j)?;
+            count("the phase template's phases (the residual model's)", template.phases(), model.phases())?;
         }
         (PhaseSource::FrameCount(_), Residuals::Phase { .. }) => {
-            return Err("a phase-indexed residual model needs the phase tracked from vision".into());
+            return Err(Inconsistency::Mismatch("a phase-indexed residual model needs the phase tracked from vision"));
         }
         (PhaseSource::Vision { .. }, _) => {
-            return Err("the phase tracked from vision is only used by a phase-indexed residual model".into());
+            return Err(Inconsistency::Mismatch(
+                "the phase tracked from vision is only used by a phase-indexed residual model",
+            ));
         }
         (PhaseSource::FrameCount(cycle), _) => {
-            if cycle.weights.len() != j || !cycle.template.len().is_multiple_of(j) || cycle.nominal_length == 0 {
-                return Err(format!(
-                    "the cycle template has {} weights and {} values for {j} joints",
-                    cycle.weights.len(),
-                    cycle.template.len()
-                ));
+            count("the cycle template's weights (one per joint)", cycle.weights.len(), j)?;
+            if !cycle.template.len().is_multiple_of(j) || cycle.nominal_length == 0 {
+                return Err(Inconsistency::Mismatch("the cycle template is not whole frames of a non-empty cycle"));
             }
         }
     }
-    parts.cleanup.check()?;
+    check_cleanup(&parts.cleanup)?;
     if let Some(camera) = &parts.camera {
         camera.check(h, w)?;
     }
@@ -198,13 +187,16 @@ fn disagreement(parts: &DetectorParts) -> std::result::Result<(), String> {
         (Some(channel), PhaseSource::Vision { .. }) => {
             channel.check()?;
             if channel.mask_size() != (h, w) {
-                return Err(format!(
-                    "the image channel projects {:?} masks, the cell's are {h} x {w}",
-                    channel.mask_size()
-                ));
+                return Err(Inconsistency::MaskSize {
+                    what: "the image channel",
+                    got: channel.mask_size(),
+                    expected: (h, w),
+                });
             }
         }
-        (Some(_), PhaseSource::FrameCount(_)) => return Err("the image channel needs the phase from vision".into()),
+        (Some(_), PhaseSource::FrameCount(_)) => {
+            return Err(Inconsistency::Mismatch("the image channel needs the phase from vision"));
+        }
         (None, _) => {}
     }
     Ok(())
@@ -214,10 +206,10 @@ impl Detector {
     /// Assembles a detector from parts.
     ///
     /// # Errors
-    /// [`DetectError::InvalidData`] if the parts disagree, [`DetectError::Residuals`] if
+    /// [`DetectError::Parts`] if the parts disagree, [`DetectError::Residuals`] if
     /// the residual model's predictor cannot be built.
     pub fn from_parts(parts: DetectorParts) -> Result<Self> {
-        disagreement(&parts).map_err(DetectError::InvalidData)?;
+        disagreement(&parts).map_err(DetectError::Parts)?;
         let image = parts.image.as_ref().map(ImageChannel::runtime).transpose()?;
         let (correlation_inverse, half_log_det_correlation) = parts.residuals.correlation_inverse()?;
         let predictor = parts.residuals.predictor()?;

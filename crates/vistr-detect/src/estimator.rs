@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use vistr_data::{Mask, MaskCleanup};
 use vistr_tr::{AlsSettings, GramAccumulator, MaskBasis, TensorRegression, TrSettings, project_all};
 
-use crate::error::{DetectError, Result};
+use crate::error::{DetectError, FitDataError, Result, SettingsError};
 
 /// Anything that turns a mask into joint angles (radians).
 pub trait StateEstimator: Send + Sync {
@@ -113,9 +113,9 @@ impl StateEstimator for Estimator {
             Self::TensorRegression(m) => Ok(m.predict_into(mask, out)?),
             #[cfg(feature = "cnn")]
             Self::Cnn(m) => {
-                let estimate = m.predict(mask).map_err(|e| DetectError::Cnn(e.to_string()))?;
+                let estimate = m.predict(mask)?;
                 if estimate.len() != out.len() {
-                    return Err(DetectError::Cnn(format!("{} estimates for {} joints", estimate.len(), out.len())));
+                    return Err(DetectError::EstimateLength { got: estimate.len(), joints: out.len() });
                 }
                 out.copy_from_slice(&estimate);
                 Ok(())
@@ -318,11 +318,8 @@ impl EstimatorSettings {
             ResidualSource::CrossFit { folds } => {
                 let folds = folds.unwrap_or(runs.len());
                 if !(2..=runs.len()).contains(&folds) {
-                    return Err(DetectError::InvalidSetting {
-                        name: "folds",
-                        value: folds.to_string(),
-                        reason: "cross-fitting needs between 2 and the number of fit runs folds",
-                    });
+                    let reason = "cross-fitting needs between 2 and the number of fit runs folds";
+                    return Err(SettingsError::out_of_range("residual_source.folds", folds as f64, reason).into());
                 }
                 let CrossFitted { estimator, out_of_fold, in_sample } =
                     self.cross_fit(runs, joints, folds, progress)?;
@@ -336,11 +333,8 @@ impl EstimatorSettings {
             ResidualSource::HoldOut { runs: held } => {
                 let held = held.unwrap_or(runs.len() / 2);
                 if !(3..runs.len()).contains(&held) {
-                    return Err(DetectError::InvalidSetting {
-                        name: "hold-out runs",
-                        value: held.to_string(),
-                        reason: "needs at least 3 held-out runs (leave-one-run-out calibration) and 1 to train on",
-                    });
+                    let reason = "needs at least 3 held-out runs (leave-one-run-out calibration) and 1 to train on";
+                    return Err(SettingsError::out_of_range("residual_source.runs", held as f64, reason).into());
                 }
                 let test = ResidualSource::held_out(held, runs.len());
                 let train: Vec<usize> = (0..runs.len()).filter(|k| !test.contains(k)).collect();
@@ -409,22 +403,17 @@ struct CrossFitted {
 
 fn check_runs(runs: &[TrainingRun], joints: usize) -> Result<()> {
     if runs.len() < 2 {
-        return Err(DetectError::InvalidData(format!(
-            "cross-fitting needs at least 2 nominal fit runs, got {}",
-            runs.len()
-        )));
+        return Err(
+            FitDataError::TooFew { what: "nominal fit runs for cross-fitting", need: 2, got: runs.len() }.into()
+        );
     }
     for run in runs {
         if run.masks.is_empty() {
-            return Err(DetectError::InvalidData(format!("fit run {} has no frames", run.id)));
+            return Err(FitDataError::EmptyRun { run: run.id.clone() }.into());
         }
         if run.reported.len() != run.masks.len() * joints {
-            return Err(DetectError::InvalidData(format!(
-                "fit run {}: {} masks but {} angle values for {joints} joints",
-                run.id,
-                run.masks.len(),
-                run.reported.len()
-            )));
+            let (run, masks, values) = (run.id.clone(), run.masks.len(), run.reported.len());
+            return Err(FitDataError::AnglesPerMask { run, masks, values, joints }.into());
         }
     }
     Ok(())
@@ -485,9 +474,9 @@ fn out_of_fold(
         .into_par_iter()
         .map(|fold| {
             let (test, train): (Vec<usize>, Vec<usize>) = (0..runs.len()).partition(|k| k % folds == fold);
-            let names: Vec<&str> = test.iter().map(|&k| runs[k].id.as_str()).collect();
-            let estimates = fit_and_predict(&train, &test).map_err(|e| {
-                DetectError::InvalidData(format!("cross-fit fold without run(s) {}: {e}", names.join(", ")))
+            let estimates = fit_and_predict(&train, &test).map_err(|e| DetectError::Fold {
+                without: test.iter().map(|&k| runs[k].id.clone()).collect(),
+                source: Box::new(e),
             })?;
             Ok(test.into_iter().zip(estimates).collect::<Vec<_>>())
         })
@@ -504,9 +493,7 @@ fn estimate_run(estimator: &Estimator, run: &TrainingRun) -> Result<Vec<f64>> {
     match estimator {
         Estimator::TensorRegression(model) => Ok(model.predict_batch(&run.masks)?),
         #[cfg(feature = "cnn")]
-        Estimator::Cnn(model) => {
-            Ok(model.predict_batch(&run.masks).map_err(|e| DetectError::Cnn(e.to_string()))?.concat())
-        }
+        Estimator::Cnn(model) => Ok(model.predict_batch(&run.masks)?.concat()),
     }
 }
 
@@ -522,7 +509,7 @@ fn fit_cnn(
         let run = &runs[k];
         run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
     });
-    settings.fit(frames, joints, |_| {}).map_err(|e| DetectError::Cnn(e.to_string()))
+    Ok(settings.fit(frames, joints, |_| {})?)
 }
 
 #[cfg(feature = "cnn")]

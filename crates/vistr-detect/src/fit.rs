@@ -24,114 +24,21 @@ use std::time::Instant;
 
 use faer::Mat;
 use rayon::prelude::*;
-use vistr_data::MaskCleanup;
-use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, UnifySettings, Window, unify_lengths};
+use vistr_gp::unify_lengths;
 
-use crate::accumulate::Accumulation;
-use crate::bootstrap::{self, BootstrapSettings, CycleScorer};
-use crate::camera::CameraSettings;
+use crate::bootstrap::{self, CycleScorer};
 use crate::cycle::CycleModel;
 use crate::detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
-use crate::error::{DetectError, Result};
-use crate::estimator::{EstimatorFit, EstimatorSettings, ResidualSource, TrainingRun};
-use crate::generator::GeneratorSettings;
-use crate::image_channel::{ImageChannelSettings, ImageFitData};
+use crate::error::{FitDataError, Result};
+use crate::estimator::{EstimatorFit, TrainingRun};
+use crate::image_channel::ImageFitData;
 use crate::metrics::estimate_errors_deg;
 use crate::phase::PhaseTemplate;
 use crate::predictor::{ResidualPredictor, standardized};
-use crate::residuals::{ResidualFit, ResidualKind, Residuals};
+use crate::residuals::{ResidualFit, Residuals};
+use crate::settings::{CheckedDetectorSettings, DetectorSettings, ResidualSettings};
 use crate::summary::FitSummary;
 use crate::threshold::{Threshold, ThresholdRule};
-
-/// How to fit a detector.
-#[derive(Clone, Debug, PartialEq)]
-pub struct DetectorSettings {
-    /// The state estimator and its settings.
-    pub estimator: EstimatorSettings,
-    /// Where the residual model's estimates come from; `None`: the
-    /// estimator's own choice ([`EstimatorSettings::default_source`]).
-    pub residual_source: Option<ResidualSource>,
-    /// MVGP (the method) or i.i.d. (the baseline).
-    pub residuals: ResidualKind,
-    /// The MVGP's maximum-likelihood fit.
-    pub mvgp: MvgpSettings,
-    /// The phase-indexed model's fit.
-    pub phase: PhaseSettings,
-    /// The MVGP's conditioning set (default: every earlier frame of the cycle).
-    pub window: Window,
-    /// Whether `Ω̂` includes the uncertainty of the estimated prior mean.
-    pub mean_uncertainty: MeanUncertainty,
-    /// The tested statistic: each frame's `g_t` (the paper's), or evidence
-    /// accumulated over frames.
-    pub accumulation: Accumulation,
-    /// The threshold rule.
-    pub threshold: ThresholdRule,
-    /// The bootstrap behind [`ThresholdRule::Bootstrap`].
-    pub bootstrap: BootstrapSettings,
-    /// The model of nominal residual cycles the bootstrap draws from.
-    pub generator: GeneratorSettings,
-    /// The target false-alarm rate per frame (the paper's 0.005).
-    pub alpha: f64,
-    /// How runs of different lengths are brought onto one grid.
-    pub unify: UnifySettings,
-    /// Masks with fewer than `min` x the fewest, or more than `max` x the
-    /// most foreground pixels seen in the fit runs are implausible.
-    pub plausible_pixels: (f64, f64),
-    /// What is done to every mask before the estimator sees it.
-    pub cleanup: MaskCleanup,
-    /// The image-space channel, fused with the joint-space test (each
-    /// calibrated at `α/2`); needs [`ResidualKind::Phase`].
-    pub image: Option<ImageChannelSettings>,
-    /// The camera's health checks and re-registration (`None`: none).
-    pub camera: Option<CameraSettings>,
-}
-
-/// The bilinear terms of vistr's recommended tensor regression (the paper's model has 1).
-pub const RECOMMENDED_TERMS: usize = 3;
-
-impl Default for DetectorSettings {
-    /// vistr's recommended detector: the tensor regression with
-    /// [`RECOMMENDED_TERMS`] bilinear terms, the phase-indexed residual model
-    /// with the phase tracked from vision, and the multivariate CUSUM of its
-    /// standardized innovations (`k = 0.5`), calibrated at `α = 0.005`
-    /// (docs/detector.md says why).
-    fn default() -> Self {
-        Self {
-            estimator: EstimatorSettings::tensor_regression(RECOMMENDED_TERMS),
-            residuals: ResidualKind::Phase,
-            accumulation: Accumulation::Cusum { k: 0.5 },
-            ..Self::paper()
-        }
-    }
-}
-
-impl DetectorSettings {
-    /// The paper's method (ViSTR-GP): the tensor regression, the MVGP's
-    /// one-step predictive conditioned on every earlier frame of the cycle,
-    /// and each frame's `g_t` tested on its own, with vistr's honest
-    /// residuals and leave-one-run-out calibration at `α = 0.005`.
-    pub fn paper() -> Self {
-        Self {
-            estimator: EstimatorSettings::default(),
-            residual_source: None,
-            residuals: ResidualKind::Mvgp,
-            mvgp: MvgpSettings::default(),
-            phase: PhaseSettings::default(),
-            window: Window::All,
-            mean_uncertainty: MeanUncertainty::Include,
-            accumulation: Accumulation::PerFrame,
-            threshold: ThresholdRule::Bootstrap,
-            bootstrap: BootstrapSettings::default(),
-            generator: GeneratorSettings::default(),
-            alpha: 0.005,
-            unify: UnifySettings::default(),
-            plausible_pixels: (0.5, 1.5),
-            cleanup: MaskCleanup::NONE,
-            image: None,
-            camera: Some(CameraSettings::default()),
-        }
-    }
-}
 
 /// A long step of the fit, for progress bars.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -147,22 +54,31 @@ pub enum FitStage {
     Bootstrap,
 }
 
+/// `progress(stage, done, total)`: what a fit reports of its long steps.
+pub type FitProgress<'a> = dyn Fn(FitStage, usize, usize) + Sync + 'a;
+
 impl DetectorSettings {
+    /// Checks the settings ([`DetectorSettings::check`]) and fits a detector
+    /// ([`CheckedDetectorSettings::fit`]).
+    ///
+    /// # Errors
+    /// As those two.
+    pub fn fit(&self, info: ModelInfo, runs: &[TrainingRun], progress: &FitProgress<'_>) -> Result<Detector> {
+        self.check()?.fit(info, runs, progress)
+    }
+}
+
+impl CheckedDetectorSettings {
     /// Fits a detector on nominal `runs` of the cell `info`.
     ///
     /// `progress(stage, done, total)` reports the long steps.
     ///
     /// # Errors
-    /// Fewer than 3 runs, runs that disagree with `info`, bad settings, or a
-    /// failing fit; messages name the run.
-    pub fn fit(
-        &self,
-        info: ModelInfo,
-        runs: &[TrainingRun],
-        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
-    ) -> Result<Detector> {
+    /// Fewer than 3 runs, runs that disagree with `info`, or a failing fit;
+    /// errors name the run.
+    pub fn fit(&self, info: ModelInfo, runs: &[TrainingRun], progress: &FitProgress<'_>) -> Result<Detector> {
         let j = info.joints.len();
-        self.check(&info, runs)?;
+        check_data(&info, runs)?;
         let started = Instant::now();
         let cleaned: Vec<TrainingRun>;
         let runs = if self.cleanup.is_none() {
@@ -183,62 +99,55 @@ impl DetectorSettings {
     /// fitted on `runs` (so several residual models can share one estimator
     /// fit; `self.residual_source` is then unused); `estimated` (seconds) is
     /// recorded in the summary. With a clean-up, `runs` must hold the
-    /// cleaned masks (as [`DetectorSettings::fit`] passes them).
+    /// cleaned masks (as [`CheckedDetectorSettings::fit`] passes them).
     ///
     /// # Errors
-    /// As [`DetectorSettings::fit`], and estimates that do not match the runs.
+    /// As [`CheckedDetectorSettings::fit`], and estimates that do not match the runs.
     pub fn fit_on_estimates(
         &self,
         info: ModelInfo,
         runs: &[TrainingRun],
         fitted: EstimatorFit,
         estimated: f64,
-        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
+        progress: &FitProgress<'_>,
     ) -> Result<Detector> {
-        self.check(&info, runs)?;
+        check_data(&info, runs)?;
         let j = info.joints.len();
         let matches = |e: &[Option<Vec<f64>>]| {
             e.len() == runs.len()
                 && e.iter().zip(runs).all(|(e, r)| e.as_ref().is_none_or(|e| e.len() == r.reported.len()))
         };
         if !matches(&fitted.out_of_sample) || !matches(&fitted.in_sample) {
-            return Err(DetectError::InvalidData("the fitted estimates do not match the fit runs".into()));
+            return Err(FitDataError::EstimatesDoNotMatchRuns.into());
         }
         let modelled_runs = fitted.out_of_sample_runs(runs);
         if modelled_runs.len() < 3 {
-            return Err(DetectError::InvalidData(format!(
-                "the residual model needs out-of-sample estimates of at least 3 fit runs, got {}",
-                modelled_runs.len()
-            )));
+            let (what, got) = ("fit runs with out-of-sample estimates for the residual model", modelled_runs.len());
+            return Err(FitDataError::TooFew { what, need: 3, got }.into());
         }
 
         let residuals: Vec<Mat<f64>> = modelled_runs
             .iter()
             .map(|(run, estimate)| Mat::from_fn(run.frames(), j, |t, c| run.reported[t * j + c] - estimate[t * j + c]))
             .collect();
-        let unified = unify_lengths(&residuals, &self.unify)
-            .map_err(|e| DetectError::InvalidData(format!("fit runs of different lengths: {e}")))?;
+        let unified = unify_lengths(&residuals, &self.unify).map_err(FitDataError::Lengths)?;
         let estimates: Vec<&[f64]> = modelled_runs.iter().map(|&(_, e)| e).collect();
         let cycle = CycleModel::fit(&estimates, j)?;
         // The phase-indexed model is indexed by the phase tracked from vision
         // (the fit runs streamed back to back, as live); the others by frame.
         let phased = match self.residuals {
-            ResidualKind::Phase => Some(aligned_by_phase(&estimates, &residuals, j)?),
+            ResidualSettings::Phase { .. } => Some(aligned_by_phase(&estimates, &residuals, j)?),
             _ => None,
         };
         let cycles = phased.as_ref().map_or(&residuals, |aligned| &aligned.cycles);
         let longest = modelled_runs.iter().map(|(r, _)| r.frames()).max().unwrap_or(0);
         let horizon = longest.max(cycle.nominal_length) + cycle.search;
-        let config = OneStepConfig {
-            window: self.window,
-            mean_uncertainty: self.mean_uncertainty,
-            extra_frames: horizon - unified.frames,
-        };
+        let extra_frames = horizon - unified.frames;
 
         progress(FitStage::ResidualModel, 0, 1);
         let t0 = Instant::now();
-        let data = ResidualFit { unified: &unified.replications, cycles, mvgp: &self.mvgp, phase: &self.phase, config };
-        let model = Residuals::fit(self.residuals, data)?;
+        let data = ResidualFit { unified: &unified.replications, cycles, extra_frames };
+        let model = Residuals::fit(&self.residuals, data)?;
         progress(FitStage::ResidualModel, 1, 1);
         let modelled = t0.elapsed().as_secs_f64();
 
@@ -251,9 +160,8 @@ impl DetectorSettings {
         };
         let calibration =
             Calibration { unified: &unified.replications, residuals: &residuals, folds: folds.as_deref() };
-        let statistics = self.calibration_statistics(&calibration, config, progress)?;
-        // Two channels share the false-alarm budget.
-        let alpha = if self.image.is_some() { self.alpha / 2.0 } else { self.alpha };
+        let statistics = self.calibration_statistics(&calibration, extra_frames, progress)?;
+        let alpha = self.channel_alpha();
         let threshold = match self.threshold {
             ThresholdRule::Bootstrap => {
                 // The generator is fitted on the cycles the residual model was fitted on.
@@ -269,14 +177,8 @@ impl DetectorSettings {
                         let residuals = Residuals::Mvgp { model: refitted, config: *config };
                         return Ok(Box::new(ResidualScorer::with(residuals, ResidualPredictor::Mvgp(predictor))?));
                     }
-                    let data = ResidualFit {
-                        unified: simulated,
-                        cycles: simulated,
-                        mvgp: &self.mvgp,
-                        phase: &self.phase,
-                        config,
-                    };
-                    Ok(Box::new(ResidualScorer::new(Residuals::fit(self.residuals, data)?)?))
+                    let data = ResidualFit { unified: simulated, cycles: simulated, extra_frames };
+                    Ok(Box::new(ResidualScorer::new(Residuals::fit(&self.residuals, data)?)?))
                 };
                 let draws = |done, total| progress(FitStage::Bootstrap, done, total);
                 // The real left-out streams must not alarm on more than α of
@@ -295,7 +197,7 @@ impl DetectorSettings {
             }
             rule => Threshold::choose(rule, alpha, j, &statistics)?,
         };
-        let image = match (&self.image, &phased, &folds) {
+        let image = match (self.residuals.image(), &phased, &folds) {
             (Some(settings), Some(aligned), Some(folds)) => {
                 let masks: Vec<&[vistr_data::Mask]> = modelled_runs.iter().map(|(r, _)| r.masks.as_slice()).collect();
                 let fold_phases: Vec<&[Vec<usize>]> = folds.iter().map(|f| f.phases.as_slice()).collect();
@@ -312,7 +214,7 @@ impl DetectorSettings {
                     if self.threshold == ThresholdRule::Bootstrap { ThresholdRule::Calibrated } else { self.threshold };
                 Some(settings.fit(&data, rule, alpha)?)
             }
-            (Some(_), _, _) => unreachable!("DetectorSettings::check refuses an image channel without phase residuals"),
+            (Some(_), _, _) => unreachable!("the image channel comes with the phase-indexed model's phases"),
             (None, _, _) => None,
         };
         let calibrated = t0.elapsed().as_secs_f64();
@@ -372,67 +274,13 @@ impl DetectorSettings {
         })
     }
 
-    fn check(&self, info: &ModelInfo, runs: &[TrainingRun]) -> Result<()> {
-        if !(self.alpha > 0.0 && self.alpha < 1.0) {
-            return Err(DetectError::InvalidSetting {
-                name: "alpha",
-                value: self.alpha.to_string(),
-                reason: "must lie strictly between 0 and 1",
-            });
-        }
-        if self.accumulation.check().is_err() {
-            return Err(DetectError::InvalidSetting {
-                name: "accumulation",
-                value: format!("{:?}", self.accumulation),
-                reason: "MEWMA lambda must lie in (0, 1], CUSUM k must be finite and >= 0, the GLR window >= 1",
-            });
-        }
-        if self.image.is_some() && self.residuals != ResidualKind::Phase {
-            // Refused before any data is read (the fit would refuse it only at the end).
-            return Err(DetectError::InvalidSetting {
-                name: "image",
-                value: self.residuals.name().to_string(),
-                reason: "the image channel is indexed by the phase tracked from vision: it needs the phase-indexed residual model",
-            });
-        }
-        let (lo, hi) = self.plausible_pixels;
-        if !((0.0..=1.0).contains(&lo) && hi >= 1.0 && hi.is_finite()) {
-            return Err(DetectError::InvalidSetting {
-                name: "plausible_pixels",
-                value: format!("{lo}..{hi}"),
-                reason: "needs 0 <= min <= 1 <= max",
-            });
-        }
-        if runs.len() < 3 {
-            return Err(DetectError::InvalidData(format!(
-                "a detector needs at least 3 nominal fit runs (cross-fitting, then leave-one-run-out calibration), got {}",
-                runs.len()
-            )));
-        }
-        for run in runs {
-            if let Some((k, m)) =
-                run.masks.iter().enumerate().find(|(_, m)| (m.height(), m.width()) != (info.height, info.width))
-            {
-                return Err(DetectError::InvalidData(format!(
-                    "fit run {}, frame {k}: the mask is {} x {}, the cell's are {} x {}",
-                    run.id,
-                    m.height(),
-                    m.width(),
-                    info.height,
-                    info.width
-                )));
-            }
-        }
-        Ok(())
-    }
-
     /// Run `i`'s tested statistics under a residual model fitted without run
     /// `i`, accumulated as `self.accumulation` says over the runs back to back.
     fn calibration_statistics(
         &self,
         data: &Calibration<'_>,
-        config: OneStepConfig,
-        progress: &(dyn Fn(FitStage, usize, usize) + Sync),
+        extra_frames: usize,
+        progress: &FitProgress<'_>,
     ) -> Result<Vec<f64>> {
         let n = data.residuals.len();
         let j = data.residuals.first().map_or(0, |r| r.ncols());
@@ -460,14 +308,8 @@ impl DetectorSettings {
                     Some((aligned, _)) => aligned.clone(),
                     None => others(data.residuals),
                 };
-                let fit = ResidualFit {
-                    unified: &unified_others,
-                    cycles: &cycles_others,
-                    mvgp: &self.mvgp,
-                    phase: &self.phase,
-                    config,
-                };
-                let scorer = ResidualScorer::new(Residuals::fit(self.residuals, fit)?)?;
+                let fit = ResidualFit { unified: &unified_others, cycles: &cycles_others, extra_frames };
+                let scorer = ResidualScorer::new(Residuals::fit(&self.residuals, fit)?)?;
                 let phases = phased.as_ref().map(|(_, phases)| phases.as_slice());
                 let innovations = scorer.score(&data.residuals[left_out], phases)?;
                 let correlation_inverse = scorer.metric;
@@ -485,6 +327,22 @@ impl DetectorSettings {
         }
         Ok(statistics)
     }
+}
+
+/// The fit data's own checks: at least 3 runs, every mask of the cell's size.
+fn check_data(info: &ModelInfo, runs: &[TrainingRun]) -> Result<()> {
+    if runs.len() < 3 {
+        let what = "nominal fit runs (cross-fitting, then leave-one-run-out calibration)";
+        return Err(FitDataError::TooFew { what, need: 3, got: runs.len() }.into());
+    }
+    let cell = (info.height, info.width);
+    for run in runs {
+        if let Some((frame, m)) = run.masks.iter().enumerate().find(|(_, m)| (m.height(), m.width()) != cell) {
+            let (run, got) = (run.id.clone(), (m.height(), m.width()));
+            return Err(FitDataError::MaskSize { run, frame, got, cell }.into());
+        }
+    }
+    Ok(())
 }
 
 /// A fitted residual model scoring a run or a simulated cycle frame by frame.

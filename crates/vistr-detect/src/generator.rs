@@ -40,7 +40,7 @@ use faer::Mat;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Result, SettingsError};
 
 /// How a [`CycleGenerator`] is fitted.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,22 +77,17 @@ impl GeneratorSettings {
     /// Checks the settings.
     ///
     /// # Errors
-    /// [`DetectError::InvalidSetting`] for a shrinkage outside [0, 1] or a
-    /// non-positive outlier score.
-    pub fn check(&self) -> Result<()> {
+    /// A shrinkage outside [0, 1] or a non-positive outlier score.
+    pub fn check(&self) -> std::result::Result<(), SettingsError> {
         if !(0.0..=1.0).contains(&self.shrinkage) {
-            return Err(DetectError::InvalidSetting {
-                name: "generator shrinkage",
-                value: self.shrinkage.to_string(),
-                reason: "must lie in [0, 1]",
-            });
+            return Err(SettingsError::out_of_range("generator.shrinkage", self.shrinkage, "must lie in [0, 1]"));
         }
         if !(self.outlier_z.is_finite() && self.outlier_z > 0.0) {
-            return Err(DetectError::InvalidSetting {
-                name: "generator outlier_z",
-                value: self.outlier_z.to_string(),
-                reason: "must be finite and positive",
-            });
+            return Err(SettingsError::out_of_range(
+                "generator.outlier_z",
+                self.outlier_z,
+                "must be finite and positive",
+            ));
         }
         Ok(())
     }
@@ -107,17 +102,15 @@ impl GeneratorSettings {
         self.check()?;
         let n = cycles.len();
         if n < 3 {
-            return Err(DetectError::InvalidData(format!("the cycle generator needs at least 3 cycles, got {n}")));
+            return Err(FitDataError::TooFew { what: "cycles for the cycle generator", need: 3, got: n }.into());
         }
         let j = cycles[0].ncols();
         let frames = cycles.iter().map(|c| c.nrows()).min().unwrap_or(0);
         if frames == 0 || j == 0 || cycles.iter().any(|c| c.ncols() != j) {
-            return Err(DetectError::InvalidData(
-                "the cycle generator needs cycles with frames and the same number of joints".into(),
-            ));
+            return Err(FitDataError::Ragged { what: "the cycle generator" }.into());
         }
         if cycles.iter().any(|c| (0..frames).any(|t| (0..j).any(|q| !c[(t, q)].is_finite()))) {
-            return Err(DetectError::InvalidData("the cycle generator's cycles hold non-finite values".into()));
+            return Err(FitDataError::NonFinite { what: "a value of the cycle generator's cycles" }.into());
         }
         let raw = |i: usize, t: usize, q: usize| cycles[i][(t, q)];
         let index = |i: usize, t: usize| i * frames + t;

@@ -25,7 +25,7 @@ use vistr_gp::{PhaseIndexed, PhaseSettings};
 use vistr_tr::{GramAccumulator, MaskBasis, ModeRank, project_all};
 
 use crate::accumulate::{Accumulation, Accumulator};
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Inconsistency, Result, SettingsError};
 use crate::threshold::{Threshold, ThresholdRule};
 
 /// How the image-space channel is fitted.
@@ -83,25 +83,40 @@ pub struct ImageFitData<'a> {
 }
 
 impl ImageChannelSettings {
+    /// Checks the settings.
+    ///
+    /// # Errors
+    /// An energy share outside (0, 1], or a negative or non-finite CUSUM `k` per `√K`.
+    pub fn check(&self) -> std::result::Result<(), SettingsError> {
+        if !(self.energy > 0.0 && self.energy <= 1.0) {
+            return Err(SettingsError::out_of_range("image.energy", self.energy, "must lie in (0, 1]"));
+        }
+        if let Some(k) = self.cusum_k_unit
+            && !(k >= 0.0 && k.is_finite())
+        {
+            return Err(SettingsError::out_of_range("image.cusum_k_unit", k, "must be finite and >= 0"));
+        }
+        Ok(())
+    }
+
     /// Fits the channel and calibrates its threshold at `alpha` (rule `rule`).
     ///
     /// # Errors
     /// Fewer than 3 runs, masks of different sizes, all-empty masks, a bad
     /// energy share, or too few calibration frames for `alpha`.
+    ///
+    /// # Panics
+    /// If `data` holds phases for another number of runs than masks.
     pub fn fit(&self, data: &ImageFitData<'_>, rule: ThresholdRule, alpha: f64) -> Result<ImageChannel> {
         let n = data.masks.len();
-        if n < 3 || data.phases.len() != n || data.fold_phases.len() != n || data.fold_phase_counts.len() != n {
-            return Err(DetectError::InvalidData(format!(
-                "the image channel needs at least 3 runs with phases and leave-one-run-out phases, got {n}"
-            )));
+        self.check()?;
+        if n < 3 {
+            return Err(FitDataError::TooFew { what: "runs for the image channel", need: 3, got: n }.into());
         }
-        if !(self.energy > 0.0 && self.energy <= 1.0) {
-            return Err(DetectError::InvalidSetting {
-                name: "image energy",
-                value: self.energy.to_string(),
-                reason: "must lie in (0, 1]",
-            });
-        }
+        assert!(
+            data.phases.len() == n && data.fold_phases.len() == n && data.fold_phase_counts.len() == n,
+            "the image channel needs every run's phases and leave-one-run-out phases"
+        );
         let (height, width) = (data.masks[0][0].height(), data.masks[0][0].width());
         let grams = data
             .masks
@@ -203,19 +218,20 @@ impl ImageChannel {
     /// Checks that the parts agree.
     ///
     /// # Errors
-    /// A message naming what disagrees.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    /// What disagrees.
+    pub fn check(&self) -> std::result::Result<(), Inconsistency> {
         if self.model.mean(0).len() != self.coefficients() {
-            return Err(format!(
-                "the image model has {} coefficients, the bases give P x Q = {}",
-                self.model.mean(0).len(),
-                self.coefficients()
-            ));
+            let (got, expected) = (self.model.mean(0).len(), self.coefficients());
+            return Err(Inconsistency::Count {
+                what: "the image model's coefficients (the bases' P x Q)",
+                got,
+                expected,
+            });
         }
         if self.u_h.has_non_finite() || self.u_w.has_non_finite() || !self.threshold.value.is_finite() {
-            return Err("the image channel's bases or threshold are not finite".into());
+            return Err(Inconsistency::NonFinite { what: "the image channel's bases or threshold" });
         }
-        self.accumulation.check()
+        Ok(self.accumulation.check()?)
     }
 
     /// What a stream needs to test frames: the projection and an accumulator.

@@ -6,11 +6,12 @@
 //! | --- | --- |
 //! | accumulating evidence over frames (per frame, MEWMA) | [`accumulate`] |
 //! | the state-estimator trait, cross-fitting and hold-out | [`estimator`] |
-//! | the residual model (MVGP or i.i.d.) | [`residuals`] |
+//! | the residual model (MVGP, i.i.d. or phase-indexed) | [`residuals`] |
 //! | thresholds: `χ²` quantile, calibrated, or by bootstrap | [`threshold`] |
 //! | a generative model of nominal residual cycles | [`generator`] |
 //! | the threshold by a parametric bootstrap of the fit | [`bootstrap`] |
 //! | cycle boundaries from the vision estimate | [`cycle`] |
+//! | the settings, checked before any data is read | [`settings`] |
 //! | fitting a detector on nominal runs | [`fit`] |
 //! | a frame in, a report out | [`frame`] |
 //! | the fitted detector and its parts | [`detector`] |
@@ -45,6 +46,7 @@ mod predictor;
 mod quantile;
 mod recent;
 pub mod residuals;
+pub mod settings;
 pub mod stealth;
 pub mod store;
 pub mod stream;
@@ -57,16 +59,17 @@ pub use camera::{CameraSettings, CameraTemplate};
 pub use checkpoint::{STREAM_KIND, STREAM_VERSION};
 pub use cycle::CycleModel;
 pub use detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
-pub use error::{DetectError, Result};
+pub use error::{AttackProblem, DetectError, FitDataError, Inconsistency, Result, SettingsError};
 pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
 pub use fingerprint::ModelFingerprint;
-pub use fit::{DetectorSettings, FitStage, RECOMMENDED_TERMS};
+pub use fit::{FitProgress, FitStage};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use generator::{CycleGenerator, GeneratorSettings};
 pub use image_channel::{ImageChannel, ImageChannelSettings};
 pub use metrics::{AttackSummary, CameraTally, FaultTally, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 pub use phase::{PhaseTemplate, PhaseTracker};
-pub use residuals::{ResidualFit, ResidualKind, Residuals};
+pub use residuals::{ResidualFit, Residuals};
+pub use settings::{CheckedDetectorSettings, DetectorSettings, RECOMMENDED_TERMS, ResidualSettings};
 pub use store::{MODEL_KIND, MODEL_VERSION};
 pub use stream::DetectorStream;
 pub use summary::FitSummary;

@@ -29,7 +29,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Inconsistency, Result};
 
 /// The template the phase is tracked along.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,11 +52,16 @@ impl PhaseTemplate {
     /// Fewer than two runs or a run shorter than 12 frames.
     pub fn fit(estimates: &[&[f64]], joints: usize) -> Result<Self> {
         let shortest = estimates.iter().map(|e| e.len() / joints.max(1)).min().unwrap_or(0);
-        if estimates.len() < 2 || joints == 0 || shortest < 12 {
-            return Err(DetectError::InvalidData(format!(
-                "the phase template needs at least 2 cycles of at least 12 frames, got {} cycles, the shortest {shortest} frames",
-                estimates.len()
-            )));
+        if joints == 0 {
+            return Err(FitDataError::TooFew { what: "joints of the phase template", need: 1, got: 0 }.into());
+        }
+        if estimates.len() < 2 {
+            let got = estimates.len();
+            return Err(FitDataError::TooFew { what: "cycles for the phase template", need: 2, got }.into());
+        }
+        if shortest < 12 {
+            let what = "frames of the shortest cycle for the phase template";
+            return Err(FitDataError::TooFew { what, need: 12, got: shortest }.into());
         }
         let n = estimates.len() as f64;
         let mut template = vec![0.0; shortest * joints];
@@ -91,16 +96,16 @@ impl PhaseTemplate {
     /// Checks the shapes and the penalty.
     ///
     /// # Errors
-    /// A message saying what is malformed.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    /// What is malformed.
+    pub fn check(&self) -> std::result::Result<(), Inconsistency> {
         let j = self.weights.len();
         if j == 0 || self.template.len() < 3 * j || !self.template.len().is_multiple_of(j) {
-            return Err(format!("the phase template has {} values for {j} joints", self.template.len()));
+            return Err(Inconsistency::Mismatch("the phase template's values are not 3 or more frames of its joints"));
         }
         if !(self.step_penalty.is_finite() && self.step_penalty >= 0.0)
             || self.weights.iter().chain(&self.template).any(|x| !x.is_finite())
         {
-            return Err("the phase template has a non-finite value or a negative penalty".into());
+            return Err(Inconsistency::NonFinite { what: "a value or the step penalty of the phase template" });
         }
         Ok(())
     }

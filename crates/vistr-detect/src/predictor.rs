@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use vistr_gp::{IidPredictor, MvgpPredictor, OneStepPredictor, PhaseIndexed, PredictorState};
 
-use crate::error::{DetectError, Result};
+use crate::error::{DetectError, Inconsistency, Result};
 
 /// What a frame is tested against: the predictive mean and per-joint sd (its correlation
 /// is the model's, the same at every frame).
@@ -110,13 +110,17 @@ impl ResidualPredictor {
             (Self::Mvgp(p), Some(s)) => p.restore(s),
             (Self::Iid(p), Some(s)) => p.restore(s),
             (Self::Phase(_), None) => Ok(()),
-            (_, state) => {
-                let has = if state.is_some() { "has" } else { "has no" };
-                return Err(DetectError::Checkpoint(format!(
-                    "the checkpoint {has} residual predictor state, the model's predictor does not agree"
+            (_, Some(_)) => {
+                return Err(DetectError::Checkpoint(Inconsistency::Mismatch(
+                    "the checkpoint has residual predictor state, the model's predictor keeps none",
+                )));
+            }
+            (_, None) => {
+                return Err(DetectError::Checkpoint(Inconsistency::Mismatch(
+                    "the checkpoint has no residual predictor state, the model's predictor needs one",
                 )));
             }
         };
-        restored.map_err(|e| DetectError::Checkpoint(e.to_string()))
+        restored.map_err(|e| DetectError::Checkpoint(Inconsistency::Residuals(e)))
     }
 }

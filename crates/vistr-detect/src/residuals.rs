@@ -7,34 +7,11 @@ use std::sync::Arc;
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, PhaseIndexed, PhaseSettings, ResidualModel};
+use vistr_gp::{IidGaussian, Mvgp, OneStepConfig, PhaseIndexed, ResidualModel};
 
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Result};
 use crate::predictor::ResidualPredictor;
-
-/// Which residual model to fit.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub enum ResidualKind {
-    /// The matrix-variate Gaussian process (ViSTR-GP).
-    #[default]
-    Mvgp,
-    /// One Gaussian for every frame (the paper's baselines).
-    Iid,
-    /// A Gaussian per phase of the cycle, not conditioned on the cycle's
-    /// earlier residuals (so it does not follow a persistent deviation).
-    Phase,
-}
-
-impl ResidualKind {
-    /// As `vistr fit --residuals` spells it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Mvgp => "mvgp",
-            Self::Iid => "iid",
-            Self::Phase => "phase",
-        }
-    }
-}
+use crate::settings::ResidualSettings;
 
 /// A fitted residual model with the one-step configuration it is used with.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -57,45 +34,42 @@ pub enum Residuals {
     },
 }
 
-/// What [`Residuals::fit`] needs to fit any kind.
+/// What [`Residuals::fit`] needs to fit any model.
 #[derive(Clone, Copy, Debug)]
 pub struct ResidualFit<'a> {
     /// The cycles on one grid of `T` frames (MVGP, i.i.d.).
     pub unified: &'a [Mat<f64>],
     /// The cycles at their own lengths (phase-indexed).
     pub cycles: &'a [Mat<f64>],
-    /// The MVGP's fit.
-    pub mvgp: &'a MvgpSettings,
-    /// The phase-indexed model's fit.
-    pub phase: &'a PhaseSettings,
-    /// The one-step configuration.
-    pub config: OneStepConfig,
+    /// Frames a stream may score past the grid's `T`.
+    pub extra_frames: usize,
 }
 
 impl Residuals {
-    /// Fits `kind` to nominal cycles of residuals.
+    /// Fits the model `settings` name to nominal cycles of residuals.
     ///
     /// # Errors
     /// As [`vistr_gp::CheckedMvgpSettings::fit`], [`IidGaussian::fit`] and
-    /// [`PhaseSettings::fit`].
-    pub fn fit(kind: ResidualKind, data: ResidualFit<'_>) -> Result<Self> {
-        Ok(match kind {
-            ResidualKind::Mvgp => Self::Mvgp { model: data.mvgp.check()?.fit(data.unified)?, config: data.config },
-            ResidualKind::Iid => Self::Iid(IidGaussian::fit(data.unified)?),
-            ResidualKind::Phase => {
-                let model = data.phase.fit(data.cycles)?;
-                let longest = data.unified.first().map_or(0, |r| r.nrows()) + data.config.extra_frames;
+    /// [`vistr_gp::PhaseSettings::fit`].
+    pub fn fit(settings: &ResidualSettings, data: ResidualFit<'_>) -> Result<Self> {
+        let config = settings.one_step(data.extra_frames);
+        Ok(match settings {
+            ResidualSettings::Mvgp { fit, .. } => Self::Mvgp { model: fit.check()?.fit(data.unified)?, config },
+            ResidualSettings::Iid => Self::Iid(IidGaussian::fit(data.unified)?),
+            ResidualSettings::Phase { fit, .. } => {
+                let model = fit.fit(data.cycles)?;
+                let longest = data.unified.first().map_or(0, |r| r.nrows()) + data.extra_frames;
                 Self::Phase { extra_frames: longest.saturating_sub(model.phases()), model }
             }
         })
     }
 
-    /// Which kind this is.
-    pub fn kind(&self) -> ResidualKind {
+    /// As `vistr fit --residuals` spells it: `mvgp`, `iid` or `phase`.
+    pub fn name(&self) -> &'static str {
         match self {
-            Self::Mvgp { .. } => ResidualKind::Mvgp,
-            Self::Iid(_) => ResidualKind::Iid,
-            Self::Phase { .. } => ResidualKind::Phase,
+            Self::Mvgp { .. } => "mvgp",
+            Self::Iid(_) => "iid",
+            Self::Phase { .. } => "phase",
         }
     }
 
@@ -141,12 +115,12 @@ impl Residuals {
     /// `½ log` of its determinant.
     ///
     /// # Errors
-    /// [`DetectError::InvalidData`] if it is not positive definite.
+    /// [`FitDataError::NotPositiveDefinite`] if it is not positive definite.
     pub fn correlation_inverse(&self) -> Result<(Vec<f64>, f64)> {
         let c = self.correlation();
         let j = c.nrows();
-        let factor =
-            c.llt(faer::Side::Lower).map_err(|_| DetectError::InvalidData("Sigma is not positive definite".into()))?;
+        let not_positive_definite = |_| FitDataError::NotPositiveDefinite { what: "the residuals' correlation" };
+        let factor = c.llt(faer::Side::Lower).map_err(not_positive_definite)?;
         let l = factor.L();
         let half_log_det = (0..j).map(|i| l[(i, i)].ln()).sum();
         let inverse = factor.inverse();

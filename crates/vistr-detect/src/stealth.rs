@@ -51,7 +51,7 @@ use vistr_data::Mask;
 
 use crate::accumulate::Accumulator;
 use crate::detector::Detector;
-use crate::error::{DetectError, Result};
+use crate::error::{AttackProblem, DetectError, FitDataError, Result};
 use crate::estimator::StateEstimator;
 use crate::frame::{FrameInput, FrameReport};
 use crate::residuals::Residuals;
@@ -152,13 +152,10 @@ impl Recording {
         let id = id.into();
         let j = detector.joints();
         let frames = times.len();
-        let invalid = |what: String| DetectError::InvalidData(format!("{id}: {what}"));
+        let invalid = |problem: AttackProblem| DetectError::Attack { run: id.clone(), problem };
         if reported.len() != frames * j || truth.as_ref().is_some_and(|t| t.len() != frames * j) {
-            return Err(invalid(format!(
-                "{frames} timestamps, but {} reported and {} true angles for {j} joints",
-                reported.len(),
-                truth.as_ref().map_or(0, Vec::len)
-            )));
+            let (reported, truth) = (reported.len(), truth.as_ref().map_or(0, Vec::len));
+            return Err(invalid(AttackProblem::Lengths { frames, reported, truth, joints: j }));
         }
         let parts = detector.parts();
         let keep_all = parts.image.is_some();
@@ -171,7 +168,7 @@ impl Recording {
         for (t, mask) in masks.into_iter().enumerate() {
             let mask = mask?;
             if t >= frames {
-                return Err(invalid(format!("more masks than its {frames} frames")));
+                return Err(invalid(AttackProblem::MoreMasks { frames }));
             }
             let cleaned = (!parts.cleanup.is_none()).then(|| cleaner.push(&mask));
             let mut e = vec![0.0; j];
@@ -207,7 +204,7 @@ impl Recording {
             baseline.push(b);
         }
         if mask_of.len() != frames {
-            return Err(invalid(format!("{} masks for {frames} frames", mask_of.len())));
+            return Err(invalid(AttackProblem::FewerMasks { masks: mask_of.len(), frames }));
         }
         let search_detector = if keep_all {
             detector.clone()
@@ -378,12 +375,12 @@ impl Recording {
     ) -> Result<StreamCheck> {
         let j = self.joints;
         if delta_deg.len() != stretch.len() * j || stretch.end > self.len() {
-            return Err(DetectError::InvalidData(format!(
-                "{}: false data for {} frames of {j} joints, the stretch has {}",
-                self.id,
-                delta_deg.len() / j.max(1),
-                stretch.len()
-            )));
+            let problem = AttackProblem::FalseDataLength {
+                frames: delta_deg.len() / j.max(1),
+                joints: j,
+                stretch: stretch.len(),
+            };
+            return Err(DetectError::Attack { run: self.id.clone(), problem });
         }
         let mut stream = self.detector.stream();
         let mut evidence = Evidence::new(self);
@@ -401,10 +398,8 @@ impl Recording {
             let delta: Vec<f64> = delta_deg[i * j..(i + 1) * j].iter().map(|d| d.to_radians()).collect();
             let attacked = baseline_of(&self.push(&mut stream, t, &self.attacked(t, &delta)), false);
             if attacked.scored != b.scored {
-                return Err(DetectError::InvalidData(format!(
-                    "{}: frame {t} is tested with the false data and not without, or the reverse",
-                    self.id
-                )));
+                let problem = AttackProblem::TestedDiffers { frame: t };
+                return Err(DetectError::Attack { run: self.id.clone(), problem });
             }
             let g = evidence.step(t, attacked.scored.then_some(&attacked.innovation[..]));
             if attacked.scored {
@@ -665,7 +660,10 @@ impl Shape {
             {
                 Some(direction)
             }
-            _ => return Err(DetectError::InvalidData(format!("a shape for {j} joints expected, got {self:?}"))),
+            _ => {
+                let problem = AttackProblem::Shape { shape: format!("{self:?}"), joints: j };
+                return Err(DetectError::Attack { run: String::new(), problem });
+            }
         };
         let mut out = vec![0.0; n * j];
         match self {
@@ -735,9 +733,8 @@ pub fn offset_cost(detector: &Detector) -> Result<Mat<f64>> {
             let sigma = detector.sigma();
             let degrees = 180.0 / std::f64::consts::PI;
             let sigma_deg = Mat::from_fn(j, j, |a, b| sigma[(a, b)] * degrees * degrees);
-            let factor = sigma_deg
-                .llt(faer::Side::Lower)
-                .map_err(|_| DetectError::InvalidData("Sigma is not positive definite".into()))?;
+            let factor =
+                sigma_deg.llt(faer::Side::Lower).map_err(|_| FitDataError::NotPositiveDefinite { what: "Sigma" })?;
             faer::linalg::solvers::DenseSolveCore::inverse(&factor)
         }
     })
@@ -771,9 +768,8 @@ pub fn quadratic_form(q: &Mat<f64>, v: &[f64]) -> f64 {
 }
 
 fn smallest_eigenvector(m: &Mat<f64>) -> Result<Vec<f64>> {
-    let evd = m
-        .self_adjoint_eigen(faer::Side::Lower)
-        .map_err(|_| DetectError::InvalidData("the eigendecomposition of the cost did not converge".into()))?;
+    let evd =
+        m.self_adjoint_eigen(faer::Side::Lower).map_err(|_| FitDataError::NoEigendecomposition { what: "the cost" })?;
     // faer sorts the eigenvalues increasingly.
     let u = evd.U();
     let mut v: Vec<f64> = (0..m.nrows()).map(|i| u[(i, 0)]).collect();
@@ -999,10 +995,8 @@ impl<'a> Replay<'a> {
                     let base = &recording.baseline[t];
                     let attacked = baseline_of(&report, false);
                     if attacked.scored != base.scored {
-                        return Err(DetectError::InvalidData(format!(
-                            "{}: frame {t} is tested with the false data and not without, or the reverse",
-                            recording.id
-                        )));
+                        let problem = AttackProblem::TestedDiffers { frame: t };
+                        return Err(DetectError::Attack { run: recording.id.clone(), problem });
                     }
                     if base.scored {
                         for c in 0..j {
@@ -1146,22 +1140,13 @@ pub fn search(
     kinematics: Option<&dyn Kinematics>,
 ) -> Result<Silent> {
     if stretch.is_empty() || stretch.end > recording.len() {
-        return Err(DetectError::InvalidData(format!(
-            "{}: stretch {}..{} outside its {} frames",
-            recording.id,
-            stretch.start,
-            stretch.end,
-            recording.len()
-        )));
+        let problem = AttackProblem::StretchOutside { start: stretch.start, end: stretch.end, frames: recording.len() };
+        return Err(DetectError::Attack { run: recording.id.clone(), problem });
     }
     if stretch.end > recording.exact {
-        return Err(DetectError::InvalidData(format!(
-            "{}: stretch {}..{} ends after the search stops standing in for the detector ({})",
-            recording.id,
-            stretch.start,
-            stretch.end,
-            recording.departure.as_deref().unwrap_or("")
-        )));
+        let departure = recording.departure.clone().unwrap_or_default();
+        let problem = AttackProblem::StretchPastExact { start: stretch.start, end: stretch.end, departure };
+        return Err(DetectError::Attack { run: recording.id.clone(), problem });
     }
     let j = recording.joints;
     let unit = shape.unit(recording, stretch)?;
@@ -1249,8 +1234,9 @@ pub fn search_all(
     let jobs: Vec<(&Stretch, &Shape)> = stretches.iter().flat_map(|s| shapes.iter().map(move |h| (s, h))).collect();
     jobs.par_iter()
         .map(|(stretch, shape)| {
-            let recording = recordings.get(stretch.recording).ok_or_else(|| {
-                DetectError::InvalidData(format!("stretch of recording {} of {}", stretch.recording, recordings.len()))
+            let recording = recordings.get(stretch.recording).ok_or_else(|| DetectError::Attack {
+                run: String::new(),
+                problem: AttackProblem::NoSuchRecording { index: stretch.recording, recordings: recordings.len() },
             })?;
             search(recording, stretch, shape, settings, kinematics)
         })

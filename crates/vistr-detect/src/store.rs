@@ -41,7 +41,6 @@ impl Detector {
             return Err(DetectError::ModelVersion { path: path.to_path_buf(), version, reads: MODEL_VERSION });
         }
         let parts: DetectorParts = model_file::load(path, MODEL_KIND, MODEL_VERSION)?;
-        Self::from_parts(parts)
-            .map_err(|e| DetectError::CorruptModel { path: path.to_path_buf(), reason: e.to_string() })
+        Self::from_parts(parts).map_err(|e| DetectError::CorruptModel { path: path.to_path_buf(), source: Box::new(e) })
     }
 }

@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::bootstrap::BootstrapSummary;
-use crate::error::{DetectError, Result};
+use crate::error::{FitDataError, Result, SettingsError};
 use crate::quantile::empirical_quantile;
 
 /// How the threshold is chosen.
@@ -84,11 +84,7 @@ impl Threshold {
             ThresholdRule::Chi2 => chi2,
             ThresholdRule::Calibrated => calibration.quantile,
             ThresholdRule::Bootstrap => {
-                return Err(DetectError::InvalidSetting {
-                    name: "threshold",
-                    value: rule.name().into(),
-                    reason: "the bootstrap threshold comes from the fit (DetectorSettings::fit)",
-                });
+                return Err(SettingsError::BootstrapOutsideFit.into());
             }
         };
         let calibration = Calibration { rate_above_threshold: share_above(&finite, value), ..calibration };
@@ -108,7 +104,7 @@ impl Threshold {
         summary: BootstrapSummary,
     ) -> Result<Self> {
         if !value.is_finite() {
-            return Err(DetectError::InvalidData(format!("the bootstrap threshold {value} is not finite")));
+            return Err(FitDataError::NonFinite { what: "the bootstrap threshold" }.into());
         }
         let (chi2, calibration, finite) = Self::calibrate(alpha, joints, statistics)?;
         let calibration = Calibration { rate_above_threshold: share_above(&finite, value), ..calibration };
@@ -120,11 +116,12 @@ impl Threshold {
         let chi2 = vistr_gp::chi2_threshold(alpha, joints)?;
         let mut finite: Vec<f64> = statistics.iter().copied().filter(|g| g.is_finite()).collect();
         if (finite.len() as f64) < 1.0 / alpha {
-            return Err(DetectError::InvalidSetting {
-                name: "alpha",
-                value: alpha.to_string(),
-                reason: "needs at least 1/alpha nominal calibration frames to estimate the quantile",
-            });
+            return Err(FitDataError::TooFew {
+                what: "nominal calibration frames (1/alpha) to estimate the quantile",
+                need: (1.0 / alpha).ceil() as usize,
+                got: finite.len(),
+            }
+            .into());
         }
         let quantile = empirical_quantile(&mut finite, alpha);
         let rate_above_chi2 = share_above(&finite, chi2);

@@ -5,8 +5,10 @@
 
 mod common;
 
-use vistr_detect::{Accumulation, DetectError, Detector, DetectorSettings, DetectorStream, ModelInfo, TrainingRun};
-use vistr_gp::Window;
+use vistr_detect::{
+    Accumulation, DetectError, Detector, DetectorSettings, DetectorStream, ModelInfo, ResidualSettings, TrainingRun,
+};
+use vistr_gp::{MeanUncertainty, MvgpSettings, Window};
 use vistr_tr::SyntheticArm;
 
 const JOINTS: usize = 3;
@@ -26,7 +28,9 @@ fn detector(accumulation: Accumulation, window: Window) -> Detector {
             TrainingRun { id: format!("nominal-{k}"), masks, reported }
         })
         .collect();
-    let settings = DetectorSettings { accumulation, window, alpha: 0.02, ..DetectorSettings::paper() };
+    let residuals =
+        ResidualSettings::Mvgp { fit: MvgpSettings::default(), window, mean_uncertainty: MeanUncertainty::Include };
+    let settings = DetectorSettings { accumulation, residuals, alpha: 0.02, ..DetectorSettings::paper() };
     settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")
 }
 

@@ -7,7 +7,8 @@ mod common;
 
 use vistr_data::{Mask, MaskCleanup};
 use vistr_detect::{
-    Accumulation, Detector, DetectorSettings, FrameInput, ImageChannelSettings, ResidualKind, TrainingRun,
+    DetectError, Detector, DetectorSettings, FrameInput, ImageChannelSettings, ResidualSettings, SettingsError,
+    TrainingRun,
 };
 use vistr_tr::SyntheticArm;
 
@@ -27,7 +28,8 @@ fn runs() -> Vec<TrainingRun> {
 }
 
 fn settings(image: bool) -> DetectorSettings {
-    DetectorSettings { alpha: 0.02, image: image.then(ImageChannelSettings::default), ..DetectorSettings::default() }
+    let residuals = ResidualSettings::phase_with(image.then(ImageChannelSettings::default));
+    DetectorSettings { alpha: 0.02, residuals, ..DetectorSettings::default() }
 }
 
 /// Per frame of six new cycles streamed back to back: the joint-space
@@ -96,20 +98,21 @@ fn the_image_channel_survives_a_save_and_load() {
 }
 
 #[test]
-fn the_image_channel_needs_the_phase_indexed_model_and_is_refused_before_any_data_is_read() {
-    let mvgp =
-        DetectorSettings { residuals: ResidualKind::Mvgp, accumulation: Accumulation::PerFrame, ..settings(true) };
-    let error = mvgp.fit(common::synthetic_cell(48, 64), &runs(), &|_, _, _| {}).unwrap_err().to_string();
-    assert!(error.contains("image") && error.contains("phase-indexed"), "{error}");
+fn a_bad_image_channel_setting_is_refused_with_its_value_before_any_data_is_read() {
+    // The image channel is a field of the phase-indexed model's settings: with
+    // any other residual model it cannot be written at all.
+    let image = ImageChannelSettings { energy: 1.5, ..ImageChannelSettings::default() };
+    let residuals = ResidualSettings::phase_with(Some(image));
+    let settings = DetectorSettings { residuals, ..settings(true) };
     // No run at all: the settings are refused first, before the runs are looked at.
     let fit_stages = std::sync::atomic::AtomicUsize::new(0);
-    let refused = mvgp
+    let refused = settings
         .fit(common::synthetic_cell(48, 64), &[], &|_, _, _| {
             fit_stages.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         })
         .unwrap_err();
     assert!(
-        matches!(refused, vistr_detect::DetectError::InvalidSetting { name: "image", ref value, .. } if value == "mvgp"),
+        matches!(refused, DetectError::Settings(SettingsError::OutOfRange { name: "image.energy", value: 1.5, .. })),
         "{refused}"
     );
     assert_eq!(fit_stages.into_inner(), 0, "no fit stage ran");

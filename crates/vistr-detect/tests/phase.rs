@@ -5,7 +5,7 @@
 
 mod common;
 
-use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualKind, ThresholdRule};
+use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualSettings, ThresholdRule};
 use vistr_tr::SyntheticArm;
 
 const JOINTS: usize = 3;
@@ -19,7 +19,7 @@ fn info() -> ModelInfo {
     common::synthetic_cell(48, 64)
 }
 
-fn detector(residuals: ResidualKind, accumulation: Accumulation) -> Detector {
+fn detector(residuals: ResidualSettings, accumulation: Accumulation) -> Detector {
     let runs = common::nominal_runs(&arm(), 8);
     // The accumulation is under test here, not the threshold: on 640 calibration frames
     // the bootstrap's threshold at 90 % confidence is 2.6 times the empirical quantile
@@ -45,7 +45,7 @@ fn delayed_run(run: usize, hold: usize) -> (Vec<vistr_data::Mask>, Vec<f64>) {
 
 #[test]
 fn the_phase_follows_the_arm_not_the_frame_count_or_the_controller() {
-    let d = detector(ResidualKind::Phase, Accumulation::PerFrame);
+    let d = detector(ResidualSettings::phase(), Accumulation::PerFrame);
     let (masks, angles) = delayed_run(30, 6);
     let phases = |frozen: bool| -> Vec<u64> {
         let mut stream = d.stream();
@@ -70,22 +70,22 @@ fn the_phase_follows_the_arm_not_the_frame_count_or_the_controller() {
 
 #[test]
 fn the_phase_template_survives_a_save_and_load() {
-    let d = detector(ResidualKind::Phase, Accumulation::Cusum { k: 0.5 });
+    let d = detector(ResidualSettings::phase(), Accumulation::Cusum { k: 0.5 });
     assert!(d.parts().phase.template().is_some());
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.vmodel");
     d.save(&path).unwrap();
     let loaded = Detector::load(&path).unwrap();
     assert_eq!(loaded.parts().phase, d.parts().phase);
-    assert_eq!(loaded.parts().residuals.kind(), ResidualKind::Phase);
+    assert_eq!(loaded.parts().residuals.name(), "phase");
     // The MVGP is indexed by frame and has no template.
-    assert!(detector(ResidualKind::Mvgp, Accumulation::PerFrame).parts().phase.template().is_none());
+    assert!(detector(ResidualSettings::mvgp(), Accumulation::PerFrame).parts().phase.template().is_none());
 }
 
 #[test]
 fn a_phase_indexed_cusum_sees_a_shift_of_half_a_spread() {
-    let paper = detector(ResidualKind::Mvgp, Accumulation::PerFrame);
-    let cusum = detector(ResidualKind::Phase, Accumulation::Cusum { k: 0.5 });
+    let paper = detector(ResidualSettings::mvgp(), Accumulation::PerFrame);
+    let cusum = detector(ResidualSettings::phase(), Accumulation::Cusum { k: 0.5 });
     let sd = cusum.parts().summary.sigma_deg2[0][0].sqrt().to_radians();
     let shift = 0.5 * sd;
     let (clean_paper, clean_cusum) =

@@ -3,7 +3,9 @@
 
 mod common;
 
-use vistr_detect::{DetectError, DetectorSettings, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
+use vistr_detect::{
+    DetectError, DetectorSettings, EstimatorSettings, ResidualSource, SettingsError, StateEstimator, TrainingRun,
+};
 use vistr_tr::{SyntheticArm, TrSettings};
 
 const JOINTS: usize = 3;
@@ -72,7 +74,7 @@ fn hold_out_counts_that_leave_too_little_are_refused_by_name() {
             .fit_for_residuals(&runs, JOINTS, ResidualSource::HoldOut { runs: Some(held) }, &|_, _| {})
             .unwrap_err();
         assert!(
-            matches!(error, DetectError::InvalidSetting { name: "hold-out runs", .. }),
+            matches!(error, DetectError::Settings(SettingsError::OutOfRange { name: "residual_source.runs", value, .. }) if value as usize == held),
             "{held} held-out runs: {error}"
         );
     }

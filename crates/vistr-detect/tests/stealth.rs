@@ -14,7 +14,7 @@ use vistr_data::{Dataset, Mask, Run};
 use vistr_detect::stealth::{
     self, Recording, SearchSettings, Shape, Silence, Stretch, offset_cost, quadratic_form, worst_direction,
 };
-use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualKind, TrainingRun};
+use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualSettings, TrainingRun};
 use vistr_tr::SyntheticArm;
 
 const JOINTS: usize = 3;
@@ -26,9 +26,9 @@ fn arm() -> SyntheticArm {
     SyntheticArm { height: 48, width: 64, joints: JOINTS, cycle_length: CYCLE, seed: 4 }
 }
 
-fn detector(residuals: ResidualKind, accumulation: Accumulation) -> Detector {
+fn detector(residuals: ResidualSettings, accumulation: Accumulation) -> Detector {
     let runs = common::nominal_runs(&arm(), 8);
-    let base = if residuals == ResidualKind::Phase { DetectorSettings::default() } else { DetectorSettings::paper() };
+    let base = if residuals.name() == "phase" { DetectorSettings::default() } else { DetectorSettings::paper() };
     // The synthetic arm has no static base for the camera checks to watch
     // (they would call most frames occluded).
     let settings = DetectorSettings { residuals, accumulation, alpha: 0.02, camera: None, ..base };
@@ -69,8 +69,8 @@ fn stretch(first_cycle: usize, cycles: usize) -> Stretch {
 /// the exact replay and the linear one.
 fn detectors() -> Vec<(&'static str, Detector)> {
     vec![
-        ("phase-cusum", detector(ResidualKind::Phase, Accumulation::Cusum { k: 0.5 })),
-        ("mvgp-per-frame", detector(ResidualKind::Mvgp, Accumulation::PerFrame)),
+        ("phase-cusum", detector(ResidualSettings::phase(), Accumulation::Cusum { k: 0.5 })),
+        ("mvgp-per-frame", detector(ResidualSettings::mvgp(), Accumulation::PerFrame)),
     ]
 }
 

@@ -6,7 +6,7 @@ mod common;
 use vistr_data::Mask;
 use vistr_detect::{
     DetectError, Detector, DetectorSettings, DetectorStream, FrameInput, FrameReport, ModelInfo, PhaseSource,
-    ResidualKind, ThresholdRule, TrainingRun,
+    ResidualSettings, ThresholdRule, TrainingRun,
 };
 use vistr_tr::SyntheticArm;
 
@@ -26,7 +26,7 @@ fn cycle(run: usize, hold: usize) -> (Vec<Mask>, Vec<f64>) {
 }
 
 /// Six nominal cycles whose holds differ.
-fn detector_with(threshold: ThresholdRule, residuals: ResidualKind) -> Detector {
+fn detector_with(threshold: ThresholdRule, residuals: ResidualSettings) -> Detector {
     let runs: Vec<TrainingRun> = [2, 3, 1, 2, 4, 2]
         .iter()
         .enumerate()
@@ -40,7 +40,7 @@ fn detector_with(threshold: ThresholdRule, residuals: ResidualKind) -> Detector 
 }
 
 fn detector(threshold: ThresholdRule) -> Detector {
-    detector_with(threshold, ResidualKind::Mvgp)
+    detector_with(threshold, ResidualSettings::mvgp())
 }
 
 /// Back-to-back cycles of runs the detector has not seen, with these holds.
@@ -162,8 +162,8 @@ fn falsified_angles_raise_alarms_that_point_at_the_joint() {
     for t in onset..masks.len() {
         angles[t * JOINTS + 1] += 0.5;
     }
-    for residuals in [ResidualKind::Iid, ResidualKind::Mvgp] {
-        let detector = detector_with(ThresholdRule::Calibrated, residuals);
+    for residuals in [ResidualSettings::Iid, ResidualSettings::mvgp()] {
+        let detector = detector_with(ThresholdRule::Calibrated, residuals.clone());
         let mut stream = detector.stream();
         let reports: Vec<FrameReport> = (0..masks.len()).map(|t| stream.push(input(&masks, &angles, t))).collect();
         for r in &reports {
@@ -172,7 +172,7 @@ fn falsified_angles_raise_alarms_that_point_at_the_joint() {
         }
         let onset_report = &reports[onset];
         assert!(onset_report.alarm && onset_report.top_joint() == Some(1), "{residuals:?}: {onset_report:?}");
-        if residuals == ResidualKind::Iid {
+        if residuals == ResidualSettings::Iid {
             // The i.i.d. predictive does not follow the falsified data.
             let after = &reports[onset..];
             let alarms = after.iter().filter(|r| r.alarm).count();

@@ -1,34 +1,33 @@
 //! `vistr check`: read a whole dataset, print a summary, list every problem.
 
 use std::path::Path;
-use std::process::ExitCode;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use vistr_data::{AttackKind, CacheLocation, DataError, Dataset, OpenOptions, Run, RunKind, Split};
 
-/// Runs the command; exit code 0 when the dataset is sound, 1 otherwise.
-pub fn run(root: &Path, cache: CacheLocation) -> ExitCode {
+/// Runs the command; an error (exit code 1) when the dataset is not sound,
+/// after every problem found is printed.
+pub fn run(root: &Path, cache: CacheLocation) -> anyhow::Result<()> {
     let dataset = match Dataset::load(root, &OpenOptions { cache }) {
         Ok(dataset) => dataset,
-        Err(errors) => return report_errors(root, &errors),
+        Err(errors) => return Err(report_errors(root, &errors)),
     };
     print_summary(&dataset);
     let errors = verify_masks(&dataset);
-    if errors.is_empty() {
-        println!("ok: no problems found");
-        ExitCode::SUCCESS
-    } else {
-        report_errors(root, &errors)
+    if !errors.is_empty() {
+        return Err(report_errors(root, &errors));
     }
+    println!("ok: no problems found");
+    Ok(())
 }
 
-fn report_errors(root: &Path, errors: &[DataError]) -> ExitCode {
+/// Prints every problem; the error says how many there were.
+fn report_errors(root: &Path, errors: &[DataError]) -> anyhow::Error {
     for error in errors {
         eprintln!("error: {error}");
     }
     let plural = if errors.len() == 1 { "problem" } else { "problems" };
-    eprintln!("{} {plural} found in {}", errors.len(), root.display());
-    ExitCode::FAILURE
+    anyhow::anyhow!("{} {plural} found in {}", errors.len(), root.display())
 }
 
 /// Decodes every mask with a progress bar (hidden when stderr is not a terminal).

@@ -3,8 +3,8 @@
 use std::fmt::Write as _;
 use std::io::Write;
 use std::path::Path;
-use std::process::ExitCode;
 
+use anyhow::{Context, Result, anyhow, bail};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use tempfile::NamedTempFile;
@@ -14,25 +14,12 @@ use vistr_detect::{Detector, FrameInput, RunTally, arl0_frames, attack_summaries
 use crate::fit::{bar, open_dataset};
 
 /// Runs the command.
-pub fn run(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: CacheLocation) -> ExitCode {
-    match detect(model, data, run_ids, out, cache) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("error: {message}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn detect(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: CacheLocation) -> Result<(), String> {
+pub fn run(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: CacheLocation) -> Result<()> {
     let to_stdout = out == Path::new("-");
     if out.is_dir() {
-        return Err(format!(
-            "--out {} is a folder; give a file name ending in .csv, or - for standard output",
-            out.display()
-        ));
+        bail!("--out {} is a folder; give a file name ending in .csv, or - for standard output", out.display());
     }
-    let detector = Detector::load(model).map_err(|e| e.to_string())?;
+    let detector = Detector::load(model)?;
     let dataset = open_dataset(data, cache)?;
     check_compatible(&detector, &dataset, data)?;
     let runs = select_runs(&detector, &dataset, run_ids, data)?;
@@ -48,21 +35,21 @@ fn detect(model: &Path, data: &Path, run_ids: &[String], out: &Path, cache: Cach
     let results = runs
         .par_iter()
         .map(|run| stream_run(&detector, run, deviation_deg, &folder, &progress))
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>>>()?;
     progress.finish_and_clear();
 
     let parts: Vec<&NamedTempFile> = results.iter().map(|(part, _)| part).collect();
     if to_stdout {
-        join_parts(&detector, &parts, std::io::stdout().lock()).map_err(|e| format!("standard output: {e}"))?;
+        join_parts(&detector, &parts, std::io::stdout().lock()).context("standard output")?;
     } else {
         let mut file = tempfile::Builder::new()
             .prefix(".vistr-")
             .suffix(".csv.tmp")
             .tempfile_in(&folder)
-            .map_err(|e| format!("cannot write in {}: {e}", folder.display()))?;
-        join_parts(&detector, &parts, file.as_file_mut()).map_err(|e| format!("{}: {e}", file.path().display()))?;
-        file.as_file().sync_data().map_err(|e| format!("{}: {e}", file.path().display()))?;
-        file.persist(out).map_err(|e| format!("{}: {}", out.display(), e.error))?;
+            .with_context(|| format!("cannot write in {}", folder.display()))?;
+        join_parts(&detector, &parts, file.as_file_mut()).with_context(|| file.path().display().to_string())?;
+        file.as_file().sync_data().with_context(|| file.path().display().to_string())?;
+        file.persist(out).map_err(|e| e.error).with_context(|| out.display().to_string())?;
     }
     let tallies: Vec<&RunTally> = results.iter().map(|(_, t)| t).collect();
     // With the CSV on standard output, the summary goes to standard error.
@@ -99,49 +86,45 @@ fn join_parts(detector: &Detector, parts: &[&NamedTempFile], out: impl Write) ->
     out.flush()
 }
 
-fn check_compatible(detector: &Detector, dataset: &Dataset, data: &Path) -> Result<(), String> {
+fn check_compatible(detector: &Detector, dataset: &Dataset, data: &Path) -> Result<()> {
     let (model, info) = (detector.info(), dataset.info());
     let manifest = data.join("dataset.json");
     if model.joints != info.joints {
-        return Err(format!(
+        bail!(
             "{}: joints [{}] differ from the model's [{}]",
             manifest.display(),
             info.joints.join(", "),
             model.joints.join(", ")
-        ));
+        );
     }
     if (model.height, model.width) != (info.height, info.width) {
-        return Err(format!(
+        bail!(
             "{}: masks are {} x {}, the model was fitted on {} x {}",
             manifest.display(),
             info.height,
             info.width,
             model.height,
             model.width
-        ));
+        );
     }
     Ok(())
 }
 
 /// The runs asked for, or every run the model was not fitted on.
-fn select_runs<'a>(
-    detector: &Detector,
-    dataset: &'a Dataset,
-    run_ids: &[String],
-    data: &Path,
-) -> Result<Vec<&'a Run>, String> {
+fn select_runs<'a>(detector: &Detector, dataset: &'a Dataset, run_ids: &[String], data: &Path) -> Result<Vec<&'a Run>> {
     if run_ids.is_empty() {
         let fitted = &detector.parts().summary.fit_runs;
         let runs: Vec<&Run> = dataset.runs().iter().filter(|r| !fitted.iter().any(|f| f == r.id())).collect();
         if runs.is_empty() {
-            return Err(format!("{}: every run was used for fitting; name runs with --run", data.display()));
+            bail!("{}: every run was used for fitting; name runs with --run", data.display());
         }
         return Ok(runs);
     }
     run_ids
         .iter()
         .map(|id| {
-            dataset.run(id).ok_or_else(|| format!("--run {id}: no such run in {}", data.join("dataset.json").display()))
+            let manifest = data.join("dataset.json");
+            dataset.run(id).ok_or_else(|| anyhow!("--run {id}: no such run in {}", manifest.display()))
         })
         .collect()
 }
@@ -182,20 +165,20 @@ fn stream_run(
     deviation_deg: Option<f64>,
     folder: &Path,
     progress: &ProgressBar,
-) -> Result<(NamedTempFile, RunTally), String> {
+) -> Result<(NamedTempFile, RunTally)> {
     let part = tempfile::Builder::new()
         .prefix(".vistr-part-")
         .tempfile_in(folder)
-        .map_err(|e| format!("cannot write in {}: {e}", folder.display()))?;
-    let written = |e: csv::Error| format!("{}: {e}", part.path().display());
-    let mut rows = csv::Writer::from_writer(std::io::BufWriter::new(part.reopen().map_err(|e| e.to_string())?));
+        .with_context(|| format!("cannot write in {}", folder.display()))?;
+    let written = || part.path().display().to_string();
+    let mut rows = csv::Writer::from_writer(std::io::BufWriter::new(part.reopen().with_context(written)?));
     let mut tally = RunTally::of_run(run);
     let mut stream = detector.stream();
     let names = &detector.info().joints;
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
     let mut record: Vec<String> = Vec::new();
     for (k, mask) in run.masks().enumerate() {
-        let mask = mask.map_err(|e| e.to_string())?;
+        let mask = mask?;
         let time_s = run.times()[k];
         let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s });
         let deviating = metrics::is_false_data(run, k, deviation_deg);
@@ -226,10 +209,10 @@ fn stream_run(
                 None => record.extend(std::iter::repeat_n(String::new(), names.len())),
             }
         }
-        rows.write_record(&record).map_err(written)?;
+        rows.write_record(&record).with_context(written)?;
         progress.inc(1);
     }
-    rows.flush().map_err(|e| format!("{}: {e}", part.path().display()))?;
+    rows.flush().with_context(written)?;
     Ok((part, tally))
 }
 

@@ -1,9 +1,9 @@
 //! `vistr fit`: fit a detector on a dataset's nominal fit runs and save it.
 
 use std::path::Path;
-use std::process::ExitCode;
 use std::sync::Mutex;
 
+use anyhow::{Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run};
@@ -30,28 +30,11 @@ impl EstimatorChoice {
     }
 }
 
-/// Runs the command; `settings.estimator` is replaced by `estimator`'s.
-pub fn run(
-    data: &Path,
-    out: &Path,
-    estimator: EstimatorChoice,
-    settings: &DetectorSettings,
-    cache: CacheLocation,
-) -> ExitCode {
-    match fit(data, out, estimator, settings, cache) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("error: {message}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-/// Opens a dataset, printing every problem the reader found.
-pub fn open_dataset(data: &Path, cache: CacheLocation) -> Result<Dataset, String> {
+/// Opens a dataset; the error lists every problem the reader found.
+pub fn open_dataset(data: &Path, cache: CacheLocation) -> Result<Dataset> {
     Dataset::load(data, &OpenOptions { cache }).map_err(|errors| {
         let list: Vec<String> = errors.iter().map(|e| format!("  {e}")).collect();
-        format!("{} problem(s) in the dataset {}:\n{}", errors.len(), data.display(), list.join("\n"))
+        anyhow!("{} problem(s) in the dataset {}:\n{}", errors.len(), data.display(), list.join("\n"))
     })
 }
 
@@ -61,27 +44,27 @@ pub fn bar(length: u64, what: &str) -> ProgressBar {
     ProgressBar::new(length).with_style(ProgressStyle::with_template(&template).expect("a valid progress template"))
 }
 
-fn fit(
+/// Runs the command; `settings.estimator` is replaced by `estimator`'s.
+pub fn run(
     data: &Path,
     out: &Path,
     estimator: EstimatorChoice,
     settings: &DetectorSettings,
     cache: CacheLocation,
-) -> Result<(), String> {
+) -> Result<()> {
+    // Bad settings are refused before the dataset is read.
+    settings.check()?;
     let dataset = open_dataset(data, cache)?;
     let info = dataset.info();
-    let settings = &DetectorSettings { estimator: estimator.settings(info.width), ..settings.clone() };
+    let settings = DetectorSettings { estimator: estimator.settings(info.width), ..settings.clone() }.check()?;
     let fit_runs: Vec<&Run> = dataset.fit_runs().collect();
     if fit_runs.is_empty() {
-        return Err(format!("{}: no nominal run has split \"fit\"", data.join("dataset.json").display()));
+        bail!("{}: no nominal run has split \"fit\"", data.join("dataset.json").display());
     }
     let frames: usize = fit_runs.iter().map(|r| r.len()).sum();
     let reading = bar(frames as u64, "reading fit masks");
-    let runs = fit_runs
-        .iter()
-        .map(|run| TrainingRun::from_run(run, || reading.inc(1)))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())?;
+    let runs =
+        fit_runs.iter().map(|run| TrainingRun::from_run(run, || reading.inc(1))).collect::<Result<Vec<_>, _>>()?;
     reading.finish_and_clear();
     println!(
         "fitting on {} nominal runs ({frames} frames of {} x {}, {} joints), residuals {}, threshold {} at alpha = {}{}, mask clean-up: {}",
@@ -92,7 +75,11 @@ fn fit(
         settings.residuals.name(),
         settings.threshold.name(),
         settings.alpha,
-        if settings.image.is_some() { " (alpha/2 each for the joint-space test and the image channel)" } else { "" },
+        if settings.residuals.image().is_some() {
+            " (alpha/2 each for the joint-space test and the image channel)"
+        } else {
+            ""
+        },
         settings.cleanup.describe()
     );
     let model_info = ModelInfo::of_dataset(info);
@@ -115,14 +102,14 @@ fn fit(
             b.set_position(done as u64);
         }
     };
-    let detector = settings.fit(model_info, &runs, &progress).map_err(|e| e.to_string())?;
+    let detector = settings.fit(model_info, &runs, &progress)?;
     if let Ok(mut current) = bars.lock()
         && let Some((_, b)) = current.take()
     {
         b.finish_and_clear();
     }
     print!("{}", crate::inspect::describe(&detector));
-    detector.save(out).map_err(|e| e.to_string())?;
+    detector.save(out)?;
     println!("saved {}", out.display());
     Ok(())
 }

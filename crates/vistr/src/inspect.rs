@@ -2,23 +2,15 @@
 
 use std::fmt::Write;
 use std::path::Path;
-use std::process::ExitCode;
 
 use vistr_detect::{Detector, Residuals};
 
 /// Runs the command.
-pub fn run(model: &Path) -> ExitCode {
-    match Detector::load(model) {
-        Ok(detector) => {
-            println!("model {}", model.display());
-            print!("{}", describe(&detector));
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+pub fn run(model: &Path) -> anyhow::Result<()> {
+    let detector = Detector::load(model)?;
+    println!("model {}", model.display());
+    print!("{}", describe(&detector));
+    Ok(())
 }
 
 /// A human-readable description of everything the detector holds.
@@ -78,7 +70,7 @@ pub fn describe(detector: &Detector) -> String {
             );
         }
     }
-    let phased = p.residuals.kind() == vistr_detect::ResidualKind::Phase;
+    let phased = matches!(p.residuals, Residuals::Phase { .. });
     let _ =
         writeln!(out, "  Sigma (deg^2){}:", if phased { ", with each joint's spread the RMS over phases" } else { "" });
     for (name, row) in names.iter().zip(&s.sigma_deg2) {

@@ -230,7 +230,17 @@ enum PresetArg {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            // The whole chain of context, outermost first.
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Check(args) => check::run(&args.data, args.cache.location()),
         Command::Simulate(args) => {
@@ -266,14 +276,24 @@ fn main() -> ExitCode {
             } else {
                 vistr_detect::DetectorSettings::default()
             };
+            use vistr_detect::ResidualSettings;
+            let image = args.image.then(vistr_detect::ImageChannelSettings::default);
+            let residuals = match (args.residuals, image) {
+                (None, None) => base.residuals.clone(),
+                (None | Some(ResidualsArg::Phase), image) => ResidualSettings::phase_with(image),
+                (Some(ResidualsArg::Mvgp), None) => ResidualSettings::mvgp(),
+                (Some(ResidualsArg::Iid), None) => ResidualSettings::Iid,
+                (Some(other), Some(_)) => {
+                    let name = if matches!(other, ResidualsArg::Mvgp) { "mvgp" } else { "iid" };
+                    anyhow::bail!(
+                        "--image needs the phase-indexed residual model (the channel is indexed by the phase tracked \
+                         from vision), not --residuals {name}"
+                    );
+                }
+            };
             let settings = vistr_detect::DetectorSettings {
                 residual_source,
-                residuals: match args.residuals {
-                    None => base.residuals,
-                    Some(ResidualsArg::Mvgp) => vistr_detect::ResidualKind::Mvgp,
-                    Some(ResidualsArg::Iid) => vistr_detect::ResidualKind::Iid,
-                    Some(ResidualsArg::Phase) => vistr_detect::ResidualKind::Phase,
-                },
+                residuals,
                 threshold: match args.threshold {
                     ThresholdArg::Bootstrap => vistr_detect::ThresholdRule::Bootstrap,
                     ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
@@ -293,10 +313,9 @@ fn main() -> ExitCode {
                     (None, None, None, false) => base.accumulation,
                 },
                 cleanup: args.clean.unwrap_or(base.cleanup),
-                image: if args.image { Some(vistr_detect::ImageChannelSettings::default()) } else { base.image },
                 ..base
             };
-            if settings.residuals != vistr_detect::ResidualKind::Phase
+            if !matches!(settings.residuals, ResidualSettings::Phase { .. })
                 && settings.accumulation != vistr_detect::Accumulation::PerFrame
             {
                 // Measured, not guessed: docs/detector.md, "A threshold that holds on unseen data".

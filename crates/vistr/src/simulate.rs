@@ -2,9 +2,9 @@
 //! configuration it would use.
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::time::Instant;
 
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use vistr_sim::{Preset, SimConfig};
 
@@ -18,10 +18,10 @@ pub enum Source {
 
 impl Source {
     /// The configuration, checked; a file's problems name the file and the field.
-    fn config(&self) -> Result<SimConfig, String> {
+    fn config(&self) -> Result<SimConfig> {
         match self {
             Source::Preset(preset) => Ok(SimConfig::preset(*preset)),
-            Source::File(path) => SimConfig::load(path).map_err(|e| e.to_string()),
+            Source::File(path) => Ok(SimConfig::load(path)?),
         }
     }
 
@@ -34,36 +34,18 @@ impl Source {
 }
 
 /// `--print-config`: the configuration as JSON on standard output.
-pub fn print_config(source: &Source) -> ExitCode {
-    match source.config() {
-        Ok(config) => {
-            print!("{}", config.to_json());
-            ExitCode::SUCCESS
-        }
-        Err(message) => {
-            eprintln!("error: {message}");
-            ExitCode::FAILURE
-        }
-    }
+pub fn print_config(source: &Source) -> Result<()> {
+    print!("{}", source.config()?.to_json());
+    Ok(())
 }
 
 /// Runs the command: the dataset at `out`, optionally a preview PNG.
-pub fn run(out: &Path, source: &Source, seed: u64, preview: Option<&Path>) -> ExitCode {
-    let config = match source.config() {
-        Ok(config) => config,
-        Err(message) => {
-            eprintln!("error: {message}");
-            return ExitCode::FAILURE;
-        }
-    };
+pub fn run(out: &Path, source: &Source, seed: u64, preview: Option<&Path>) -> Result<()> {
+    let config = source.config()?;
     if let Some(path) = preview {
-        match vistr_sim::preview(config.clone(), path) {
-            Ok(_) => println!("wrote the preview sheet {}", path.display()),
-            Err(error) => {
-                eprintln!("error: cannot write the preview {}: {error}", path.display());
-                return ExitCode::FAILURE;
-            }
-        }
+        vistr_sim::preview(config.clone(), path)
+            .with_context(|| format!("cannot write the preview {}", path.display()))?;
+        println!("wrote the preview sheet {}", path.display());
     }
     let bar = ProgressBar::new(0).with_style(
         ProgressStyle::with_template("simulating {msg:24} {bar:40} {pos}/{len} frames ({per_sec}, {eta} left)")
@@ -76,21 +58,14 @@ pub fn run(out: &Path, source: &Source, seed: u64, preview: Option<&Path>) -> Ex
         bar.set_message(progress.run_id.clone());
     });
     bar.finish_and_clear();
-    match result {
-        Ok(summary) => {
-            println!(
-                "wrote {} runs, {} frames to {} in {:.1} s ({}, seed {seed})",
-                summary.runs,
-                summary.frames,
-                summary.root.display(),
-                started.elapsed().as_secs_f64(),
-                source.describe()
-            );
-            ExitCode::SUCCESS
-        }
-        Err(error) => {
-            eprintln!("error: simulation into {} failed: {error}", out.display());
-            ExitCode::FAILURE
-        }
-    }
+    let summary = result.with_context(|| format!("simulation into {} failed", out.display()))?;
+    println!(
+        "wrote {} runs, {} frames to {} in {:.1} s ({}, seed {seed})",
+        summary.runs,
+        summary.frames,
+        summary.root.display(),
+        started.elapsed().as_secs_f64(),
+        source.describe()
+    );
+    Ok(())
 }

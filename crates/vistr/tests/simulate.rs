@@ -121,7 +121,7 @@ fn fit_inspect_and_detect(folder: &std::path::Path, data: &str) {
     let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/tiny");
     let (code, _, stderr) = vistr(&["fit", "--data", tiny, "--out", folder.join("tiny.vmodel").to_str().unwrap()]);
     assert_eq!(code, 1);
-    assert!(stderr.contains("at least 3 nominal fit runs"), "{stderr}");
+    assert!(stderr.contains("nominal fit runs") && stderr.contains("at least 3 needed, got 2"), "{stderr}");
     assert!(!none.exists() && !folder.join("tiny.vmodel").exists());
 }
 

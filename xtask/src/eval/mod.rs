@@ -19,7 +19,7 @@ use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, MaskCleanup, OpenOptions, Run};
 use vistr_detect::{
     Accumulation, Detector, DetectorSettings, EstimatorFit, EstimatorSettings, ImageChannelSettings, ModelInfo,
-    ResidualKind, ThresholdRule, TrainingRun,
+    ResidualSettings, ThresholdRule, TrainingRun,
 };
 
 pub use report::Report;
@@ -165,38 +165,40 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     let t = Instant::now();
     let mut methods = Vec::new();
     let cusum = Accumulation::Cusum { k: CUSUM_K };
-    let image = Some(ImageChannelSettings::default());
+    let (mvgp, iid, phase) = (ResidualSettings::mvgp(), ResidualSettings::Iid, ResidualSettings::phase());
+    let phase_image = ResidualSettings::phase_with(Some(ImageChannelSettings::default()));
     // The paper's four methods, then vistr's extensions (issue 9). Estimators:
     // 0 TR, 1 CNN, 2 TR on cleaned masks, 3 TR with 3 bilinear terms
     // (`tr3-phase-cusum` is vistr's default detector).
-    for (name, estimator, residuals, accumulation, image) in [
-        ("vistr-gp", 0, ResidualKind::Mvgp, Accumulation::PerFrame, None),
-        ("tr-iid", 0, ResidualKind::Iid, Accumulation::PerFrame, None),
-        ("cnn-mvgp", 1, ResidualKind::Mvgp, Accumulation::PerFrame, None),
-        ("cnn-iid", 1, ResidualKind::Iid, Accumulation::PerFrame, None),
-        ("vistr-gp-mewma", 0, ResidualKind::Mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }, None),
-        ("vistr-gp-cusum", 0, ResidualKind::Mvgp, cusum, None),
-        ("tr-phase", 0, ResidualKind::Phase, Accumulation::PerFrame, None),
-        ("tr-phase-mewma", 0, ResidualKind::Phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }, None),
-        ("tr-phase-cusum", 0, ResidualKind::Phase, cusum, None),
-        ("tr-phase-glr", 0, ResidualKind::Phase, Accumulation::Glr { window: GLR_WINDOW }, None),
-        ("cnn-phase-cusum", 1, ResidualKind::Phase, cusum, None),
-        ("tr-clean-phase-cusum", 2, ResidualKind::Phase, cusum, None),
-        ("tr3-gp", 3, ResidualKind::Mvgp, Accumulation::PerFrame, None),
-        ("tr3-phase", 3, ResidualKind::Phase, Accumulation::PerFrame, None),
-        ("tr3-phase-cusum", 3, ResidualKind::Phase, cusum, None),
-        ("tr3-phase-cusum-image", 3, ResidualKind::Phase, cusum, image),
+    for (name, estimator, residuals, accumulation) in [
+        ("vistr-gp", 0, &mvgp, Accumulation::PerFrame),
+        ("tr-iid", 0, &iid, Accumulation::PerFrame),
+        ("cnn-mvgp", 1, &mvgp, Accumulation::PerFrame),
+        ("cnn-iid", 1, &iid, Accumulation::PerFrame),
+        ("vistr-gp-mewma", 0, &mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
+        ("vistr-gp-cusum", 0, &mvgp, cusum),
+        ("tr-phase", 0, &phase, Accumulation::PerFrame),
+        ("tr-phase-mewma", 0, &phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
+        ("tr-phase-cusum", 0, &phase, cusum),
+        ("tr-phase-glr", 0, &phase, Accumulation::Glr { window: GLR_WINDOW }),
+        ("cnn-phase-cusum", 1, &phase, cusum),
+        ("tr-clean-phase-cusum", 2, &phase, cusum),
+        ("tr3-gp", 3, &mvgp, Accumulation::PerFrame),
+        ("tr3-phase", 3, &phase, Accumulation::PerFrame),
+        ("tr3-phase-cusum", 3, &phase, cusum),
+        ("tr3-phase-cusum-image", 3, &phase_image, cusum),
     ] {
         let e = &estimators[estimator];
         let settings = DetectorSettings {
-            residuals,
+            residuals: residuals.clone(),
             accumulation,
             threshold: options.threshold,
             cleanup: e.cleanup,
-            image,
             ..DetectorSettings::paper()
         };
         let detector = settings
+            .check()
+            .map_err(|e| format!("{name}: {e}"))?
             .fit_on_estimates(model_info.clone(), e.runs(&runs), e.fit.clone(), e.seconds, &|_, _, _| {})
             .map_err(|e| format!("{name}: {e}"))?;
         methods.push(Method { name, estimator, detector });

@@ -105,7 +105,7 @@ impl Report {
                 json!({
                     "estimator": estimators[method.estimator].name,
                     "image_channel": parts.image.as_ref().map(|c| c.describe()),
-                    "residuals": parts.residuals.kind().name(),
+                    "residuals": parts.residuals.name(),
                     "nll": nll, "log_vol": log_vol, "nll_frames": tested,
                     "threshold": parts.threshold.value, "chi2_threshold": parts.threshold.chi2,
                     "false_alarm_rate": false_alarm_rate(nominal.iter().copied()),
