@@ -44,7 +44,7 @@ use crate::threshold::{Threshold, ThresholdRule};
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FitStage {
     /// Estimator fits: one per cross-fit fold and one on all runs, or one
-    /// for a hold-out split ([`EstimatorSettings::fits`]).
+    /// for a hold-out split ([`crate::EstimatorSettings::fits`]).
     Estimator,
     /// The residual model on all runs.
     ResidualModel,
