@@ -43,13 +43,10 @@ impl MaskCleanup {
     /// Checks the settings.
     ///
     /// # Errors
-    /// A message naming `median_frames` when it is even or zero.
-    pub fn check(&self) -> Result<(), String> {
+    /// [`EvenMedianWindow`] when `median_frames` is even or zero.
+    pub fn check(&self) -> Result<(), EvenMedianWindow> {
         if self.median_frames.is_multiple_of(2) {
-            return Err(format!(
-                "median_frames = {}: the temporal median takes an odd number of frames",
-                self.median_frames
-            ));
+            return Err(EvenMedianWindow { median_frames: self.median_frames });
         }
         Ok(())
     }
@@ -82,6 +79,15 @@ impl MaskCleanup {
         let mut cleaner = self.cleaner();
         masks.iter().map(|m| cleaner.push(m)).collect()
     }
+}
+
+/// The refusal of [`MaskCleanup::check`]: a temporal median over an even
+/// number of frames (or none) has no middle frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("median_frames = {median_frames}: the temporal median takes an odd number of frames")]
+pub struct EvenMedianWindow {
+    /// The refused `median_frames`.
+    pub median_frames: usize,
 }
 
 /// The state of a [`MaskCleanup`] along one stream: the last raw frames
@@ -161,8 +167,10 @@ mod tests {
         assert_eq!(MaskCleanup::NONE.clean_run(std::slice::from_ref(&noisy)), vec![noisy]);
         assert!(MaskCleanup::NONE.is_none());
         let even = MaskCleanup { median_frames: 2, ..MaskCleanup::NONE };
-        assert!(even.check().unwrap_err().contains("median_frames = 2"));
-        assert!(MaskCleanup { median_frames: 0, ..MaskCleanup::NONE }.check().is_err());
+        assert_eq!(even.check(), Err(EvenMedianWindow { median_frames: 2 }));
+        assert!(even.check().unwrap_err().to_string().contains("median_frames = 2"));
+        let zero = MaskCleanup { median_frames: 0, ..MaskCleanup::NONE };
+        assert_eq!(zero.check(), Err(EvenMedianWindow { median_frames: 0 }));
         assert_eq!(
             MaskCleanup { median_frames: 3, open: true, close: false }.describe(),
             "temporal median of 3 frames, then 3 x 3 opening"

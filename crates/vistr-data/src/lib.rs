@@ -20,7 +20,7 @@ mod writer;
 
 pub use angles::{AngleStream, Angles, parse_angle_csv, read_angle_csv};
 pub use cache::{CacheLocation, CacheState};
-pub use cleanup::{MaskCleaner, MaskCleanup};
+pub use cleanup::{EvenMedianWindow, MaskCleaner, MaskCleanup};
 pub use dataset::{Dataset, OpenOptions, Run};
 pub use error::{DataError, Result};
 pub use info::{
@@ -28,7 +28,7 @@ pub use info::{
 };
 pub use layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE};
 pub use manifest::{FORMAT_NAME, FORMAT_VERSION, Manifest, manifest_json, parse_manifest};
-pub use mask::Mask;
+pub use mask::{Mask, MaskWordsError};
 pub use matrix::StoredMatrix;
 pub use morphology::temporal_median;
 pub use png_io::{decode_mask_png, encode_mask_png, read_mask_png};

@@ -64,23 +64,32 @@ impl Mask {
     /// A mask from its packed words (the layout described on [`Mask`]).
     ///
     /// # Panics
-    /// If `words` has the wrong length or sets a padding bit past `width`.
+    /// If `words` has the wrong length or sets a padding bit past `width`
+    /// ([`Mask::try_from_words`] returns those as errors).
     #[track_caller]
     pub fn from_words(height: usize, width: usize, words: Vec<u64>) -> Self {
-        Self::try_from_words(height, width, words).unwrap_or_else(|message| panic!("{message}"))
+        Self::try_from_words(height, width, words).unwrap_or_else(|error| panic!("{error}"))
     }
 
-    /// [`Mask::from_words`] without the panics.
-    fn try_from_words(height: usize, width: usize, words: Vec<u64>) -> Result<Self, String> {
+    /// A mask from its packed words, checked.
+    ///
+    /// # Errors
+    /// [`MaskWordsError::SizeOverflow`] when `height x ceil(width / 64)` words
+    /// overflow `usize`, [`MaskWordsError::WordCount`] for another number of
+    /// words, [`MaskWordsError::PaddingBits`] naming the first row that sets
+    /// a bit past `width`.
+    pub fn try_from_words(height: usize, width: usize, words: Vec<u64>) -> Result<Self, MaskWordsError> {
         let words_per_row = width.div_ceil(64);
-        let expected = height.checked_mul(words_per_row).ok_or("mask size overflows")?;
+        let expected = height.checked_mul(words_per_row).ok_or(MaskWordsError::SizeOverflow { height, width })?;
         if words.len() != expected {
-            return Err(format!("{} words for a {height} x {width} mask, expected {expected}", words.len()));
+            return Err(MaskWordsError::WordCount { height, width, words: words.len(), expected });
         }
         let mask = Self { height, width, words_per_row, words };
         let padding = mask.padding_mask();
-        if padding != 0 && (0..height).any(|row| mask.row_words(row)[words_per_row - 1] & padding != 0) {
-            return Err(format!("padding bits past column {width} must be zero"));
+        if padding != 0
+            && let Some(row) = (0..height).find(|&row| mask.row_words(row)[words_per_row - 1] & padding != 0)
+        {
+            return Err(MaskWordsError::PaddingBits { width, row });
         }
         Ok(mask)
     }
@@ -208,6 +217,41 @@ impl Mask {
     }
 }
 
+/// Packed words that do not make a mask of the size given with them
+/// ([`Mask::try_from_words`], or a deserialized mask).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum MaskWordsError {
+    /// `height x ceil(width / 64)` does not fit in `usize`.
+    #[error("mask size {height} x {width} overflows")]
+    SizeOverflow {
+        /// The height given.
+        height: usize,
+        /// The width given.
+        width: usize,
+    },
+    /// Another number of words than the size takes.
+    #[error("{words} words for a {height} x {width} mask, expected {expected}")]
+    WordCount {
+        /// The height given.
+        height: usize,
+        /// The width given.
+        width: usize,
+        /// The number of words given.
+        words: usize,
+        /// The number of words the size takes.
+        expected: usize,
+    },
+    /// A row sets a bit past the last column.
+    #[error("padding bits past column {width} must be zero (row {row} sets one)")]
+    PaddingBits {
+        /// The width given.
+        width: usize,
+        /// The first row that sets a padding bit.
+        row: usize,
+    },
+}
+
 /// A mask as stored: its size and packed words.
 #[derive(Serialize, Deserialize)]
 struct PackedMask {
@@ -223,9 +267,9 @@ impl From<Mask> for PackedMask {
 }
 
 impl TryFrom<PackedMask> for Mask {
-    type Error = String;
+    type Error = MaskWordsError;
 
-    fn try_from(packed: PackedMask) -> Result<Self, String> {
+    fn try_from(packed: PackedMask) -> Result<Self, MaskWordsError> {
         Mask::try_from_words(packed.height, packed.width, packed.words)
     }
 }
@@ -317,6 +361,23 @@ mod tests {
         let bytes = bincode::serde::encode_to_vec(&short, config).unwrap();
         let error = bincode::serde::decode_from_slice::<Mask, _>(&bytes, config).unwrap_err().to_string();
         assert!(error.contains("3 words for a 2 x 70 mask, expected 4"), "{error}");
+    }
+
+    #[test]
+    fn try_from_words_names_what_is_wrong() {
+        assert_eq!(
+            Mask::try_from_words(2, 70, vec![0; 3]),
+            Err(MaskWordsError::WordCount { height: 2, width: 70, words: 3, expected: 4 })
+        );
+        assert_eq!(
+            Mask::try_from_words(3, 10, vec![0, 1 << 12, 1 << 11]),
+            Err(MaskWordsError::PaddingBits { width: 10, row: 1 })
+        );
+        assert_eq!(
+            Mask::try_from_words(usize::MAX, 65, Vec::new()),
+            Err(MaskWordsError::SizeOverflow { height: usize::MAX, width: 65 })
+        );
+        assert_eq!(Mask::try_from_words(1, 10, vec![1 << 9]), Ok(Mask::from_fn(1, 10, |_, c| c == 9)));
     }
 
     #[test]

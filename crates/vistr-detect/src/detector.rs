@@ -190,7 +190,7 @@ fn disagreement(parts: &DetectorParts) -> std::result::Result<(), String> {
             }
         }
     }
-    parts.cleanup.check()?;
+    parts.cleanup.check().map_err(|e| e.to_string())?;
     if let Some(camera) = &parts.camera {
         camera.check(h, w)?;
     }

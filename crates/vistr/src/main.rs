@@ -331,6 +331,6 @@ fn parse_cleanup(text: &str) -> Result<vistr_data::MaskCleanup, String> {
             }
         }
     }
-    cleanup.check()?;
+    cleanup.check().map_err(|e| e.to_string())?;
     Ok(cleanup)
 }
