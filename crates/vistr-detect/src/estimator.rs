@@ -367,7 +367,7 @@ impl EstimatorSettings {
             Self::TensorRegression(settings) => {
                 let masks: Vec<Mask> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
                 let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
-                Ok(Estimator::TensorRegression(settings.fit(&masks, &angles, joints)?))
+                Ok(Estimator::TensorRegression(settings.check()?.fit(&masks, &angles, joints)?))
             }
             #[cfg(feature = "cnn")]
             Self::Cnn(settings) => fit_cnn(settings, runs, train, joints).map(Estimator::Cnn),
@@ -440,6 +440,7 @@ fn cross_fit_tr(
     folds: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CrossFitted> {
+    let checked = settings.check()?;
     let (height, width) = (runs[0].masks[0].height(), runs[0].masks[0].width());
     let grams: Vec<GramAccumulator> = runs
         .iter()
@@ -459,7 +460,7 @@ fn cross_fit_tr(
             frames.extend(project_all(&basis, &runs[k].masks)?);
             angles.extend_from_slice(&runs[k].reported);
         }
-        let model = settings.fit_projected(basis, frames, &angles, joints)?;
+        let model = checked.fit_projected(basis, frames, &angles, joints)?;
         progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         Ok(model)
     };

@@ -43,7 +43,7 @@ fn a_hold_out_split_models_the_deployed_estimators_own_errors_on_runs_it_did_not
     let train: Vec<usize> = vec![0, 2, 4, 6];
     let masks: Vec<_> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
     let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
-    let alone = TrSettings::default().fit(&masks, &angles, JOINTS).unwrap();
+    let alone = TrSettings::default().check().unwrap().fit(&masks, &angles, JOINTS).unwrap();
     let by_hand = alone.predict_batch(&runs[1].masks).unwrap();
     let deployed = fitted.out_of_sample[1].as_ref().unwrap();
     let gap = by_hand.iter().zip(deployed).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);

@@ -39,22 +39,23 @@ fn fit(c: &mut Criterion) {
         b.iter(|| project_all(&basis, black_box(&masks)).unwrap())
     });
     let frames = project_all(&basis, &masks).unwrap();
+    let settings = TrSettings::default().check().unwrap();
     group.bench_function(BenchmarkId::new("als", &id), |b| {
         b.iter_batched(
             || (basis.clone(), frames.clone()),
-            |(basis, frames)| TrSettings::default().fit_projected(basis, frames, &angles, 6).unwrap(),
+            |(basis, frames)| settings.fit_projected(basis, frames, &angles, 6).unwrap(),
             BatchSize::LargeInput,
         )
     });
     group.bench_function(BenchmarkId::new("full", &id), |b| {
-        b.iter(|| TrSettings::default().fit(black_box(&masks), &angles, 6).unwrap())
+        b.iter(|| settings.fit(black_box(&masks), &angles, 6).unwrap())
     });
     group.finish();
 }
 
 fn predict(c: &mut Criterion) {
     let (masks, angles) = SyntheticArm::paper_scale().run(0);
-    let model = TrSettings::default().fit(&masks, &angles, 6).unwrap();
+    let model = TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap();
     let mut group = c.benchmark_group("predict");
     group.throughput(Throughput::Elements(masks.len() as u64));
     let mut out = vec![0.0; 6];

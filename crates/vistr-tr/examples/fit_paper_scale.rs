@@ -26,7 +26,7 @@ fn main() -> Result<(), vistr_tr::TrError> {
     }
     let generated = start.elapsed();
     let start = Instant::now();
-    let model = TrSettings::default().fit(&masks, &angles, arm.joints)?;
+    let model = TrSettings::default().check()?.fit(&masks, &angles, arm.joints)?;
     let fitted = start.elapsed();
     let report = model.report();
     println!(

@@ -151,7 +151,10 @@ fn fit_and_score(
         angles.extend_from_slice(&runs[k].angles);
     }
     let (p, q) = (basis.rank_h(), basis.rank_w());
-    let model = settings.fit_projected(basis, frames, &angles, joints).map_err(|e| e.to_string())?;
+    let model = settings
+        .check()
+        .and_then(|checked| checked.fit_projected(basis, frames, &angles, joints))
+        .map_err(|e| e.to_string())?;
     let mut sq = vec![0.0; joints];
     let mut abs = vec![0.0; joints];
     let mut count = 0usize;

@@ -239,7 +239,10 @@ fn fit_on(
         frames.extend(project_all(&basis, &runs[k].masks).map_err(|e| e.to_string())?);
         angles.extend_from_slice(&runs[k].angles);
     }
-    settings.fit_projected(basis, frames, &angles, joints).map_err(|e| e.to_string())
+    settings
+        .check()
+        .and_then(|checked| checked.fit_projected(basis, frames, &angles, joints))
+        .map_err(|e| e.to_string())
 }
 
 fn rmse_per_joint(estimates: &[f64], reported: &[f64], rows: std::ops::Range<usize>, joints: usize) -> Vec<f64> {

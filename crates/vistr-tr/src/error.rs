@@ -86,6 +86,18 @@ pub enum TrError {
         /// P, the mode-h rank.
         rank_h: usize,
     },
+    /// More bilinear terms than a fixed mode-w rank allows (`R <= Q`), refused
+    /// by [`crate::TrSettings::check`] before any data is read.
+    #[error(
+        "setting terms = {terms} is invalid: must be at most the fixed mode-w rank Q = {rank_w}; \
+         lower terms or raise rank_w"
+    )]
+    TermsAboveRankW {
+        /// The terms asked for (R).
+        terms: usize,
+        /// The fixed mode-w rank Q.
+        rank_w: usize,
+    },
     /// A least-squares system of the ALS is singular.
     #[error(
         "the {step} normal equations ({size} x {size}) are singular at ALS iteration {iteration}; set a ridge > 0 \
@@ -105,7 +117,7 @@ pub enum TrError {
         /// The file.
         path: std::path::PathBuf,
         /// What is wrong.
-        reason: String,
+        reason: StoredModelError,
     },
     /// Reading or writing a model file failed.
     #[error(transparent)]
@@ -113,4 +125,73 @@ pub enum TrError {
     /// A tensor-algebra step failed.
     #[error(transparent)]
     Tensor(#[from] vistr_tensor::TensorError),
+}
+
+/// What disagrees in a stored model's payload (read back by
+/// [`crate::TensorRegression::load`] or deserialized).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Error)]
+#[non_exhaustive]
+pub enum StoredModelError {
+    /// R is zero, or not the R of the fit report.
+    #[error("{terms} bilinear terms, but the fit report says {reported}")]
+    TermCount {
+        /// The payload's R.
+        terms: usize,
+        /// The fit report's R.
+        reported: usize,
+    },
+    /// The stacked `B_h^r` are not R J x H.
+    #[error(
+        "B_h is {rows} x {cols}, expected R J x H = {terms} * {joints} x {height} (R = {terms}, J = {joints} from b)"
+    )]
+    BhShape {
+        /// Rows stored.
+        rows: usize,
+        /// Columns stored.
+        cols: usize,
+        /// R.
+        terms: usize,
+        /// J, the length of the intercept `b`.
+        joints: usize,
+        /// H, the mask height.
+        height: usize,
+    },
+    /// The `B_w^r` are not R x W.
+    #[error("B_w is {rows} x {cols}, expected R x W = {terms} x {width} (R = {terms})")]
+    BwShape {
+        /// Rows stored.
+        rows: usize,
+        /// Columns stored.
+        cols: usize,
+        /// R.
+        terms: usize,
+        /// W, the mask width.
+        width: usize,
+    },
+    /// The compressed coefficients are not J x R P and R x Q.
+    #[error(
+        "C_h is {c_h_rows} x {c_h_cols} and C_w {c_w_rows} x {c_w_cols}, \
+         expected J x R P = {joints} x {terms} * {rank_h} and R x Q = {terms} x {rank_w}"
+    )]
+    CoefficientShape {
+        /// Rows of `C_h` stored.
+        c_h_rows: usize,
+        /// Columns of `C_h` stored.
+        c_h_cols: usize,
+        /// Rows of `C_w` stored.
+        c_w_rows: usize,
+        /// Columns of `C_w` stored.
+        c_w_cols: usize,
+        /// J.
+        joints: usize,
+        /// R.
+        terms: usize,
+        /// P, from the fit report.
+        rank_h: usize,
+        /// Q, from the fit report.
+        rank_w: usize,
+    },
+    /// `B_h`, `B_w` or `b` holds a NaN or an infinity.
+    #[error("non-finite coefficients")]
+    NonFiniteCoefficients,
 }

@@ -40,6 +40,51 @@ impl Default for TrSettings {
 }
 
 impl TrSettings {
+    /// Checks every setting that does not depend on the data, before any is
+    /// read: the ALS settings, `terms >= 1`, a fixed rank of at least 1, an
+    /// energy share in (0, 1], and `terms` within a fixed mode-w rank.
+    ///
+    /// # Errors
+    /// [`TrError::Setting`] naming the first bad setting (with its value),
+    /// [`TrError::TermsAboveRankW`] for `terms > Q` with `rank_w =
+    /// ModeRank::Fixed(Q)`.
+    pub fn check(&self) -> Result<CheckedTrSettings, TrError> {
+        self.als.check()?;
+        if self.terms == 0 {
+            return Err(TrError::Setting { name: "terms", value: 0.0, reason: "must be at least 1" });
+        }
+        check_rank("rank_h", self.rank_h)?;
+        check_rank("rank_w", self.rank_w)?;
+        if let ModeRank::Fixed(rank_w) = self.rank_w
+            && self.terms > rank_w
+        {
+            return Err(TrError::TermsAboveRankW { terms: self.terms, rank_w });
+        }
+        Ok(CheckedTrSettings(self.clone()))
+    }
+}
+
+/// Refuses a rank rule that no data can satisfy.
+fn check_rank(name: &'static str, rank: ModeRank) -> Result<(), TrError> {
+    match rank {
+        ModeRank::Fixed(0) => Err(TrError::Setting { name, value: 0.0, reason: "a fixed rank must be at least 1" }),
+        ModeRank::Energy(share) if !(share > 0.0 && share <= 1.0) => {
+            Err(TrError::Setting { name, value: share, reason: "an energy share must be in (0, 1]" })
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Settings that passed [`TrSettings::check`]; they fit models.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckedTrSettings(TrSettings);
+
+impl CheckedTrSettings {
+    /// The settings.
+    pub fn settings(&self) -> &TrSettings {
+        &self.0
+    }
+
     /// Fits the model to masks and their joint angles (`angles`: frames x
     /// `joints`, row-major, any unit; predictions come out in the same unit).
     ///
@@ -47,18 +92,16 @@ impl TrSettings {
     ///
     /// # Errors
     /// Mismatched mask sizes or angle counts, non-finite angles, too few frames,
-    /// all-empty masks, bad settings (including `terms` outside
-    /// `1..=min(Q, J P)`: [`TrError::Setting`], [`TrError::TooManyTerms`]), or a
-    /// singular ALS system.
+    /// all-empty masks, a rank the masks do not have, `terms` above
+    /// `min(Q, J P)` ([`TrError::TooManyTerms`]), or a singular ALS system.
     pub fn fit(&self, masks: &[Mask], angles: &[f64], joints: usize) -> Result<TensorRegression, TrError> {
-        self.check()?;
         check_targets(masks.len(), angles, joints)?;
         if masks.len() < 2 {
             return Err(TrError::TooFewFrames { got: masks.len(), parameters: 0, needed: 2 });
         }
         let (height, width) = (masks[0].height(), masks[0].width());
         let grams = GramAccumulator::from_masks(height, width, masks)?.finish();
-        let basis = MaskBasis::from_grams(&grams, self.rank_h, self.rank_w)?;
+        let basis = MaskBasis::from_grams(&grams, self.0.rank_h, self.0.rank_w)?;
         let frames = project_all(&basis, masks)?;
         self.fit_projected(basis, frames, angles, joints)
     }
@@ -68,7 +111,7 @@ impl TrSettings {
     /// masks from disk themselves.
     ///
     /// # Errors
-    /// As [`TrSettings::fit`].
+    /// As [`CheckedTrSettings::fit`].
     pub fn fit_projected(
         &self,
         basis: MaskBasis,
@@ -76,12 +119,12 @@ impl TrSettings {
         angles: &[f64],
         joints: usize,
     ) -> Result<TensorRegression, TrError> {
-        self.check()?;
-        let (p, q, terms) = (basis.rank_h(), basis.rank_w(), self.terms);
+        let settings = &self.0;
+        let (p, q, terms) = (basis.rank_h(), basis.rank_w(), settings.terms);
         let n = frames.len() / (p * q);
         check_targets(n, angles, joints)?;
         check_terms(terms, p, q, joints)?;
-        let extra = usize::from(self.intercept == Intercept::Fitted);
+        let extra = usize::from(settings.intercept == Intercept::Fitted);
         // The J x P x Q coefficient tensor of R terms is a (J P) x Q matrix of
         // rank R: R (J P + Q - R) free parameters (J P + Q - 1 for R = 1).
         let parameters = terms * (joints * p + q - terms) + extra * joints;
@@ -90,12 +133,12 @@ impl TrSettings {
             return Err(TrError::TooFewFrames { got: n, parameters, needed: needed.max(parameters.div_ceil(joints)) });
         }
         let mut targets = angles.to_vec();
-        let (mean_v, mean_a) = match self.intercept {
+        let (mean_v, mean_a) = match settings.intercept {
             Intercept::Fitted => (center(&mut frames, p * q), center(&mut targets, joints)),
             Intercept::None => (vec![0.0; p * q], vec![0.0; joints]),
         };
         let problem = BilinearProblem { frames: &frames, targets: &targets, p, q, joints };
-        let fit = self.als.solve_terms(&problem, terms)?;
+        let fit = settings.als.solve_terms(&problem, terms)?;
         // b = mean(a) - sum_r C_h^r mean(V) c^r: the coefficient tensor applied
         // to the mean frame.
         let coefficients = fit.coefficients();
@@ -113,19 +156,7 @@ impl TrSettings {
             converged: fit.converged,
             objective: fit.objective.clone(),
         };
-        Ok(TensorRegression::from_parts(&basis, &fit.c_h, &fit.c_w, intercept, self.intercept, report))
-    }
-
-    /// Checks the settings that do not depend on the data.
-    ///
-    /// # Errors
-    /// [`TrError::Setting`] for bad ALS settings or `terms == 0`.
-    pub fn check(&self) -> Result<(), TrError> {
-        self.als.check()?;
-        if self.terms == 0 {
-            return Err(TrError::Setting { name: "terms", value: 0.0, reason: "must be at least 1" });
-        }
-        Ok(())
+        Ok(TensorRegression::from_parts(&basis, &fit.c_h, &fit.c_w, intercept, settings.intercept, report))
     }
 }
 

@@ -6,6 +6,7 @@ use faer::Mat;
 use vistr_data::{StoredMatrix, model_file};
 
 use crate::TrError;
+use crate::error::StoredModelError;
 use crate::model::{FitReport, Intercept, TensorRegression};
 
 /// The model kind recorded in the file.
@@ -70,44 +71,38 @@ impl From<TensorRegression> for StoredModel {
     }
 }
 
-/// Validates a stored payload: the reason names what disagrees.
+/// Validates a stored payload: the error names what disagrees.
 impl TryFrom<StoredModel> for TensorRegression {
-    type Error = String;
+    type Error = StoredModelError;
 
-    fn try_from(s: StoredModel) -> Result<Self, String> {
+    fn try_from(s: StoredModel) -> Result<Self, StoredModelError> {
         let (terms, joints) = (s.terms, s.intercept.len());
         let (p, q) = (s.report.rank_h, s.report.rank_w);
         if terms == 0 || terms != s.report.terms {
-            return Err(format!("{terms} bilinear terms, but the fit report says {}", s.report.terms));
+            return Err(StoredModelError::TermCount { terms, reported: s.report.terms });
         }
         if s.b_h.rows() != terms * joints || s.b_h.cols() != s.height {
-            return Err(format!(
-                "B_h is {} x {}, expected R J x H = {terms} * {joints} x {} (R = {terms}, J = {joints} from b)",
-                s.b_h.rows(),
-                s.b_h.cols(),
-                s.height
-            ));
+            let (rows, cols) = (s.b_h.rows(), s.b_h.cols());
+            return Err(StoredModelError::BhShape { rows, cols, terms, joints, height: s.height });
         }
         if s.b_w.rows() != terms || s.b_w.cols() != s.width {
-            return Err(format!(
-                "B_w is {} x {}, expected R x W = {terms} x {} (R = {terms})",
-                s.b_w.rows(),
-                s.b_w.cols(),
-                s.width
-            ));
+            return Err(StoredModelError::BwShape { rows: s.b_w.rows(), cols: s.b_w.cols(), terms, width: s.width });
         }
         if s.c_h.rows() != joints || s.c_h.cols() != terms * p || s.c_w.rows() != terms || s.c_w.cols() != q {
-            return Err(format!(
-                "C_h is {} x {} and C_w {} x {}, expected J x R P = {joints} x {terms} * {p} and R x Q = {terms} x {q}",
-                s.c_h.rows(),
-                s.c_h.cols(),
-                s.c_w.rows(),
-                s.c_w.cols()
-            ));
+            return Err(StoredModelError::CoefficientShape {
+                c_h_rows: s.c_h.rows(),
+                c_h_cols: s.c_h.cols(),
+                c_w_rows: s.c_w.rows(),
+                c_w_cols: s.c_w.cols(),
+                joints,
+                terms,
+                rank_h: p,
+                rank_w: q,
+            });
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if s.b_h.has_non_finite() || s.b_w.has_non_finite() || !finite(&s.intercept) {
-            return Err("non-finite coefficients".into());
+            return Err(StoredModelError::NonFiniteCoefficients);
         }
         let stride = terms * joints;
         let b_h_t = (0..s.height * stride).map(|k| s.b_h.get(k % stride, k / stride)).collect();

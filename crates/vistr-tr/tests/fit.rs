@@ -9,7 +9,10 @@ use common::{Rng, random_masks};
 use faer::{Mat, MatRef};
 use vistr_data::Mask;
 use vistr_tensor::{ModeRank, Tensor, Tucker, principal_angles};
-use vistr_tr::{AlsSettings, AlsStart, GramAccumulator, Intercept, MaskBasis, TensorRegression, TrError, TrSettings};
+use vistr_tr::{
+    AlsSettings, AlsStart, CheckedTrSettings, GramAccumulator, Intercept, MaskBasis, TensorRegression, TrError,
+    TrSettings,
+};
 
 fn dense(mask: &Mask) -> Mat<f64> {
     let x = mask.to_dense_f64();
@@ -59,7 +62,7 @@ fn a_known_bilinear_model_is_recovered_from_masks() {
         [(Intercept::None, [0.0; 3], 1024), (Intercept::Fitted, offset, 1024), (Intercept::Fitted, offset, 0)]
     {
         let angles: Vec<f64> = masks.iter().flat_map(|m| dense_prediction(b_h.as_ref(), &b_w, &b, m)).collect();
-        let model = exact_settings_with(intercept, limit).fit(&masks, &angles, j).unwrap();
+        let model = exact_settings_with(intercept, limit).check().unwrap().fit(&masks, &angles, j).unwrap();
         assert!(model.report().converged, "{intercept:?}");
         assert_eq!((model.report().rank_h, model.report().rank_w), (h, w));
         // Unit-norm B_w with its largest entry positive: compare after fixing the sign.
@@ -113,7 +116,7 @@ fn prediction_matches_the_dense_product_and_batches_agree() {
     let masks = random_masks(&mut rng, 200, 9, 130);
     let angles: Vec<f64> = (0..200 * 2).map(|_| rng.normal()).collect();
     let settings = TrSettings { rank_h: ModeRank::Fixed(5), rank_w: ModeRank::Fixed(8), ..TrSettings::default() };
-    let model = settings.fit(&masks, &angles, 2).unwrap();
+    let model = settings.check().unwrap().fit(&masks, &angles, 2).unwrap();
     let batch = model.predict_batch(&masks).unwrap();
     for (i, mask) in masks.iter().enumerate() {
         let one = model.predict(mask).unwrap();
@@ -132,7 +135,7 @@ fn bad_inputs_get_clear_errors() {
     let mut rng = Rng::new(1);
     let masks = random_masks(&mut rng, 20, 6, 8);
     let angles = vec![0.1; 20 * 2];
-    let settings = TrSettings::default();
+    let settings = TrSettings::default().check().unwrap();
     let err = |r: Result<TensorRegression, TrError>| r.unwrap_err().to_string();
 
     assert_eq!(
@@ -151,14 +154,46 @@ fn bad_inputs_get_clear_errors() {
     );
     let full = exact_settings(Intercept::Fitted);
     assert_eq!(
-        err(full.fit(&masks[..5], &angles[..10], 2)),
+        err(full.check().unwrap().fit(&masks[..5], &angles[..10], 2)),
         "5 frames are too few to fit 21 parameters; need at least 11"
     );
     let empty = vec![Mask::new(6, 8); 20];
     assert_eq!(err(settings.fit(&empty, &angles, 2)), "all 20 masks are empty");
     assert_eq!(err(settings.fit(&masks, &[], 0)), "the number of joints must be at least 1");
     let bad = TrSettings { als: AlsSettings { ridge: -1.0, ..AlsSettings::default() }, ..TrSettings::default() };
-    assert_eq!(err(bad.fit(&masks, &angles, 2)), "setting ridge = -1 is invalid: must be finite and >= 0");
+    let refused = bad.check().unwrap_err();
+    assert!(matches!(refused, TrError::Setting { name: "ridge", value: -1.0, .. }), "{refused}");
+    assert_eq!(refused.to_string(), "setting ridge = -1 is invalid: must be finite and >= 0");
+}
+
+/// `check` refuses, before any data, what no data can make legal, and says
+/// which setting and value.
+#[test]
+fn check_refuses_bad_settings_before_any_data() {
+    let refused = |settings: TrSettings| settings.check().unwrap_err();
+    let terms = refused(TrSettings { terms: 0, ..TrSettings::default() });
+    assert!(matches!(terms, TrError::Setting { name: "terms", value: 0.0, .. }), "{terms}");
+    let fixed = refused(TrSettings { rank_h: ModeRank::Fixed(0), ..TrSettings::default() });
+    assert!(matches!(fixed, TrError::Setting { name: "rank_h", value: 0.0, .. }), "{fixed}");
+    assert_eq!(fixed.to_string(), "setting rank_h = 0 is invalid: a fixed rank must be at least 1");
+    for share in [0.0, 1.5, f64::NAN] {
+        let energy = refused(TrSettings { rank_w: ModeRank::Energy(share), ..TrSettings::default() });
+        assert!(
+            matches!(energy, TrError::Setting { name: "rank_w", value, .. } if value.to_bits() == share.to_bits()),
+            "{energy}"
+        );
+    }
+    let over = refused(TrSettings { rank_w: ModeRank::Fixed(2), terms: 3, ..TrSettings::default() });
+    assert!(matches!(over, TrError::TermsAboveRankW { terms: 3, rank_w: 2 }), "{over}");
+    assert_eq!(
+        over.to_string(),
+        "setting terms = 3 is invalid: must be at most the fixed mode-w rank Q = 2; lower terms or raise rank_w"
+    );
+    let tol = refused(TrSettings { als: AlsSettings { tol: 0.0, ..AlsSettings::default() }, ..TrSettings::default() });
+    assert!(matches!(tol, TrError::Setting { name: "tol", value: 0.0, .. }), "{tol}");
+
+    let good = TrSettings { rank_w: ModeRank::Fixed(2), terms: 2, ..TrSettings::default() };
+    assert_eq!(good.check().unwrap().settings(), &good);
 }
 
 #[test]
@@ -167,5 +202,6 @@ fn public_types_are_send_and_sync() {
     check::<TensorRegression>();
     check::<MaskBasis>();
     check::<TrSettings>();
+    check::<CheckedTrSettings>();
     check::<TrError>();
 }

@@ -88,7 +88,7 @@ fn with_as_many_terms_as_q_the_fit_is_ordinary_least_squares() {
             intercept,
             terms: q,
         };
-        let model = settings.fit(&masks, &angles, joints).unwrap();
+        let model = settings.check().unwrap().fit(&masks, &angles, joints).unwrap();
         assert!(model.report().converged, "{intercept:?}");
         assert_eq!((model.terms(), model.report().terms), (q, q));
         // Predictions from the masks (prefix sums of the R columns of B_w).
@@ -97,7 +97,7 @@ fn with_as_many_terms_as_q_the_fit_is_ordinary_least_squares() {
         let error = relative_error(predicted, reference.as_ref());
         assert!(error < 1e-9, "{intercept:?}, moments_limit {moments_limit}: {error}");
         // A restricted model (R = 1) fits worse in sample.
-        let one = TrSettings { terms: 1, ..settings.clone() }.fit(&masks, &angles, joints).unwrap();
+        let one = TrSettings { terms: 1, ..settings.clone() }.check().unwrap().fit(&masks, &angles, joints).unwrap();
         let sse = |m: MatRef<'_, f64>| {
             (0..n)
                 .flat_map(|t| (0..joints).map(move |k| (t, k)))
@@ -124,8 +124,8 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
     let arm = SyntheticArm { height: 40, width: 56, joints: 3, cycle_length: 150, seed: 5 };
     let (masks, angles) = arm.run(0);
     for ridge in [0.0, 1e-2] {
-        let moments = arm_settings(ridge, 1024, 200, 3).fit(&masks, &angles, 3).unwrap();
-        let frames = arm_settings(ridge, 0, 200, 3).fit(&masks, &angles, 3).unwrap();
+        let moments = arm_settings(ridge, 1024, 200, 3).check().unwrap().fit(&masks, &angles, 3).unwrap();
+        let frames = arm_settings(ridge, 0, 200, 3).check().unwrap().fit(&masks, &angles, 3).unwrap();
         for model in [&moments, &frames] {
             common::assert_never_increases(&model.report().objective, &format!("ridge {ridge}"));
         }
@@ -139,7 +139,7 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
         let error = relative_error(pm, pf);
         assert!(error < 1e-7, "ridge {ridge}: predictions differ by {error}");
         // Three terms fit at least as well as one.
-        let one = arm_settings(ridge, 1024, 200, 1).fit(&masks, &angles, 3).unwrap();
+        let one = arm_settings(ridge, 1024, 200, 1).check().unwrap().fit(&masks, &angles, 3).unwrap();
         assert!(moments.report().objective.last() < one.report().objective.last(), "ridge {ridge}");
     }
 }
@@ -153,17 +153,20 @@ fn terms_outside_one_to_q_are_refused() {
     let base = TrSettings { rank_h: ModeRank::Fixed(2), rank_w: ModeRank::Fixed(3), ..TrSettings::default() };
 
     let zero = TrSettings { terms: 0, ..base.clone() };
-    assert_eq!(err(zero.fit(&masks, &angles, 2)), "setting terms = 0 is invalid: must be at least 1");
+    assert_eq!(zero.check().unwrap_err().to_string(), "setting terms = 0 is invalid: must be at least 1");
+    // Above a fixed Q, before any data; above a Q the data decides, at the fit.
     let four = TrSettings { terms: 4, ..base.clone() };
+    assert!(matches!(four.check(), Err(TrError::TermsAboveRankW { terms: 4, rank_w: 3 })));
+    let five = TrSettings { rank_w: ModeRank::Full, terms: 5, ..base.clone() };
     assert_eq!(
-        err(four.fit(&masks, &angles, 2)),
-        "setting terms = 4 is invalid: must be at most min(Q, J x P) = 3 (Q = 3, J = 2, P = 2); \
+        err(five.check().unwrap().fit(&masks, &angles, 2)),
+        "setting terms = 5 is invalid: must be at most min(Q, J x P) = 4 (Q = 8, J = 2, P = 2); \
          lower terms or raise rank_w"
     );
     // J P can be the tighter bound: one joint, P = 2.
-    let three = TrSettings { terms: 3, ..base.clone() };
+    let three = TrSettings { terms: 3, ..base.clone() }.check().unwrap();
     assert!(matches!(three.fit(&masks, &angles[..40], 1), Err(TrError::TooManyTerms { terms: 3, limit: 2, .. })));
-    assert_eq!(TrSettings { terms: 3, ..base }.fit(&masks, &angles, 2).unwrap().terms(), 3);
+    assert_eq!(TrSettings { terms: 3, ..base }.check().unwrap().fit(&masks, &angles, 2).unwrap().terms(), 3);
 
     // The ALS on its own refuses them too.
     let frames = vec![1.0; 4 * 2 * 3];
@@ -179,7 +182,7 @@ fn terms_outside_one_to_q_are_refused() {
     // The frame count accounts for R: R (J P + Q - R) + J = 2 (12 + 8 - 2) + 2 = 38 parameters.
     let full = TrSettings { rank_h: ModeRank::Full, rank_w: ModeRank::Full, terms: 2, ..TrSettings::default() };
     assert_eq!(
-        err(full.fit(&masks[..5], &angles[..10], 2)),
+        err(full.check().unwrap().fit(&masks[..5], &angles[..10], 2)),
         "5 frames are too few to fit 38 parameters; need at least 19"
     );
 }

@@ -82,7 +82,10 @@ pub fn run() -> Result<(), String> {
         let masks: Vec<_> = data.iter().flat_map(|r| r.masks.iter().cloned()).collect();
         let angles: Vec<f64> = data.iter().flat_map(|r| r.reported.iter().copied()).collect();
         let mut model = None;
-        fit_hw.push(((h * w) as f64, time(3, || model = Some(TrSettings::default().fit(&masks, &angles, 6).unwrap()))));
+        fit_hw.push((
+            (h * w) as f64,
+            time(3, || model = Some(TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap())),
+        ));
         let model = model.unwrap();
         let mut out = vec![0.0; 6];
         let t = time(7, || {
@@ -115,7 +118,10 @@ pub fn run() -> Result<(), String> {
     for n in [4, 8, 16] {
         let masks: Vec<_> = all[..n].iter().flat_map(|r| r.masks.iter().cloned()).collect();
         let angles: Vec<f64> = all[..n].iter().flat_map(|r| r.reported.iter().copied()).collect();
-        fit_n.push((n as f64, time(3, || drop(TrSettings::default().fit(&masks, &angles, 6).unwrap()))));
+        fit_n.push((
+            n as f64,
+            time(3, || drop(TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap())),
+        ));
     }
     rows.push(Row {
         what: "TR fit (480 x 640, 634 frames a run)",
