@@ -18,7 +18,7 @@ fn bench_predict(c: &mut Criterion) {
     let frames: Vec<(Mask, Vec<f64>)> = (0..64).map(frame).collect();
     // Inference costs the same whatever the weights: a short training will do.
     let settings = CnnSettings { max_epochs: 1, frame_stride: 1, ..CnnSettings::for_width(640) };
-    let model = settings.fit(frames.iter().cloned(), 2, |_| {}).expect("training");
+    let model = settings.check().unwrap().fit(frames.iter().cloned(), 2, |_| {}).expect("training");
     let masks: Vec<Mask> = frames.into_iter().map(|(m, _)| m).collect();
     let mut group = c.benchmark_group("cnn_predict");
     group.bench_function(BenchmarkId::new("one_frame", "480x640"), |b| {

@@ -52,7 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let settings = CnnSettings { downsample, frame_stride, max_epochs, ..CnnSettings::default() };
         let started = Instant::now();
         let mut epochs = 0;
-        let model = settings.fit(train.iter().cloned(), joints, |_| epochs += 1)?;
+        let model = settings.check()?.fit(train.iter().cloned(), joints, |_| epochs += 1)?;
         let trained = started.elapsed().as_secs_f64();
         let (mut sq, mut abs, mut n) = (0.0, 0.0, 0usize);
         let started = Instant::now();

@@ -8,7 +8,7 @@ mod model;
 mod network;
 mod train;
 
-pub use error::{CnnError, Result};
+pub use error::{CnnError, Result, StoredModelError};
 pub use input::{downsample, input_size};
 pub use model::{CnnModel, EpochReport, MODEL_KIND, MODEL_VERSION};
-pub use train::CnnSettings;
+pub use train::{CheckedCnnSettings, CnnSettings};

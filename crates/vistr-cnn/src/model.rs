@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
 
-use crate::error::{CnnError, Result};
+use crate::error::{CnnError, Result, StoredModelError};
 use crate::input::{downsample, input_size};
 use crate::network::{Network, StoredTensor};
 
@@ -130,11 +130,13 @@ impl CnnModel {
     }
 
     fn from_stored(stored: Stored) -> Result<Self> {
-        if stored.downsample == 0 || stored.mask_size.0 == 0 || stored.mask_size.1 == 0 {
-            return Err(CnnError::InvalidModel("empty input size".into()));
+        let (height, width) = stored.mask_size;
+        if stored.downsample == 0 || height == 0 || width == 0 {
+            return Err(StoredModelError::EmptyInput { height, width, downsample: stored.downsample }.into());
         }
-        if stored.standardizer.mean.len() != stored.joints || stored.standardizer.scale.len() != stored.joints {
-            return Err(CnnError::InvalidModel("standardizer does not match the joint count".into()));
+        let (joints, means, scales) = (stored.joints, stored.standardizer.mean.len(), stored.standardizer.scale.len());
+        if means != joints || scales != joints {
+            return Err(StoredModelError::StandardizerJoints { joints, means, scales }.into());
         }
         let network = Network::from_stored(&stored.parameters, stored.joints)?;
         Ok(Self { network, stored })

@@ -8,7 +8,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{CnnError, Result};
+use crate::error::{Result, StoredModelError};
 
 /// Channels of the three convolutions.
 const CHANNELS: [usize; 4] = [1, 16, 32, 64];
@@ -58,20 +58,17 @@ impl Network {
     /// Rebuilds a network from its stored parameters.
     pub fn from_stored(stored: &[StoredTensor], joints: usize) -> Result<Self> {
         if stored.len() != 8 {
-            return Err(CnnError::InvalidModel(format!("{} parameter tensors, expected 8", stored.len())));
+            return Err(StoredModelError::ParameterCount { found: stored.len(), expected: 8 }.into());
         }
         let mut vars = Vec::with_capacity(8);
         for (index, tensor) in stored.iter().enumerate() {
             let expected = expected_shape(index, joints);
             if tensor.shape != expected || tensor.data.len() != expected.iter().product::<usize>() {
-                return Err(CnnError::InvalidModel(format!(
-                    "parameter {index} has shape {:?} ({} values), expected {expected:?}",
-                    tensor.shape,
-                    tensor.data.len()
-                )));
+                let (shape, values) = (tensor.shape.clone(), tensor.data.len());
+                return Err(StoredModelError::ParameterShape { index, shape, values, expected }.into());
             }
             if tensor.data.iter().any(|x| !x.is_finite()) {
-                return Err(CnnError::InvalidModel(format!("parameter {index} holds non-finite values")));
+                return Err(StoredModelError::NonFiniteParameter { index }.into());
             }
             let value = Tensor::from_vec(tensor.data.clone(), tensor.shape.as_slice(), &Device::Cpu)?;
             vars.push(Var::from_tensor(&value)?);

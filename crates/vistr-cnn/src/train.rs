@@ -63,27 +63,43 @@ impl CnnSettings {
         Self { downsample: (width / 20).max(1), frame_stride: 1, max_epochs: 30, ..Self::default() }
     }
 
-    fn validate(&self) -> Result<()> {
-        let invalid = |name, message: String| Err(CnnError::InvalidSetting { name, message });
-        if self.downsample == 0 {
-            return invalid("downsample", "must be at least 1".into());
-        }
-        if self.frame_stride == 0 {
-            return invalid("frame_stride", "must be at least 1".into());
-        }
-        if self.batch_size == 0 {
-            return invalid("batch_size", "must be at least 1".into());
+    /// Checks every setting, before any data is read.
+    ///
+    /// # Errors
+    /// [`CnnError::InvalidSetting`] naming the first bad setting, with its
+    /// value: a zero `downsample`, `frame_stride`, `batch_size` or
+    /// `max_epochs`, a `learning_rate` that is not finite and positive, a
+    /// `validation_share` outside (0, 1).
+    pub fn check(&self) -> Result<CheckedCnnSettings> {
+        let invalid = |name, value, reason| Err(CnnError::InvalidSetting { name, value, reason });
+        for (name, count) in [
+            ("downsample", self.downsample),
+            ("frame_stride", self.frame_stride),
+            ("batch_size", self.batch_size),
+            ("max_epochs", self.max_epochs),
+        ] {
+            if count == 0 {
+                return invalid(name, 0.0, "must be at least 1");
+            }
         }
         if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return invalid("learning_rate", format!("must be positive, got {}", self.learning_rate));
+            return invalid("learning_rate", self.learning_rate, "must be finite and positive");
         }
         if !(self.validation_share > 0.0 && self.validation_share < 1.0) {
-            return invalid("validation_share", format!("must be in (0, 1), got {}", self.validation_share));
+            return invalid("validation_share", self.validation_share, "must be in (0, 1)");
         }
-        if self.max_epochs == 0 {
-            return invalid("max_epochs", "must be at least 1".into());
-        }
-        Ok(())
+        Ok(CheckedCnnSettings(self.clone()))
+    }
+}
+
+/// Settings that passed [`CnnSettings::check`]; they train models.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CheckedCnnSettings(CnnSettings);
+
+impl CheckedCnnSettings {
+    /// The settings.
+    pub fn settings(&self) -> &CnnSettings {
+        &self.0
     }
 
     /// Trains on `(mask, angles)` frames (angles in any unit, `joints` each),
@@ -91,47 +107,48 @@ impl CnnSettings {
     /// weights of the epoch with the lowest validation loss.
     ///
     /// # Errors
-    /// Invalid settings, masks of different sizes, angle rows of the wrong
-    /// length or non-finite, too few frames for a split, or a diverging loss.
+    /// Masks of different sizes ([`CnnError::FrameSize`]), angle rows of the
+    /// wrong length or non-finite ([`CnnError::FrameAngles`]), no frames or
+    /// too few for a split ([`CnnError::NoFrames`], [`CnnError::TooFewFrames`]),
+    /// or a diverging loss.
     pub fn fit<I>(&self, frames: I, joints: usize, mut on_epoch: impl FnMut(&EpochReport)) -> Result<CnnModel>
     where
         I: IntoIterator<Item = (Mask, Vec<f64>)>,
     {
-        self.validate()?;
+        let settings = &self.0;
         let mut size = None;
         let mut inputs: Vec<f32> = Vec::new();
         let mut targets: Vec<f64> = Vec::new();
         let mut cell = Vec::new();
-        for (index, (mask, angles)) in frames.into_iter().enumerate().step_by(self.frame_stride) {
-            let shape = (mask.height(), mask.width());
-            if *size.get_or_insert(shape) != shape {
-                return Err(CnnError::InvalidData(format!("frame {index} is {shape:?}, earlier frames {size:?}")));
+        for (index, (mask, angles)) in frames.into_iter().enumerate().step_by(settings.frame_stride) {
+            let (height, width) = (mask.height(), mask.width());
+            let (first_height, first_width) = *size.get_or_insert((height, width));
+            if (first_height, first_width) != (height, width) {
+                return Err(CnnError::FrameSize { frame: index, height, width, first_height, first_width });
             }
             if angles.len() != joints || angles.iter().any(|a| !a.is_finite()) {
-                return Err(CnnError::InvalidData(format!(
-                    "frame {index}: expected {joints} finite angles, got {angles:?}"
-                )));
+                return Err(CnnError::FrameAngles { frame: index, joints, angles });
             }
-            downsample(&mask, self.downsample, &mut cell);
+            downsample(&mask, settings.downsample, &mut cell);
             inputs.extend_from_slice(&cell);
             targets.extend_from_slice(&angles);
         }
         let Some((height, width)) = size else {
-            return Err(CnnError::InvalidData("no training frames".into()));
+            return Err(CnnError::NoFrames);
         };
         let frames = targets.len() / joints;
-        let validation = ((frames as f64) * self.validation_share).round() as usize;
+        let validation = ((frames as f64) * settings.validation_share).round() as usize;
         if validation == 0 || validation == frames {
-            return Err(CnnError::InvalidData(format!("{frames} frames are too few for a training/validation split")));
+            return Err(CnnError::TooFewFrames { frames, validation_share: settings.validation_share });
         }
         let standardizer = Standardizer::fit(&targets, joints);
         let scaled: Vec<f32> = standardizer.apply(&targets).into_iter().map(|x| x as f32).collect();
 
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
         let mut order: Vec<usize> = (0..frames).collect();
         order.shuffle(&mut rng);
         let (validation_rows, train_rows) = order.split_at(validation);
-        let (in_h, in_w) = input_size(height, width, self.downsample);
+        let (in_h, in_w) = input_size(height, width, settings.downsample);
         let cells = in_h * in_w;
         let batch = |rows: &[usize]| -> Result<(Tensor, Tensor)> {
             let x: Vec<f32> = rows.iter().flat_map(|&r| inputs[r * cells..(r + 1) * cells].iter().copied()).collect();
@@ -143,15 +160,15 @@ impl CnnSettings {
         };
 
         let network = Network::init(joints, &mut rng)?;
-        let params = ParamsAdamW { lr: self.learning_rate, weight_decay: 0.0, ..Default::default() };
+        let params = ParamsAdamW { lr: settings.learning_rate, weight_decay: 0.0, ..Default::default() };
         let mut optimizer = AdamW::new(network.vars(), params)?;
         let mut train_rows = train_rows.to_vec();
         let mut best = (f32::INFINITY, network.to_stored()?, 0usize);
         let mut history = Vec::new();
-        for epoch in 0..self.max_epochs {
+        for epoch in 0..settings.max_epochs {
             train_rows.shuffle(&mut rng);
             let mut total = 0.0f32;
-            for rows in train_rows.chunks(self.batch_size) {
+            for rows in train_rows.chunks(settings.batch_size) {
                 let (x, y) = batch(rows)?;
                 let loss = candle_nn::loss::mse(&network.forward(&x)?, &y)?;
                 optimizer.backward_step(&loss)?;
@@ -173,10 +190,10 @@ impl CnnSettings {
             history.push(report);
             if validation_loss < best.0 {
                 best = (validation_loss, network.to_stored()?, epoch);
-            } else if epoch - best.2 >= self.patience {
+            } else if epoch - best.2 >= settings.patience {
                 break;
             }
         }
-        CnnModel::new(&best.1, joints, (height, width), self.downsample, standardizer, history, best.2)
+        CnnModel::new(&best.1, joints, (height, width), settings.downsample, standardizer, history, best.2)
     }
 }

@@ -33,7 +33,7 @@ fn training_frames() -> impl Iterator<Item = (Mask, Vec<f64>)> {
 /// Candle's CPU convolutions are slow to train: train once per test binary.
 fn train() -> &'static CnnModel {
     static MODEL: OnceLock<CnnModel> = OnceLock::new();
-    MODEL.get_or_init(|| settings().fit(training_frames(), 2, |_| {}).unwrap())
+    MODEL.get_or_init(|| settings().check().unwrap().fit(training_frames(), 2, |_| {}).unwrap())
 }
 
 #[test]
@@ -54,11 +54,11 @@ fn learns_a_learnable_map_and_generalises_to_unseen_positions() {
 #[test]
 fn same_seed_same_model() {
     let short = CnnSettings { max_epochs: 2, ..settings() };
-    let a = short.fit(training_frames(), 2, |_| {}).unwrap();
-    let b = short.fit(training_frames(), 2, |_| {}).unwrap();
+    let a = short.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
+    let b = short.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
     let mask = frame(7).0;
     assert_eq!(a.predict(&mask).unwrap(), b.predict(&mask).unwrap());
-    let other = CnnSettings { seed: 1, ..short }.fit(training_frames(), 2, |_| {}).unwrap();
+    let other = CnnSettings { seed: 1, ..short }.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
     assert_ne!(a.predict(&mask).unwrap(), other.predict(&mask).unwrap());
 }
 
@@ -80,13 +80,37 @@ fn save_and_load_give_the_same_predictions() {
 }
 
 #[test]
+fn bad_settings_are_refused_before_any_data_with_their_values() {
+    let refused = |settings: CnnSettings| settings.check().unwrap_err();
+    let error = refused(CnnSettings { downsample: 0, ..settings() });
+    assert!(matches!(error, CnnError::InvalidSetting { name: "downsample", value: 0.0, .. }), "{error}");
+    assert_eq!(error.to_string(), "invalid setting `downsample` = 0: must be at least 1");
+    let error = refused(CnnSettings { batch_size: 0, ..settings() });
+    assert!(matches!(error, CnnError::InvalidSetting { name: "batch_size", .. }), "{error}");
+    let error = refused(CnnSettings { learning_rate: -1e-3, ..settings() });
+    assert!(matches!(error, CnnError::InvalidSetting { name: "learning_rate", value: -1e-3, .. }), "{error}");
+    let error = refused(CnnSettings { validation_share: 1.0, ..settings() });
+    assert!(matches!(error, CnnError::InvalidSetting { name: "validation_share", value: 1.0, .. }), "{error}");
+    assert_eq!(settings().check().unwrap().settings(), &settings());
+}
+
+#[test]
 fn bad_input_is_refused_with_a_reason() {
-    let error = CnnSettings { downsample: 0, ..settings() }.fit((0..8).map(frame), 2, |_| {}).unwrap_err();
-    assert!(matches!(error, CnnError::InvalidSetting { name: "downsample", .. }), "{error}");
-    let error = settings().fit((0..8).map(frame), 3, |_| {}).unwrap_err();
+    let checked = settings().check().unwrap();
+    let error = checked.fit((0..8).map(frame), 3, |_| {}).unwrap_err();
+    assert!(matches!(&error, CnnError::FrameAngles { frame: 0, joints: 3, angles } if angles.len() == 2), "{error}");
     assert!(error.to_string().contains("expected 3 finite angles"), "{error}");
-    let error = settings().fit(std::iter::empty(), 2, |_| {}).unwrap_err();
+    let mixed = (0..8).map(|x| if x == 5 { (Mask::new(8, 41), vec![0.0, 0.0]) } else { frame(x) });
+    let error = checked.fit(mixed, 2, |_| {}).unwrap_err();
+    assert!(
+        matches!(error, CnnError::FrameSize { frame: 5, height: 8, width: 41, first_height: 8, first_width: 40 }),
+        "{error}"
+    );
+    let error = checked.fit(std::iter::empty(), 2, |_| {}).unwrap_err();
+    assert!(matches!(error, CnnError::NoFrames), "{error}");
     assert!(error.to_string().contains("no training frames"), "{error}");
+    let error = checked.fit((0..2).map(frame), 2, |_| {}).unwrap_err();
+    assert!(matches!(error, CnnError::TooFewFrames { frames: 2, .. }), "{error}");
     let model = train();
     let error = model.predict(&Mask::new(8, 41)).unwrap_err();
     assert!(matches!(error, CnnError::MaskSize { found_width: 41, .. }), "{error}");

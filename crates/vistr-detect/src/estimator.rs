@@ -523,7 +523,10 @@ fn fit_cnn(
         let run = &runs[k];
         run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
     });
-    settings.fit(frames, joints, |_| {}).map_err(|e| DetectError::Cnn(e.to_string()))
+    settings
+        .check()
+        .and_then(|checked| checked.fit(frames, joints, |_| {}))
+        .map_err(|e| DetectError::Cnn(e.to_string()))
 }
 
 #[cfg(feature = "cnn")]
