@@ -8,14 +8,13 @@ use vistr_data::{MaskCleanup, model_file};
 use crate::accumulate::Accumulation;
 use crate::camera::CameraTemplate;
 use crate::cycle::CycleModel;
-use crate::error::{DetectError, Inconsistency, Result};
+use crate::error::{DetectError, Inconsistency, Result, SettingsError};
 use crate::estimator::{Estimator, StateEstimator};
 use crate::fingerprint::ModelFingerprint;
 use crate::image_channel::{ImageChannel, ImageRuntime};
 use crate::phase::PhaseTemplate;
 use crate::predictor::ResidualPredictor;
 use crate::residuals::Residuals;
-use crate::settings::check_cleanup;
 use crate::summary::FitSummary;
 use crate::threshold::Threshold;
 
@@ -179,7 +178,7 @@ fn disagreement(parts: &DetectorParts) -> std::result::Result<(), Inconsistency>
             }
         }
     }
-    check_cleanup(&parts.cleanup)?;
+    parts.cleanup.check().map_err(SettingsError::from)?;
     if let Some(camera) = &parts.camera {
         camera.check(h, w)?;
     }

@@ -123,6 +123,9 @@ pub enum SettingsError {
     /// The residual model's fit settings.
     #[error("residual model settings: {0}")]
     Residuals(vistr_gp::GpError),
+    /// The mask clean-up's.
+    #[error("mask clean-up: {0}")]
+    Cleanup(#[from] vistr_data::EvenMedianWindow),
     /// [`crate::ThresholdRule::Bootstrap`] asked of [`crate::Threshold::choose`]: the
     /// bootstrap threshold comes from the fit.
     #[error("the bootstrap threshold comes from the fit (DetectorSettings::fit)")]

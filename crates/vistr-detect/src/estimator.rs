@@ -361,7 +361,7 @@ impl EstimatorSettings {
             Self::TensorRegression(settings) => {
                 let masks: Vec<Mask> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
                 let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
-                Ok(Estimator::TensorRegression(settings.fit(&masks, &angles, joints)?))
+                Ok(Estimator::TensorRegression(settings.check()?.fit(&masks, &angles, joints)?))
             }
             #[cfg(feature = "cnn")]
             Self::Cnn(settings) => fit_cnn(settings, runs, train, joints).map(Estimator::Cnn),
@@ -429,6 +429,7 @@ fn cross_fit_tr(
     folds: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<CrossFitted> {
+    let checked = settings.check()?;
     let (height, width) = (runs[0].masks[0].height(), runs[0].masks[0].width());
     let grams: Vec<GramAccumulator> = runs
         .iter()
@@ -448,7 +449,7 @@ fn cross_fit_tr(
             frames.extend(project_all(&basis, &runs[k].masks)?);
             angles.extend_from_slice(&runs[k].reported);
         }
-        let model = settings.fit_projected(basis, frames, &angles, joints)?;
+        let model = checked.fit_projected(basis, frames, &angles, joints)?;
         progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         Ok(model)
     };
@@ -509,7 +510,7 @@ fn fit_cnn(
         let run = &runs[k];
         run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
     });
-    Ok(settings.fit(frames, joints, |_| {})?)
+    Ok(settings.check()?.fit(frames, joints, |_| {})?)
 }
 
 #[cfg(feature = "cnn")]

@@ -176,7 +176,7 @@ impl DetectorSettings {
         if !(hi >= 1.0 && hi.is_finite()) {
             return Err(SettingsError::out_of_range("plausible_pixels.1", hi, "must be finite and at least 1"));
         }
-        check_cleanup(&self.cleanup)?;
+        self.cleanup.check()?;
         match &self.residuals {
             ResidualSettings::Mvgp { fit, .. } => {
                 fit.check().map_err(SettingsError::Residuals)?;
@@ -203,15 +203,6 @@ impl DetectorSettings {
     pub fn channel_alpha(&self) -> f64 {
         if self.residuals.image().is_some() { self.alpha / 2.0 } else { self.alpha }
     }
-}
-
-/// [`MaskCleanup::check`], with the value refused.
-pub(crate) fn check_cleanup(cleanup: &MaskCleanup) -> Result<(), SettingsError> {
-    if cleanup.check().is_err() {
-        let reason = "the temporal median takes an odd number of frames";
-        return Err(SettingsError::out_of_range("cleanup.median_frames", cleanup.median_frames as f64, reason));
-    }
-    Ok(())
 }
 
 /// Settings that passed [`DetectorSettings::check`]: what `fit` takes.
@@ -255,10 +246,10 @@ mod tests {
             SettingsError::OutOfRange { name: "accumulation.k", value: -1.0, .. }
         ));
         let even = MaskCleanup { median_frames: 4, ..MaskCleanup::NONE };
-        assert!(matches!(
+        assert_eq!(
             refused(DetectorSettings { cleanup: even, ..DetectorSettings::default() }),
-            SettingsError::OutOfRange { name: "cleanup.median_frames", value: 4.0, .. }
-        ));
+            SettingsError::Cleanup(vistr_data::EvenMedianWindow { median_frames: 4 })
+        );
         let image = ImageChannelSettings { energy: 0.0, ..ImageChannelSettings::default() };
         let residuals = ResidualSettings::Phase { fit: PhaseSettings::default(), image: Some(image) };
         assert!(matches!(
