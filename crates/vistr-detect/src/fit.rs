@@ -25,7 +25,8 @@ use std::time::Instant;
 use faer::Mat;
 use rayon::prelude::*;
 use vistr_data::MaskCleanup;
-use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, UnifySettings, Window, unify_lengths};
+use vistr_gp::gaussian::PhaseSettings;
+use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Window, unify_lengths};
 
 use crate::accumulate::Accumulation;
 use crate::bootstrap::{self, BootstrapSettings, CycleScorer};

@@ -21,7 +21,7 @@ use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vistr_data::{Mask, StoredMatrix};
-use vistr_gp::{PhaseIndexed, PhaseSettings};
+use vistr_gp::gaussian::{PhaseIndexed, PhaseSettings};
 use vistr_tr::{GramAccumulator, MaskBasis, ModeRank, project_all};
 
 use crate::accumulate::{Accumulation, Accumulator};

@@ -8,7 +8,8 @@
 
 use std::sync::Arc;
 
-use vistr_gp::{IidPredictor, MvgpPredictor, OneStepPredictor, PhaseIndexed, PredictorState};
+use vistr_gp::gaussian::{IidPredictor, PhaseIndexed};
+use vistr_gp::{MvgpPredictor, OneStepPredictor, PredictorState};
 
 use crate::error::{DetectError, Result};
 

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{IidGaussian, Mvgp, MvgpSettings, OneStepConfig, PhaseIndexed, PhaseSettings, ResidualModel};
+use vistr_gp::gaussian::{IidGaussian, PhaseIndexed, PhaseSettings};
+use vistr_gp::{Mvgp, MvgpSettings, OneStepConfig, ResidualModel};
 
 use crate::error::{DetectError, Result};
 use crate::predictor::ResidualPredictor;

@@ -9,7 +9,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{Hyperparameters, IidGaussian, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window};
+use vistr_gp::gaussian::IidGaussian;
+use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window};
 
 const T: usize = 634;
 const J: usize = 6;

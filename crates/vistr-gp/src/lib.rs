@@ -1,44 +1,46 @@
 #![doc = include_str!("../README.md")]
 //!
-//! # Modules, in reading order
+//! # Items, in reading order
 //!
-//! | concept | module |
+//! Every public item has one path: the MVGP's at the crate root, the two
+//! Gaussian models that are not processes under [`gaussian`].
+//!
+//! | concept | items |
 //! | --- | --- |
-//! | kernels `k` and the noise term `k' = k + σ² δ` | [`kernel`] |
-//! | Cholesky with escalating, reported jitter | [`cholesky`] |
-//! | the matrix normal `MN(M, V, U)` | [`matrix_normal`] |
-//! | the time grid, length unification | [`grid`], [`unify`] |
-//! | plain row-major values to and from faer matrices | [`dense`] |
-//! | replications centred on the prior mean | [`data`] |
-//! | Levinson–Durbin for the Toeplitz `K'` (private) | `toeplitz` |
-//! | profiled log-likelihood, gradient, scale convention | [`likelihood`] |
-//! | maximum-likelihood fit (L-BFGS) | [`fit`] |
-//! | the fitted MVGP | [`model`] |
-//! | the one-step predictive interface | [`predictive`] |
-//! | the MVGP's one-step predictor | [`one_step`] |
-//! | the i.i.d. Gaussian baseline | [`iid`] |
-//! | the phase-indexed Gaussian (mean and spread per frame) | [`phased`] |
-//! | NLL, log-VOL, χ² threshold | [`metrics`] |
+//! | kernels `k` and the noise term `k' = k + σ² δ` | [`Kernel`], [`KernelFamily`], [`NoisyKernel`] |
+//! | Cholesky with escalating, reported jitter | [`JitteredCholesky`], [`JitterPolicy`] |
+//! | the matrix normal `MN(M, V, U)` | [`MatrixNormal`] |
+//! | the time grid, length unification | [`TimeGrid`]; [`unify_lengths`], [`UnifySettings`], [`Unified`] |
+//! | plain row-major values to and from faer matrices | [`mat_from_row_major`], [`RowMajor`] |
+//! | replications centred on the prior mean | [`Centered`], [`MeanSource`] |
+//! | profiled log-likelihood, gradient, scale convention | [`profiled_log_likelihood`], [`profiled_log_likelihood_with`], [`ProfiledLikelihood`], [`Hyperparameters`], [`LikelihoodMethod`] |
+//! | maximum-likelihood fit (L-BFGS) | [`MvgpSettings`] → [`CheckedMvgpSettings`] → [`Mvgp`] |
+//! | the fitted MVGP | [`Mvgp`], [`FitReport`], [`SigmaEstimate`] |
+//! | the one-step predictive interface | [`OneStepPredictor`], [`ResidualModel`], [`OneStepConfig`], [`Window`], [`MeanUncertainty`], [`Prediction`], [`FrameScore`], [`PredictorState`] |
+//! | the MVGP's one-step predictor | [`MvgpPredictor`], [`WeightTable`] |
+//! | the i.i.d. Gaussian baseline | [`gaussian::IidGaussian`], [`gaussian::IidPredictor`] |
+//! | the phase-indexed Gaussian (mean and spread per frame) | [`gaussian::PhaseSettings`], [`gaussian::PhaseIndexed`], [`gaussian::PhasePredictor`] |
+//! | NLL, log-VOL, χ² threshold | [`Metrics`], [`score_cycle`], [`chi2_threshold`] |
+//! | errors | [`GpError`], [`Result`] |
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 
-pub mod cholesky;
-pub mod data;
-pub mod dense;
-pub mod error;
-pub mod fit;
-pub mod grid;
-pub mod iid;
-pub mod kernel;
-pub mod likelihood;
-pub mod matrix_normal;
-pub mod metrics;
-pub mod model;
-pub mod one_step;
-pub mod phased;
-pub mod predictive;
+mod cholesky;
+mod data;
+mod dense;
+mod error;
+mod fit;
+pub mod gaussian;
+mod grid;
+mod kernel;
+mod likelihood;
+mod matrix_normal;
+mod metrics;
+mod model;
+mod one_step;
+mod predictive;
 mod toeplitz;
-pub mod unify;
+mod unify;
 
 pub use cholesky::{JitterPolicy, JitteredCholesky};
 pub use data::{Centered, MeanSource};
@@ -46,7 +48,6 @@ pub use dense::{RowMajor, mat_from_row_major};
 pub use error::{GpError, Result};
 pub use fit::{CheckedMvgpSettings, MvgpSettings};
 pub use grid::TimeGrid;
-pub use iid::{IidGaussian, IidPredictor};
 pub use kernel::{Kernel, KernelFamily, NoisyKernel};
 pub use likelihood::{
     Hyperparameters, LikelihoodMethod, ProfiledLikelihood, profiled_log_likelihood, profiled_log_likelihood_with,
@@ -55,7 +56,6 @@ pub use matrix_normal::MatrixNormal;
 pub use metrics::{Metrics, chi2_threshold, score_cycle};
 pub use model::{FitReport, Mvgp, SigmaEstimate};
 pub use one_step::{MvgpPredictor, WeightTable};
-pub use phased::{PhaseIndexed, PhasePredictor, PhaseSettings};
 pub use predictive::{
     FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, Window,
 };

@@ -55,7 +55,7 @@ pub struct FitReport {
 
 /// A matrix-variate GP on a regular grid of `T` frames with `J` outputs:
 /// `R ~ MN(M, K', Σ)`, `K' = K_corr(ℓ) + σ² I` (unit signal variance, see
-/// [`crate::likelihood`] for the scale convention).
+/// the crate docs' [conventions](crate#conventions) for the scale).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Mvgp {

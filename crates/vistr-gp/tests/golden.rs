@@ -4,9 +4,10 @@
 
 use faer::Mat;
 use serde_json::Value;
+use vistr_gp::gaussian::IidGaussian;
 use vistr_gp::{
-    Centered, Hyperparameters, IidGaussian, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, OneStepConfig,
-    OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood_with,
+    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, OneStepConfig, OneStepPredictor,
+    Window, chi2_threshold, profiled_log_likelihood_with,
 };
 
 fn golden() -> Value {

@@ -3,9 +3,10 @@
 mod common;
 
 use faer::Mat;
+use vistr_gp::gaussian::IidGaussian;
 use vistr_gp::{
-    Centered, GpError, Hyperparameters, IidGaussian, KernelFamily, Metrics, MvgpSettings, OneStepConfig,
-    OneStepPredictor, ResidualModel, Window, profiled_log_likelihood, score_cycle,
+    Centered, GpError, Hyperparameters, KernelFamily, Metrics, MvgpSettings, OneStepConfig, OneStepPredictor,
+    ResidualModel, Window, profiled_log_likelihood, score_cycle,
 };
 
 fn hyper() -> Hyperparameters {
@@ -102,9 +103,9 @@ fn predictors_are_send_and_models_send_sync() {
     fn send<T: Send>() {}
     fn send_sync<T: Send + Sync>() {}
     send::<vistr_gp::MvgpPredictor>();
-    send::<vistr_gp::IidPredictor>();
+    send::<vistr_gp::gaussian::IidPredictor>();
     send_sync::<vistr_gp::Mvgp>();
-    send_sync::<vistr_gp::IidGaussian>();
+    send_sync::<vistr_gp::gaussian::IidGaussian>();
 }
 
 #[test]
