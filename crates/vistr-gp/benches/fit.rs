@@ -10,19 +10,20 @@ use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vistr_gp::{
-    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, Mvgp, MvgpSettings, profiled_log_likelihood_with,
+    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, Mvgp, MvgpParameters, MvgpSettings,
+    profiled_log_likelihood_with,
 };
 
 fn sampled(n: usize, t: usize, j: usize) -> Vec<Mat<f64>> {
     let sigma = Mat::from_fn(j, j, |r, c| if r == c { 1.0 } else { 0.2 });
     let mean = Mat::from_fn(t, j, |r, c| ((r as f64) / 40.0 + c as f64).sin());
-    let truth = Mvgp::new(
-        KernelFamily::SquaredExponential,
-        Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
-        1.0,
+    let truth = Mvgp::new(MvgpParameters {
+        family: KernelFamily::SquaredExponential,
+        hyperparameters: Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
+        step: 1.0,
         mean,
         sigma,
-    )
+    })
     .expect("valid model");
     let dist = truth.distribution().expect("distribution");
     let mut rng = ChaCha8Rng::seed_from_u64(42);

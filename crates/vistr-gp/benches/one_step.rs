@@ -10,7 +10,7 @@ use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vistr_gp::gaussian::IidGaussian;
-use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window};
+use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, MvgpParameters, OneStepConfig, OneStepPredictor, Window};
 
 const T: usize = 634;
 const J: usize = 6;
@@ -18,13 +18,13 @@ const J: usize = 6;
 fn bench_one_step(c: &mut Criterion) {
     let sigma = Mat::from_fn(J, J, |r, c| if r == c { 1.0 } else { 0.2 });
     let mean = Mat::from_fn(T, J, |r, c| ((r as f64) / 40.0 + c as f64).sin());
-    let model = Mvgp::new(
-        KernelFamily::SquaredExponential,
-        Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
-        1.0,
+    let model = Mvgp::new(MvgpParameters {
+        family: KernelFamily::SquaredExponential,
+        hyperparameters: Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
+        step: 1.0,
         mean,
         sigma,
-    )
+    })
     .expect("valid model");
     let dist = model.distribution().expect("distribution");
     let mut rng = ChaCha8Rng::seed_from_u64(3);

@@ -10,8 +10,8 @@ use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vistr_gp::{
-    Hyperparameters, KernelFamily, Metrics, Mvgp, MvgpSettings, OneStepConfig, SigmaEstimate, Window, chi2_threshold,
-    score_cycle,
+    Hyperparameters, KernelFamily, Metrics, Mvgp, MvgpParameters, MvgpSettings, OneStepConfig, SigmaEstimate, Window,
+    chi2_threshold, score_cycle,
 };
 
 fn arg(i: usize, default: usize) -> usize {
@@ -30,7 +30,13 @@ fn main() -> vistr_gp::Result<()> {
             },
         );
     let mean = Mat::from_fn(t, j, |r, c| ((r as f64) / 50.0 + c as f64).sin());
-    let truth = Mvgp::new(KernelFamily::SquaredExponential, true_hyper, 1.0, mean, true_sigma.clone())?;
+    let truth = Mvgp::new(MvgpParameters {
+        family: KernelFamily::SquaredExponential,
+        hyperparameters: true_hyper,
+        step: 1.0,
+        mean,
+        sigma: true_sigma.clone(),
+    })?;
     let dist = truth.distribution()?;
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let train: Vec<Mat<f64>> = (0..n).map(|_| dist.sample(&mut rng)).collect();

@@ -437,10 +437,12 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
+    use crate::model::MvgpParameters;
 
     fn sampled(family: KernelFamily, h: Hyperparameters, t: usize) -> Centered {
         let sigma = Mat::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 0.3 });
-        let truth = Mvgp::new(family, h, 1.0, Mat::zeros(t, 2), sigma).unwrap();
+        let truth =
+            Mvgp::new(MvgpParameters { family, hyperparameters: h, step: 1.0, mean: Mat::zeros(t, 2), sigma }).unwrap();
         let dist = truth.distribution().unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         let reps: Vec<Mat<f64>> = (0..8).map(|_| dist.sample(&mut rng)).collect();

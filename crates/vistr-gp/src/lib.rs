@@ -15,7 +15,7 @@
 //! | replications centred on the prior mean | [`Centered`], [`MeanSource`] |
 //! | profiled log-likelihood, gradient, scale convention | [`profiled_log_likelihood`], [`profiled_log_likelihood_with`], [`ProfiledLikelihood`], [`Hyperparameters`], [`LikelihoodMethod`] |
 //! | maximum-likelihood fit (L-BFGS) | [`MvgpSettings`] → [`CheckedMvgpSettings`] → [`Mvgp`] |
-//! | the fitted MVGP | [`Mvgp`], [`FitReport`], [`SigmaEstimate`] |
+//! | the fitted MVGP, or one of known parameters | [`Mvgp`], [`FitReport`], [`SigmaEstimate`], [`MvgpParameters`] |
 //! | the one-step predictive interface | [`OneStepPredictor`], [`ResidualModel`], [`OneStepConfig`], [`Window`], [`MeanUncertainty`], [`Prediction`], [`FrameScore`], [`PredictorState`] |
 //! | the MVGP's one-step predictor | [`MvgpPredictor`], [`WeightTable`] |
 //! | the i.i.d. Gaussian baseline | [`gaussian::IidGaussian`], [`gaussian::IidPredictor`] |
@@ -54,7 +54,7 @@ pub use likelihood::{
 };
 pub use matrix_normal::MatrixNormal;
 pub use metrics::{Metrics, chi2_threshold, score_cycle};
-pub use model::{FitReport, Mvgp, SigmaEstimate};
+pub use model::{FitReport, Mvgp, MvgpParameters, SigmaEstimate};
 pub use one_step::{MvgpPredictor, WeightTable};
 pub use predictive::{
     FrameScore, MeanUncertainty, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, Window,

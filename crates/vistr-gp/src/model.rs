@@ -53,6 +53,23 @@ pub struct FitReport {
     pub method: crate::LikelihoodMethod,
 }
 
+/// Everything that defines an MVGP known in advance, by name: what
+/// [`Mvgp::new`] takes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MvgpParameters {
+    /// The kernel family.
+    pub family: KernelFamily,
+    /// `(ℓ, σ²)` under the unit-signal-variance convention, `ℓ` in units of
+    /// `step`.
+    pub hyperparameters: Hyperparameters,
+    /// Spacing of the time grid (1: the length scale is in frames).
+    pub step: f64,
+    /// The prior mean `M` (`T × J`, one row per frame, `T ≥ 1`).
+    pub mean: Mat<f64>,
+    /// The output covariance `Σ` (`J × J`, positive definite).
+    pub sigma: Mat<f64>,
+}
+
 /// A matrix-variate GP on a regular grid of `T` frames with `J` outputs:
 /// `R ~ MN(M, K', Σ)`, `K' = K_corr(ℓ) + σ² I` (unit signal variance, see
 /// the crate docs' [conventions](crate#conventions) for the scale).
@@ -73,20 +90,14 @@ pub struct Mvgp {
 
 impl Mvgp {
     /// An MVGP with known parameters (e.g. to sample from, or loaded from
-    /// elsewhere): prior mean `mean` (`T × J`, one row per frame) and output
-    /// covariance `sigma` (`J × J`).
+    /// elsewhere); see [`MvgpParameters`].
     ///
     /// # Errors
     /// [`GpError::InvalidData`] for mismatched shapes,
     /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite,
     /// [`GpError::InvalidSetting`] for a non-positive parameter.
-    pub fn new(
-        family: KernelFamily,
-        hyper: Hyperparameters,
-        step: f64,
-        mean: Mat<f64>,
-        sigma: Mat<f64>,
-    ) -> Result<Self> {
+    pub fn new(parameters: MvgpParameters) -> Result<Self> {
+        let MvgpParameters { family, hyperparameters: hyper, step, mean, sigma } = parameters;
         for (name, v) in
             [("length_scale", hyper.length_scale), ("noise_variance", hyper.noise_variance), ("step", step)]
         {

@@ -6,8 +6,8 @@ use faer::Mat;
 use serde_json::Value;
 use vistr_gp::gaussian::IidGaussian;
 use vistr_gp::{
-    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, OneStepConfig, OneStepPredictor,
-    Window, chi2_threshold, profiled_log_likelihood_with,
+    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, MvgpParameters, OneStepConfig,
+    OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood_with,
 };
 
 fn golden() -> Value {
@@ -85,7 +85,14 @@ fn one_step_predictive_matches_numpy() {
     let sigma = mat(&g["model_sigma"]);
     let cycle = mat(&g["cycle"]);
     for name in ["se", "m52"] {
-        let model = Mvgp::new(family(name), hyper(&g), 1.0, mean.clone(), sigma.clone()).unwrap();
+        let model = Mvgp::new(MvgpParameters {
+            family: family(name),
+            hyperparameters: hyper(&g),
+            step: 1.0,
+            mean: mean.clone(),
+            sigma: sigma.clone(),
+        })
+        .unwrap();
         for (key, window) in [("all", Window::All), ("last5", Window::Last(5)), ("prior", Window::Last(0))] {
             let config = OneStepConfig { window, ..Default::default() };
             let mut p = model.one_step(&config).unwrap();

@@ -9,7 +9,9 @@ use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vistr_detect::{DetectorSettings, FrameInput, ModelInfo, TrainingRun};
-use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, MvgpSettings, OneStepConfig, OneStepPredictor as _, Window};
+use vistr_gp::{
+    Hyperparameters, KernelFamily, Mvgp, MvgpParameters, MvgpSettings, OneStepConfig, OneStepPredictor as _, Window,
+};
 use vistr_tr::{SyntheticArm, TrSettings};
 
 /// The median of `reps` timings of `f`, seconds.
@@ -40,7 +42,14 @@ fn residual_cycles(n: usize, t: usize, j: usize) -> Vec<Mat<f64>> {
     let sigma = Mat::from_fn(j, j, |r, c| if r == c { 1.0 } else { 0.2 });
     let mean = Mat::from_fn(t, j, |r, c| ((r as f64) / 40.0 + c as f64).sin());
     let hyper = Hyperparameters { length_scale: 15.0, noise_variance: 0.05 };
-    let truth = Mvgp::new(KernelFamily::SquaredExponential, hyper, 1.0, mean, sigma).expect("a valid model");
+    let truth = Mvgp::new(MvgpParameters {
+        family: KernelFamily::SquaredExponential,
+        hyperparameters: hyper,
+        step: 1.0,
+        mean,
+        sigma,
+    })
+    .expect("a valid model");
     let dist = truth.distribution().expect("its distribution");
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     (0..n).map(|_| dist.sample(&mut rng)).collect()

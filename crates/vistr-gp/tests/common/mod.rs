@@ -4,7 +4,7 @@
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{Hyperparameters, KernelFamily, Mvgp};
+use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, MvgpParameters};
 
 /// A fixed, well-conditioned but clearly non-diagonal `J × J` covariance.
 pub fn sigma(j: usize) -> Mat<f64> {
@@ -19,7 +19,7 @@ pub fn sigma(j: usize) -> Mat<f64> {
 /// A known MVGP with a non-zero, time-varying mean.
 pub fn truth(family: KernelFamily, hyper: Hyperparameters, t: usize, j: usize) -> Mvgp {
     let mean = Mat::from_fn(t, j, |r, c| ((r as f64) / 40.0 + c as f64).sin());
-    Mvgp::new(family, hyper, 1.0, mean, sigma(j)).expect("valid truth")
+    Mvgp::new(MvgpParameters { family, hyperparameters: hyper, step: 1.0, mean, sigma: sigma(j) }).expect("valid truth")
 }
 
 /// `n` replications sampled from `model`.
