@@ -129,7 +129,7 @@ impl ImageChannelSettings {
                     .filter(|&r| r != left_out)
                     .map(|r| by_phase(&coefficients[r], k, &phases[r], data.fold_phase_counts[left_out]))
                     .collect();
-                let model = self.phase.fit(&cycles)?;
+                let model = self.phase.check()?.fit(&cycles)?;
                 Ok(standardized_run(&model, &coefficients[left_out], k, &phases[left_out]))
             })
             .collect::<Result<Vec<_>>>()?;
@@ -155,7 +155,7 @@ impl ImageChannelSettings {
             data.masks.iter().map(|m| project_all(&basis, m)).collect::<std::result::Result<Vec<_>, _>>()?;
         let cycles: Vec<Mat<f64>> =
             (0..n).map(|r| by_phase(&coefficients[r], k, &data.phases[r], data.phase_count)).collect();
-        let model = self.phase.fit(&cycles)?;
+        let model = self.phase.check()?.fit(&cycles)?;
         let stored = |m: faer::MatRef<'_, f64>| StoredMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)]);
         let energies = (basis.energies_h().to_vec(), basis.energies_w().to_vec());
         Ok(ImageChannel {

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::gaussian::{IidGaussian, PhaseIndexed, PhaseSettings};
+use vistr_gp::gaussian::{IidGaussian, IidSettings, PhaseIndexed, PhaseSettings};
 use vistr_gp::{Mvgp, MvgpSettings, OneStepConfig, ResidualModel};
 
 use crate::error::{DetectError, Result};
@@ -77,14 +77,15 @@ impl Residuals {
     /// Fits `kind` to nominal cycles of residuals.
     ///
     /// # Errors
-    /// As [`vistr_gp::CheckedMvgpSettings::fit`], [`IidGaussian::fit`] and
-    /// [`PhaseSettings::fit`].
+    /// As [`vistr_gp::CheckedMvgpSettings::fit`],
+    /// [`vistr_gp::gaussian::CheckedIidSettings::fit`] and
+    /// [`vistr_gp::gaussian::CheckedPhaseSettings::fit`], and the settings' `check`.
     pub fn fit(kind: ResidualKind, data: ResidualFit<'_>) -> Result<Self> {
         Ok(match kind {
             ResidualKind::Mvgp => Self::Mvgp { model: data.mvgp.check()?.fit(data.unified)?, config: data.config },
-            ResidualKind::Iid => Self::Iid(IidGaussian::fit(data.unified)?),
+            ResidualKind::Iid => Self::Iid(IidSettings::default().check()?.fit(data.unified)?),
             ResidualKind::Phase => {
-                let model = data.phase.fit(data.cycles)?;
+                let model = data.phase.check()?.fit(data.cycles)?;
                 let longest = data.unified.first().map_or(0, |r| r.nrows()) + data.config.extra_frames;
                 Self::Phase { extra_frames: longest.saturating_sub(model.phases()), model }
             }
@@ -162,7 +163,7 @@ impl Residuals {
     pub(crate) fn predictor(&self) -> Result<ResidualPredictor> {
         Ok(match self {
             Self::Mvgp { model, config } => ResidualPredictor::Mvgp(model.one_step(config)?),
-            Self::Iid(m) => ResidualPredictor::Iid(m.one_step()?),
+            Self::Iid(m) => ResidualPredictor::Iid(m.one_step(&OneStepConfig::default())?),
             Self::Phase { model, .. } => ResidualPredictor::Phase(Arc::new(model.clone())),
         })
     }

@@ -9,7 +9,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::gaussian::IidGaussian;
+use vistr_gp::gaussian::IidSettings;
 use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, MvgpParameters, OneStepConfig, OneStepPredictor, Window};
 
 const T: usize = 634;
@@ -31,7 +31,7 @@ fn bench_one_step(c: &mut Criterion) {
     let cycle = dist.sample(&mut rng);
     let rows: Vec<Vec<f64>> = (0..T).map(|t| (0..J).map(|j| cycle[(t, j)]).collect()).collect();
     let train: Vec<Mat<f64>> = (0..4).map(|_| dist.sample(&mut rng)).collect();
-    let iid = IidGaussian::fit(&train).expect("iid");
+    let iid = IidSettings::default().check().expect("iid settings").fit(&train).expect("iid");
 
     let mut group = c.benchmark_group("one_step_cycle_T634_J6");
     group.throughput(Throughput::Elements(T as u64));
@@ -48,7 +48,7 @@ fn bench_one_step(c: &mut Criterion) {
             })
         });
     }
-    let mut p = iid.one_step().expect("iid predictor");
+    let mut p = iid.one_step(&OneStepConfig::default()).expect("iid predictor");
     group.bench_function(BenchmarkId::from_parameter("iid"), |b| {
         b.iter(|| {
             p.reset();

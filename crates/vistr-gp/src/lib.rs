@@ -18,8 +18,8 @@
 //! | the fitted MVGP, or one of known parameters | [`Mvgp`], [`FitReport`], [`SigmaEstimate`], [`MvgpParameters`] |
 //! | the one-step predictive interface | [`OneStepPredictor`], [`ResidualModel`], [`OneStepConfig`], [`Window`], [`MeanUncertainty`], [`Prediction`], [`FrameScore`], [`PredictorState`] |
 //! | the MVGP's one-step predictor | [`MvgpPredictor`], [`WeightTable`] |
-//! | the i.i.d. Gaussian baseline | [`gaussian::IidGaussian`], [`gaussian::IidPredictor`] |
-//! | the phase-indexed Gaussian (mean and spread per frame) | [`gaussian::PhaseSettings`], [`gaussian::PhaseIndexed`], [`gaussian::PhasePredictor`] |
+//! | the i.i.d. Gaussian baseline | [`gaussian::IidSettings`] → [`gaussian::CheckedIidSettings`] → [`gaussian::IidGaussian`], [`gaussian::IidPredictor`] |
+//! | the phase-indexed Gaussian (mean and spread per frame) | [`gaussian::PhaseSettings`] → [`gaussian::CheckedPhaseSettings`] → [`gaussian::PhaseIndexed`], [`gaussian::PhasePredictor`] |
 //! | NLL, log-VOL, χ² threshold | [`Metrics`], [`score_cycle`], [`chi2_threshold`] |
 //! | errors | [`GpError`], [`Result`] |
 #![warn(missing_docs)]

@@ -1,10 +1,12 @@
-//! The one-step-ahead predictive interface both residual models implement.
+//! The one-step-ahead predictive interface every residual model implements.
 //!
 //! A detector walks through a cycle frame by frame: it asks the predictor for
 //! the predictive distribution `N(m̂_t, Σ̂_t)` of the next residual, scores
 //! the residual it observed, and the predictor appends it to the cycle's
 //! history. For the MVGP `Σ̂_t = Ω̂_t Σ`; for the i.i.d. model `Ω̂_t = 1`
-//! and `Σ = Σ_1`.
+//! and `Σ = Σ_1`; for the phase-indexed model `Ω̂_t = 1` and `Σ` that of
+//! frame `t`'s phase. Every model hands out its predictor with
+//! `one_step(&OneStepConfig)`.
 
 use faer::Mat;
 
@@ -41,18 +43,21 @@ pub enum MeanUncertainty {
     Ignore,
 }
 
-/// How a one-step predictor is set up.
+/// How a one-step predictor is set up: what every model's `one_step` takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct OneStepConfig {
-    /// The conditioning set (ignored by the i.i.d. model).
+    /// The MVGP's conditioning set (the i.i.d. and phase-indexed models do
+    /// not condition on the cycle).
     pub window: Window,
-    /// Whether `Ω̂` includes the uncertainty of an empirical mean (ignored by
-    /// the i.i.d. model).
+    /// Whether the MVGP's `Ω̂` includes the uncertainty of an empirical mean
+    /// (the phase-indexed model's spread always includes it, the i.i.d.
+    /// model's never).
     pub mean_uncertainty: MeanUncertainty,
-    /// Frames allowed past the model's grid of `T` frames, for cycles a few
-    /// frames longer than the training ones; there the prior mean holds its
-    /// last value `m(T − 1)`. Ignored by the i.i.d. model, which has no grid.
+    /// Frames allowed past the model's grid of `T` frames (the MVGP) or its
+    /// last phase (the phase-indexed model), for cycles a few frames longer
+    /// than the training ones; there the prior mean holds its last value
+    /// `m(T − 1)`. Ignored by the i.i.d. model, which has no grid.
     pub extra_frames: usize,
 }
 

@@ -4,7 +4,7 @@
 
 use faer::Mat;
 use serde_json::Value;
-use vistr_gp::gaussian::IidGaussian;
+use vistr_gp::gaussian::IidSettings;
 use vistr_gp::{
     Centered, Hyperparameters, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, MvgpParameters, OneStepConfig,
     OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood_with,
@@ -127,7 +127,7 @@ fn matrix_normal_matches_scipy() {
 fn iid_baseline_matches_numpy() {
     let g = golden();
     let reps: Vec<Mat<f64>> = g["replications"].as_array().unwrap().iter().map(mat).collect();
-    let iid = IidGaussian::fit(&reps).unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&reps).unwrap();
     for (a, b) in iid.mean().iter().zip(vec(&g["iid"]["mean"])) {
         close(*a, b, "m1");
     }
@@ -139,7 +139,7 @@ fn iid_baseline_matches_numpy() {
         }
     }
     let cycle = mat(&g["cycle"]);
-    let mut p = iid.one_step().unwrap();
+    let mut p = iid.one_step(&OneStepConfig::default()).unwrap();
     let mut last = None;
     for t in 0..8 {
         let r: Vec<f64> = (0..3).map(|j| cycle[(t, j)]).collect();

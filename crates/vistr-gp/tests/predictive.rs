@@ -3,7 +3,7 @@
 mod common;
 
 use faer::Mat;
-use vistr_gp::gaussian::IidGaussian;
+use vistr_gp::gaussian::{IidGaussian, IidSettings};
 use vistr_gp::{
     Centered, GpError, Hyperparameters, KernelFamily, Metrics, MvgpSettings, OneStepConfig, OneStepPredictor,
     ResidualModel, Window, profiled_log_likelihood, score_cycle,
@@ -83,7 +83,7 @@ fn both_models_serve_the_detector_through_one_trait() {
     let truth = common::truth(KernelFamily::SquaredExponential, hyper(), 150, 3);
     let train = common::sample(&truth, 6, 8);
     let mvgp = MvgpSettings::default().check().unwrap().fit(&train).unwrap();
-    let iid = IidGaussian::fit(&train).unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&train).unwrap();
     let models: Vec<Box<dyn ResidualModel>> = vec![Box::new(mvgp), Box::new(iid)];
     let cycle = common::sample(&truth, 1, 9).remove(0);
     let mut nll = Vec::new();
@@ -150,7 +150,7 @@ fn fitted_models_round_trip_through_serde() {
     assert!((a.noise_variance / b.noise_variance - 1.0).abs() < 1e-14);
     assert_eq!(back.report().unwrap().iterations, mvgp.report().unwrap().iterations);
     assert_eq!(back.family(), mvgp.family());
-    let iid = IidGaussian::fit(&train).unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&train).unwrap();
     let back: IidGaussian = serde_json::from_str(&serde_json::to_string(&iid).unwrap()).unwrap();
     assert!((&back.sigma() - &iid.sigma()).norm_max() < 1e-14);
     assert_eq!(back.samples(), iid.samples());
@@ -187,8 +187,8 @@ fn a_skipped_frame_restarts_the_conditioning_set() {
         }
     }
     // The i.i.d. predictor only advances its frame counter.
-    let iid = IidGaussian::fit(&common::sample(&model, 3, 7)).unwrap();
-    let mut p = iid.one_step().unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&common::sample(&model, 3, 7)).unwrap();
+    let mut p = iid.one_step(&OneStepConfig::default()).unwrap();
     p.skip().unwrap();
     assert_eq!(p.next_frame(), 1);
 }

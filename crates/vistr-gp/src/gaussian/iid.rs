@@ -14,6 +14,28 @@ use crate::predictive::{
     FrameScore, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, SigmaFactor,
 };
 
+/// How an [`IidGaussian`] is fitted. Its closed-form maximum-likelihood
+/// estimates have nothing to set: this gives the i.i.d. model the fit of
+/// every model of the crate, settings, [`IidSettings::check`], then
+/// [`CheckedIidSettings::fit`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub struct IidSettings {}
+
+/// Settings that passed [`IidSettings::check`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CheckedIidSettings(IidSettings);
+
+impl IidSettings {
+    /// Checks the settings (there are none to refuse).
+    ///
+    /// # Errors
+    /// None today; a `Result` like every model's `check`.
+    pub fn check(&self) -> Result<CheckedIidSettings> {
+        Ok(CheckedIidSettings(*self))
+    }
+}
+
 /// The fitted i.i.d. model.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -23,14 +45,19 @@ pub struct IidGaussian {
     samples: usize,
 }
 
-impl IidGaussian {
+impl CheckedIidSettings {
+    /// The settings.
+    pub fn settings(&self) -> &IidSettings {
+        &self.0
+    }
+
     /// Fits to replications (`T_i × J`; lengths may differ, every frame is
     /// one sample).
     ///
     /// # Errors
     /// [`GpError::InvalidData`] if there are no frames, the joint counts
     /// differ, a value is not finite, or `Σ̂_1` is singular.
-    pub fn fit(replications: &[Mat<f64>]) -> Result<Self> {
+    pub fn fit(&self, replications: &[Mat<f64>]) -> Result<IidGaussian> {
         let j = crate::data::checked_joints(replications)?;
         let mut count = 0usize;
         let mut mean = vec![0.0; j];
@@ -69,9 +96,11 @@ impl IidGaussian {
             }
         }
         SigmaFactor::new(&sigma)?;
-        Ok(Self { mean, sigma: RowMajor::from_mat(sigma.as_ref()), samples: count })
+        Ok(IidGaussian { mean, sigma: RowMajor::from_mat(sigma.as_ref()), samples: count })
     }
+}
 
+impl IidGaussian {
     /// `m̂_1`.
     pub fn mean(&self) -> &[f64] {
         &self.mean
@@ -87,12 +116,13 @@ impl IidGaussian {
         self.samples
     }
 
-    /// A predictor (the same distribution at every frame).
+    /// A predictor (the same distribution at every frame, so `config` is not
+    /// used: the model neither conditions on the cycle nor has a grid).
     ///
     /// # Errors
     /// [`GpError::NotPositiveDefinite`] if `Σ̂_1` is not positive definite
     /// (only possible for a value deserialised from elsewhere).
-    pub fn one_step(&self) -> Result<IidPredictor> {
+    pub fn one_step(&self, _config: &OneStepConfig) -> Result<IidPredictor> {
         let sigma = self.sigma();
         Ok(IidPredictor {
             factor: SigmaFactor::new(&sigma)?,
@@ -171,7 +201,7 @@ impl ResidualModel for IidGaussian {
         self.mean.len()
     }
 
-    fn predictor(&self, _config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
-        Ok(Box::new(self.one_step()?))
+    fn predictor(&self, config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
+        Ok(Box::new(self.one_step(config)?))
     }
 }

@@ -47,11 +47,15 @@ pub struct PhaseSettings {
 }
 
 impl Default for PhaseSettings {
-    /// `w = 5` frames, `f = 0.1`, `σ_φ = 1` frame.
+    /// `w = 5` frames, `f = 0.1`, `σ_φ = 2` frames.
     fn default() -> Self {
         Self { smoothing: 5, floor_fraction: 0.1, phase_sd: 2.0 }
     }
 }
+
+/// Settings that passed [`PhaseSettings::check`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckedPhaseSettings(PhaseSettings);
 
 /// The fitted phase-indexed model.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +75,31 @@ pub struct PhaseIndexed {
 }
 
 impl PhaseSettings {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`GpError::InvalidSetting`] naming the first bad field: a negative or
+    /// non-finite `floor_fraction` or `phase_sd`.
+    pub fn check(&self) -> Result<CheckedPhaseSettings> {
+        for (name, value) in [("floor_fraction", self.floor_fraction), ("phase_sd", self.phase_sd)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(GpError::InvalidSetting {
+                    name,
+                    reason: "must be finite and non-negative",
+                    value: value.to_string(),
+                });
+            }
+        }
+        Ok(CheckedPhaseSettings(*self))
+    }
+}
+
+impl CheckedPhaseSettings {
+    /// The settings.
+    pub fn settings(&self) -> &PhaseSettings {
+        &self.0
+    }
+
     /// Fits to replications (`T_i × J`, lengths may differ; phase `p` is row `p`).
     ///
     /// Phases reached by fewer than two replications are dropped; past the
@@ -78,23 +107,14 @@ impl PhaseSettings {
     ///
     /// # Errors
     /// [`GpError::InvalidData`] for fewer than 2 replications, differing joint
-    /// counts, non-finite values, a negative or non-finite floor fraction, or a
-    /// singular correlation.
+    /// counts, non-finite values, or a singular correlation.
     pub fn fit(&self, replications: &[Mat<f64>]) -> Result<PhaseIndexed> {
+        let settings = &self.0;
         if replications.len() < 2 {
             return Err(GpError::InvalidData(format!(
                 "a phase-indexed model needs at least 2 replications, got {}",
                 replications.len()
             )));
-        }
-        if !(self.floor_fraction.is_finite() && self.floor_fraction >= 0.0) {
-            return Err(GpError::InvalidData(format!(
-                "floor_fraction {} must be finite and >= 0",
-                self.floor_fraction
-            )));
-        }
-        if !(self.phase_sd.is_finite() && self.phase_sd >= 0.0) {
-            return Err(GpError::InvalidData(format!("phase_sd {} must be finite and >= 0", self.phase_sd)));
         }
         let j = crate::data::checked_joints(replications)?;
         // Phases reached by at least two replications.
@@ -122,7 +142,7 @@ impl PhaseSettings {
                 }
             }
         }
-        let w = self.smoothing;
+        let w = settings.smoothing;
         let mut variance = vec![0.0; phases * j];
         for p in 0..phases {
             let window = p.saturating_sub(w)..(p + w + 1).min(phases);
@@ -148,11 +168,11 @@ impl PhaseSettings {
             }
             for c in 0..j {
                 let slope = (smoothed[after * j + c] - smoothed[before * j + c]) / (after - before) as f64;
-                variance[p * j + c] += (slope * self.phase_sd).powi(2);
+                variance[p * j + c] += (slope * settings.phase_sd).powi(2);
             }
         }
         let typical = (variance.iter().sum::<f64>() / variance.len() as f64).sqrt();
-        let floor = self.floor_fraction * typical;
+        let floor = settings.floor_fraction * typical;
         let floored: Vec<f64> = variance.iter().map(|v| v.max(floor * floor).max(f64::MIN_POSITIVE)).collect();
 
         // Correlation of the standardized residuals, pooled over every frame.
@@ -225,17 +245,20 @@ impl PhaseIndexed {
         self.counts.first().copied().unwrap_or(0)
     }
 
-    /// A predictor for a new cycle, scoring up to `extra_frames` past the last phase.
+    /// A predictor for a new cycle, scoring up to `config.extra_frames` frames
+    /// past the last phase (the rest of `config` is not used: the model does
+    /// not condition on the cycle, and its spread already includes the
+    /// uncertainty of each phase's mean).
     ///
     /// # Errors
     /// [`GpError::NotPositiveDefinite`] if `C` is not positive definite (only
     /// possible for a value deserialised from elsewhere).
-    pub fn one_step(&self, extra_frames: usize) -> Result<PhasePredictor> {
+    pub fn one_step(&self, config: &OneStepConfig) -> Result<PhasePredictor> {
         let factor = SigmaFactor::new(&self.correlation())?;
         Ok(PhasePredictor {
             model: Arc::new(self.clone()),
             factor: Arc::new(factor),
-            horizon: self.phases() + extra_frames,
+            horizon: self.phases() + config.extra_frames,
             frame: 0,
             scratch: vec![0.0; self.joints],
         })
@@ -334,7 +357,7 @@ impl ResidualModel for PhaseIndexed {
 
     /// Uses `config.extra_frames` only (there is no conditioning set).
     fn predictor(&self, config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
-        Ok(Box::new(self.one_step(config.extra_frames)?))
+        Ok(Box::new(self.one_step(config)?))
     }
 }
 
@@ -368,7 +391,7 @@ mod tests {
     fn recovers_mean_spread_and_correlation() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let reps = sample(400, 60, &mut rng);
-        let model = PhaseSettings { phase_sd: 0.0, ..PhaseSettings::default() }.fit(&reps).unwrap();
+        let model = PhaseSettings { phase_sd: 0.0, ..PhaseSettings::default() }.check().unwrap().fit(&reps).unwrap();
         // Lengths 60, 61, 62: phase 61 is reached by a third of them.
         assert_eq!(model.phases(), 62);
         for p in [0, 30, 59] {
@@ -390,10 +413,13 @@ mod tests {
     fn fresh_cycles_score_chi_square() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let reps = sample(30, 200, &mut rng);
-        let model =
-            PhaseSettings { floor_fraction: 0.0, phase_sd: 0.0, ..PhaseSettings::default() }.fit(&reps).unwrap();
+        let model = PhaseSettings { floor_fraction: 0.0, phase_sd: 0.0, ..PhaseSettings::default() }
+            .check()
+            .unwrap()
+            .fit(&reps)
+            .unwrap();
         let fresh = sample(30, 200, &mut rng);
-        let mut predictor = model.one_step(0).unwrap();
+        let mut predictor = model.one_step(&OneStepConfig::default()).unwrap();
         let (mut sum, mut above, mut count) = (0.0, 0usize, 0usize);
         // chi^2_3 95% quantile.
         let q95 = 7.814727903251178;
@@ -418,8 +444,8 @@ mod tests {
     #[test]
     fn the_predictive_ignores_the_cycle_so_far() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let model = PhaseSettings::default().fit(&sample(10, 50, &mut rng)).unwrap();
-        let mut p = model.one_step(2).unwrap();
+        let model = PhaseSettings::default().check().unwrap().fit(&sample(10, 50, &mut rng)).unwrap();
+        let mut p = model.one_step(&OneStepConfig { extra_frames: 2, ..OneStepConfig::default() }).unwrap();
         let before = p.predict().unwrap();
         for _ in 0..5 {
             p.step(&[10.0, 10.0, 10.0]).unwrap();
@@ -441,14 +467,16 @@ mod tests {
     #[test]
     fn bad_input_is_refused() {
         let one = vec![Mat::<f64>::zeros(5, 2)];
-        assert!(PhaseSettings::default().fit(&one).is_err());
+        assert!(PhaseSettings::default().check().unwrap().fit(&one).is_err());
         let mixed = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)];
-        assert!(PhaseSettings::default().fit(&mixed).unwrap_err().to_string().contains("replication 1"));
+        assert!(
+            PhaseSettings::default().check().unwrap().fit(&mixed).unwrap_err().to_string().contains("replication 1")
+        );
         let mut nan = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 2)];
         nan[1][(3, 1)] = f64::NAN;
-        assert!(PhaseSettings::default().fit(&nan).unwrap_err().to_string().contains("frame 3"));
+        assert!(PhaseSettings::default().check().unwrap().fit(&nan).unwrap_err().to_string().contains("frame 3"));
         let bad = PhaseSettings { floor_fraction: -1.0, ..PhaseSettings::default() };
-        assert!(bad.fit(&[Mat::zeros(5, 2), Mat::zeros(5, 2)]).is_err());
+        assert!(bad.check().is_err());
     }
 
     #[test]
@@ -465,10 +493,10 @@ mod tests {
             })
             .collect();
         let settings = PhaseSettings { floor_fraction: 0.0, phase_sd: 2.0, ..PhaseSettings::default() };
-        let model = settings.fit(&reps).unwrap();
+        let model = settings.check().unwrap().fit(&reps).unwrap();
         // sd ≈ √(0.01² + (0.1 · 2)²) ≈ 0.2 on the ramp, 0.01 on the constant.
         assert!((model.sd(20)[0] - 0.2).abs() < 0.01, "{}", model.sd(20)[0]);
         assert!((model.sd(20)[1] - 0.01).abs() < 0.002, "{}", model.sd(20)[1]);
-        assert!(PhaseSettings { phase_sd: f64::NAN, ..settings }.fit(&reps).is_err());
+        assert!(PhaseSettings { phase_sd: f64::NAN, ..settings }.check().is_err());
     }
 }
