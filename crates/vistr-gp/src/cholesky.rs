@@ -42,15 +42,15 @@ impl JitterPolicy {
         if !(self.initial_relative.is_finite() && self.initial_relative > 0.0) {
             return Err(GpError::InvalidSetting {
                 name: "initial_relative",
+                value: self.initial_relative,
                 reason: "must be finite and positive",
-                value: self.initial_relative.to_string(),
             });
         }
         if !(self.growth.is_finite() && self.growth > 1.0) {
             return Err(GpError::InvalidSetting {
                 name: "growth",
+                value: self.growth,
                 reason: "must be finite and greater than 1",
-                value: self.growth.to_string(),
             });
         }
         Ok(())

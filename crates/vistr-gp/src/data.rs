@@ -28,46 +28,51 @@ pub struct Centered {
 }
 
 fn check_shapes(replications: &[Mat<f64>]) -> Result<(usize, usize)> {
-    let first = replications.first().ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    let first = replications.first().ok_or(GpError::TooFewReplications { got: 0, need: 1 })?;
     let (t, j) = (first.nrows(), first.ncols());
-    if t < 2 || j == 0 {
-        return Err(GpError::InvalidData(format!("replication 0 is {t}x{j}: need at least 2 frames and 1 joint")));
+    if j == 0 {
+        return Err(GpError::NoJoints);
+    }
+    if t < 2 {
+        return Err(GpError::TooFewFrames { got: t, need: 2 });
     }
     for (i, r) in replications.iter().enumerate() {
         if (r.nrows(), r.ncols()) != (t, j) {
-            return Err(GpError::InvalidData(format!(
-                "replication {i} is {}x{}, replication 0 is {t}x{j} (bring them onto one grid with unify_lengths)",
-                r.nrows(),
-                r.ncols()
-            )));
+            return Err(GpError::ReplicationShape { replication: i, expected: (t, j), got: (r.nrows(), r.ncols()) });
         }
-        for col in 0..j {
-            for row in 0..t {
-                let v = r[(row, col)];
-                if !v.is_finite() {
-                    return Err(GpError::InvalidData(format!(
-                        "replication {i} has the non-finite value {v} at frame {row}, joint {col}"
-                    )));
-                }
+        check_finite(i, r)?;
+    }
+    Ok((t, j))
+}
+
+/// Refuses the first NaN or infinity of replication `index`, frame by frame.
+fn check_finite(index: usize, replication: &Mat<f64>) -> Result<()> {
+    for frame in 0..replication.nrows() {
+        for joint in 0..replication.ncols() {
+            let value = replication[(frame, joint)];
+            if !value.is_finite() {
+                return Err(GpError::NonFiniteReplication { replication: index, frame, joint, value });
             }
         }
     }
-    Ok((t, j))
+    Ok(())
 }
 
 impl Centered {
     /// Centres on the per-frame empirical mean of the replications.
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] if there are fewer than two replications, they
-    /// differ in shape, or hold a non-finite value (named by replication,
-    /// frame and joint).
+    /// [`GpError::TooFewReplications`] for fewer than two replications,
+    /// [`GpError::NoJoints`] or [`GpError::TooFewFrames`] if the first has no
+    /// columns or fewer than two frames, [`GpError::ReplicationShape`] if they
+    /// differ in shape, [`GpError::NonFiniteReplication`] for a non-finite
+    /// value (named by replication, frame and joint).
     pub fn empirical(replications: &[Mat<f64>]) -> Result<Self> {
-        let (t, j) = check_shapes(replications)?;
         let n = replications.len();
         if n < 2 {
-            return Err(GpError::InvalidData(format!("an empirical mean needs at least 2 replications, got {n}")));
+            return Err(GpError::TooFewReplications { got: n, need: 2 });
         }
+        let (t, j) = check_shapes(replications)?;
         let mut mean = Mat::<f64>::zeros(t, j);
         for r in replications {
             mean += r;
@@ -80,15 +85,15 @@ impl Centered {
     ///
     /// # Errors
     /// As [`Centered::empirical`] (one replication is enough), and
-    /// [`GpError::InvalidData`] if `mean` has another shape.
+    /// [`GpError::ShapeMismatch`] if `mean` has another shape.
     pub fn with_mean(replications: &[Mat<f64>], mean: Mat<f64>) -> Result<Self> {
         let (t, j) = check_shapes(replications)?;
         if (mean.nrows(), mean.ncols()) != (t, j) {
-            return Err(GpError::InvalidData(format!(
-                "the prior mean is {}x{}, the replications are {t}x{j}",
-                mean.nrows(),
-                mean.ncols()
-            )));
+            return Err(GpError::ShapeMismatch {
+                what: "the prior mean",
+                expected: (t, j),
+                got: (mean.nrows(), mean.ncols()),
+            });
         }
         Ok(Self::build(replications, mean, MeanSource::Given))
     }
@@ -131,27 +136,16 @@ impl Centered {
 /// finite.
 ///
 /// # Errors
-/// [`GpError::InvalidData`] naming the replication, frame and joint.
+/// [`GpError::TooFewReplications`] for none, [`GpError::ReplicationJoints`]
+/// and [`GpError::NonFiniteReplication`] naming the replication (and the
+/// frame and joint).
 pub(crate) fn checked_joints(replications: &[Mat<f64>]) -> Result<usize> {
-    let j =
-        replications.first().map(|r| r.ncols()).ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    let j = replications.first().map(|r| r.ncols()).ok_or(GpError::TooFewReplications { got: 0, need: 1 })?;
     for (i, r) in replications.iter().enumerate() {
         if r.ncols() != j {
-            return Err(GpError::InvalidData(format!(
-                "replication {i} has {} joints, replication 0 has {j}",
-                r.ncols()
-            )));
+            return Err(GpError::ReplicationJoints { replication: i, expected: j, got: r.ncols() });
         }
-        for t in 0..r.nrows() {
-            for c in 0..j {
-                let v = r[(t, c)];
-                if !v.is_finite() {
-                    return Err(GpError::InvalidData(format!(
-                        "replication {i} has the non-finite value {v} at frame {t}, joint {c}"
-                    )));
-                }
-            }
-        }
+        check_finite(i, r)?;
     }
     Ok(j)
 }

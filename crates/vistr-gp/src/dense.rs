@@ -17,20 +17,17 @@ use crate::error::{GpError, Result};
 /// let m = vistr_gp::mat_from_row_major(2, 3, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])?;
 /// assert_eq!((m.nrows(), m.ncols(), m[(1, 0)]), (2, 3, 4.0));
 /// let short = vistr_gp::mat_from_row_major(2, 3, &[1.0; 5]).unwrap_err();
-/// assert_eq!(short.to_string(), "invalid data: 5 row-major values given for a 2x3 matrix, which needs 6");
+/// assert_eq!(short, vistr_gp::GpError::RowMajorLength { rows: 2, cols: 3, got: 5 });
+/// assert_eq!(short.to_string(), "5 row-major values given for a 2x3 matrix, which needs 6");
 /// # Ok::<(), vistr_gp::GpError>(())
 /// ```
 ///
 /// # Errors
-/// [`GpError::InvalidData`] if `data.len() != rows · cols` (values are not
+/// [`GpError::RowMajorLength`] if `data.len() != rows · cols` (values are not
 /// checked here; the fits refuse non-finite ones, naming frame and joint).
 pub fn mat_from_row_major(rows: usize, cols: usize, data: &[f64]) -> Result<Mat<f64>> {
     if rows.checked_mul(cols) != Some(data.len()) {
-        return Err(GpError::InvalidData(format!(
-            "{} row-major values given for a {rows}x{cols} matrix, which needs {}",
-            data.len(),
-            rows.saturating_mul(cols)
-        )));
+        return Err(GpError::RowMajorLength { rows, cols, got: data.len() });
     }
     Ok(Mat::from_fn(rows, cols, |i, j| data[i * cols + j]))
 }

@@ -7,7 +7,7 @@
 //! first step is a Fisher-scoring step. `Σ` is recovered in closed form at
 //! the optimum.
 
-use std::sync::Mutex;
+use std::sync::{Mutex, PoisonError};
 
 use argmin::core::{CostFunction, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -77,7 +77,7 @@ fn positive(name: &'static str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(GpError::InvalidSetting { name, reason: "must be finite and positive", value: v.to_string() })
+        Err(GpError::InvalidSetting { name, value: v, reason: "must be finite and positive" })
     }
 }
 
@@ -95,10 +95,10 @@ impl MvgpSettings {
             positive("initial.noise_variance", h.noise_variance)?;
         }
         if self.max_iters == 0 {
-            return Err(GpError::InvalidSetting { name: "max_iters", reason: "must be at least 1", value: "0".into() });
+            return Err(GpError::InvalidSetting { name: "max_iters", value: 0.0, reason: "must be at least 1" });
         }
         if self.memory == 0 {
-            return Err(GpError::InvalidSetting { name: "memory", reason: "must be at least 1", value: "0".into() });
+            return Err(GpError::InvalidSetting { name: "memory", value: 0.0, reason: "must be at least 1" });
         }
         self.jitter.check()?;
         Ok(CheckedMvgpSettings(self.clone()))
@@ -115,8 +115,10 @@ impl CheckedMvgpSettings {
     /// their per-frame empirical mean (the paper's prior mean).
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for unusable data (see [`Centered::empirical`]),
-    /// numerical errors from the likelihood at the starting point.
+    /// As [`Centered::empirical`] for unusable data; numerical errors of the
+    /// likelihood ([`GpError::NotPositiveDefinite`], [`GpError::NonFinite`])
+    /// where the optimiser evaluates it; [`GpError::Optimiser`] for a failure
+    /// of the optimiser itself.
     pub fn fit(&self, replications: &[Mat<f64>]) -> Result<Mvgp> {
         self.fit_centered(&Centered::empirical(replications)?)
     }
@@ -148,17 +150,19 @@ impl CheckedMvgpSettings {
         let solver = LBFGS::new(linesearch, s.memory)
             .with_tolerance_grad(s.gradient_tolerance)
             .and_then(|l| l.with_tolerance_cost(s.cost_tolerance))
-            .map_err(|e| GpError::Optimiser(e.to_string()))?;
+            .map_err(optimiser_error)?;
         let result = Executor::new(&objective, solver)
             .configure(|state| state.param(vec![0.0, 0.0]).max_iters(s.max_iters))
             .run()
-            .map_err(|e| GpError::Optimiser(e.to_string()))?;
+            .map_err(optimiser_error)?;
         let state = result.state();
-        let best =
-            state.get_best_param().cloned().ok_or_else(|| GpError::Optimiser("no parameter was evaluated".into()))?;
+        let best = state
+            .get_best_param()
+            .cloned()
+            .ok_or_else(|| GpError::Optimiser { message: "no parameter was evaluated".into() })?;
         let iterations = state.get_iter();
         let termination = state.get_termination_status().to_string();
-        let theta = objective.theta(&Objective::coordinates(&best).map_err(|e| GpError::Optimiser(e.to_string()))?);
+        let theta = objective.theta(&Objective::coordinates(&best).map_err(optimiser_error)?);
         let at_best = objective.evaluate(&theta)?;
         let hyper = Hyperparameters::from_log(theta);
         let n = data.replications() as f64;
@@ -168,8 +172,8 @@ impl CheckedMvgpSettings {
         };
         let mut sigma = at_best.sigma.clone();
         sigma *= faer::Scale(factor);
-        let evaluations =
-            *objective.evaluations.lock().map_err(|_| GpError::Optimiser("evaluation counter poisoned".into()))?;
+        // A counter poisoned by a panicking thread still holds its count.
+        let evaluations = *objective.evaluations.lock().unwrap_or_else(PoisonError::into_inner);
         let report = FitReport {
             initial: start,
             iterations,
@@ -190,6 +194,13 @@ impl CheckedMvgpSettings {
             report,
         )
     }
+}
+
+/// argmin's error as the crate's: the likelihood's own error where that is
+/// what stopped the optimiser (it travels through argmin unchanged), else
+/// argmin's message.
+fn optimiser_error(error: argmin::core::Error) -> GpError {
+    error.downcast::<GpError>().unwrap_or_else(|other| GpError::Optimiser { message: other.to_string() })
 }
 
 /// A starting point from the pooled autocorrelation of the centred residuals

@@ -67,14 +67,14 @@ pub fn chi2_threshold(alpha: f64, joints: usize) -> Result<f64> {
     if !(alpha > 0.0 && alpha < 1.0) {
         return Err(GpError::InvalidSetting {
             name: "alpha",
+            value: alpha,
             reason: "must lie strictly between 0 and 1",
-            value: alpha.to_string(),
         });
     }
     let chi2 = ChiSquared::new(joints as f64).map_err(|_| GpError::InvalidSetting {
         name: "joints",
+        value: joints as f64,
         reason: "must be at least 1",
-        value: joints.to_string(),
     })?;
     Ok(chi2.inverse_cdf(1.0 - alpha))
 }

@@ -93,30 +93,29 @@ impl Mvgp {
     /// elsewhere); see [`MvgpParameters`].
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for mismatched shapes,
-    /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite,
-    /// [`GpError::InvalidSetting`] for a non-positive parameter.
+    /// [`GpError::InvalidSetting`] for a parameter that is not finite and
+    /// positive, [`GpError::TooFewFrames`] for a mean of no rows,
+    /// [`GpError::ShapeMismatch`] for a `sigma` that is not `J × J`,
+    /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite.
     pub fn new(parameters: MvgpParameters) -> Result<Self> {
         let MvgpParameters { family, hyperparameters: hyper, step, mean, sigma } = parameters;
         for (name, v) in
             [("length_scale", hyper.length_scale), ("noise_variance", hyper.noise_variance), ("step", step)]
         {
             if !(v.is_finite() && v > 0.0) {
-                return Err(GpError::InvalidSetting {
-                    name,
-                    reason: "must be finite and positive",
-                    value: v.to_string(),
-                });
+                return Err(GpError::InvalidSetting { name, value: v, reason: "must be finite and positive" });
             }
         }
         let j = mean.ncols();
-        if sigma.nrows() != j || sigma.ncols() != j || mean.nrows() == 0 {
-            return Err(GpError::InvalidData(format!(
-                "mean is {}x{j} and Sigma {}x{}: need a T x J mean with T >= 1 and a J x J Sigma",
-                mean.nrows(),
-                sigma.nrows(),
-                sigma.ncols()
-            )));
+        if mean.nrows() == 0 {
+            return Err(GpError::TooFewFrames { got: 0, need: 1 });
+        }
+        if (sigma.nrows(), sigma.ncols()) != (j, j) {
+            return Err(GpError::ShapeMismatch {
+                what: "Sigma (J x J, J the mean's columns)",
+                expected: (j, j),
+                got: (sigma.nrows(), sigma.ncols()),
+            });
         }
         JitteredCholesky::factor(sigma.as_ref(), "Sigma", &NO_JITTER)?;
         Ok(Self {
@@ -264,18 +263,16 @@ impl Mvgp {
     ///
     /// # Errors
     /// As [`crate::Centered::empirical`] and [`profiled_log_likelihood`];
-    /// [`GpError::InvalidData`] if the replications have another number of
+    /// [`GpError::ShapeMismatch`] if the replications have another number of
     /// frames or joints.
     pub fn with_kernel_held(&self, replications: &[Mat<f64>]) -> Result<Self> {
         let data = Centered::empirical(replications)?;
         if data.frames() != self.frames() || data.joints() != self.joints() {
-            return Err(GpError::InvalidData(format!(
-                "replications of {} x {} cannot refit a model of {} frames and {} joints",
-                data.frames(),
-                data.joints(),
-                self.frames(),
-                self.joints()
-            )));
+            return Err(GpError::ShapeMismatch {
+                what: "the replications refitting the model (frames x joints)",
+                expected: (self.frames(), self.joints()),
+                got: (data.frames(), data.joints()),
+            });
         }
         let at = profiled_log_likelihood(&data, self.family, self.grid.step, self.hyper, &JitterPolicy::default())?;
         let n = data.replications() as f64;

@@ -154,20 +154,25 @@ impl MvgpPredictor {
     /// predictor's model), and is used with the same configuration.
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for a model of another shape,
-    /// [`GpError::NotPositiveDefinite`] if its `Σ` is not positive definite.
+    /// [`GpError::ShapeMismatch`] for a model of another number of frames or
+    /// joints, [`GpError::InvalidSetting`] for a `config` of other
+    /// `extra_frames`, [`GpError::NotPositiveDefinite`] if its `Σ` is not
+    /// positive definite.
     pub fn sharing_weights(&self, model: &Mvgp, config: &OneStepConfig) -> Result<Self> {
-        if model.frames() != self.shared.frames
-            || model.joints() != self.joints
-            || model.frames() + config.extra_frames != self.shared.horizon
-        {
-            return Err(GpError::InvalidData(format!(
-                "a predictor of {} frames and {} joints cannot share the weights of one of {} frames and {} joints",
-                model.frames(),
-                model.joints(),
-                self.shared.frames,
-                self.joints
-            )));
+        if (model.frames(), model.joints()) != (self.shared.frames, self.joints) {
+            return Err(GpError::ShapeMismatch {
+                what: "the model sharing the weights (frames x joints)",
+                expected: (self.shared.frames, self.joints),
+                got: (model.frames(), model.joints()),
+            });
+        }
+        // With the frames equal, the horizons differ by the extra frames.
+        if model.frames() + config.extra_frames != self.shared.horizon {
+            return Err(GpError::InvalidSetting {
+                name: "extra_frames",
+                value: config.extra_frames as f64,
+                reason: "must be those of the predictor whose weights are shared",
+            });
         }
         Self::with_table(model, config, Arc::clone(&self.shared.table), self.capacity)
     }
@@ -180,7 +185,7 @@ impl MvgpPredictor {
             _ => 1.0,
         };
         let sigma = model.sigma();
-        let factor = SigmaFactor::new(&sigma)?;
+        let factor = SigmaFactor::new(&sigma, "Sigma")?;
         let mean = model.mean();
         let j = model.joints();
         let flat_mean: Vec<f64> =
@@ -353,15 +358,7 @@ impl OneStepPredictor for MvgpPredictor {
     fn restore(&mut self, state: PredictorState) -> Result<()> {
         if state.history.len() != self.buffer.len() || state.frame > self.shared.horizon || state.observed > state.frame
         {
-            return Err(GpError::InvalidData(format!(
-                "an MVGP predictor state at frame {} ({} observed) with {} history values does not fit a predictor \
-                 of horizon {} with {} history values",
-                state.frame,
-                state.observed,
-                state.history.len(),
-                self.shared.horizon,
-                self.buffer.len()
-            )));
+            return Err(state.mismatch(Some(self.shared.horizon), self.buffer.len()));
         }
         self.frame = state.frame;
         self.observed = state.observed;

@@ -10,7 +10,7 @@
 
 use faer::Mat;
 
-use crate::error::Result;
+use crate::error::{GpError, Result};
 
 /// Which of the current cycle's earlier residuals the MVGP conditions on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -119,6 +119,20 @@ pub struct PredictorState {
     pub history: Vec<f64>,
 }
 
+impl PredictorState {
+    /// The refusal of this state by a predictor of `horizon` (`None`: none)
+    /// and `expected_history` history values.
+    pub(crate) fn mismatch(&self, horizon: Option<usize>, expected_history: usize) -> GpError {
+        GpError::StateMismatch {
+            frame: self.frame,
+            observed: self.observed,
+            history: self.history.len(),
+            horizon,
+            expected_history,
+        }
+    }
+}
+
 /// A stateful one-step-ahead predictor for one cycle at a time.
 pub trait OneStepPredictor: Send {
     /// Number of joints `J`.
@@ -158,7 +172,7 @@ pub trait OneStepPredictor: Send {
     /// Continues from `state`, taken from a predictor of the same model and configuration.
     ///
     /// # Errors
-    /// [`crate::GpError::InvalidData`] if `state` cannot be this predictor's (a history of
+    /// [`GpError::StateMismatch`] if `state` cannot be this predictor's (a history of
     /// another size, a frame past the horizon); the predictor is then unchanged.
     fn restore(&mut self, state: PredictorState) -> Result<()>;
 }
@@ -185,8 +199,9 @@ pub(crate) struct SigmaFactor {
 }
 
 impl SigmaFactor {
-    pub(crate) fn new(sigma: &Mat<f64>) -> Result<Self> {
-        let ch = crate::cholesky::JitteredCholesky::factor(sigma.as_ref(), "Sigma", &crate::likelihood::NO_JITTER)?;
+    /// Factors `sigma`, called `what` in a [`GpError::NotPositiveDefinite`].
+    pub(crate) fn new(sigma: &Mat<f64>, what: &'static str) -> Result<Self> {
+        let ch = crate::cholesky::JitteredCholesky::factor(sigma.as_ref(), what, &crate::likelihood::NO_JITTER)?;
         let j = sigma.nrows();
         let l = ch.l();
         let mut flat = vec![0.0; j * j];

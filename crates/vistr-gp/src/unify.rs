@@ -44,22 +44,21 @@ pub struct Unified {
 /// Truncates every replication (`T_i × J`, frames in rows) to the shortest.
 ///
 /// # Errors
-/// [`GpError::InvalidData`] if there are no replications, if they disagree on
-/// the number of joints (columns), if one is empty, or if truncation would
-/// drop more than `settings.max_dropped_fraction` of one of them (the message
-/// names the replication and both lengths).
+/// [`GpError::TooFewReplications`] if there are none,
+/// [`GpError::ReplicationJoints`] if they disagree on the number of joints
+/// (columns), [`GpError::EmptyReplication`] if one has no frames, and
+/// [`GpError::TooMuchTruncation`] if truncation would drop more than
+/// `settings.max_dropped_fraction` of one of them (naming the replication
+/// and both lengths).
 pub fn unify_lengths(replications: &[Mat<f64>], settings: &UnifySettings) -> Result<Unified> {
-    let first = replications.first().ok_or_else(|| GpError::InvalidData("no replications given".into()))?;
+    let first = replications.first().ok_or(GpError::TooFewReplications { got: 0, need: 1 })?;
     let joints = first.ncols();
     for (i, r) in replications.iter().enumerate() {
         if r.ncols() != joints {
-            return Err(GpError::InvalidData(format!(
-                "replication {i} has {} joints, replication 0 has {joints}",
-                r.ncols()
-            )));
+            return Err(GpError::ReplicationJoints { replication: i, expected: joints, got: r.ncols() });
         }
         if r.nrows() == 0 {
-            return Err(GpError::InvalidData(format!("replication {i} has no frames")));
+            return Err(GpError::EmptyReplication { replication: i });
         }
     }
     let frames = replications.iter().map(|r| r.nrows()).min().unwrap_or(0);
@@ -67,11 +66,12 @@ pub fn unify_lengths(replications: &[Mat<f64>], settings: &UnifySettings) -> Res
     for (i, r) in replications.iter().enumerate() {
         let cut = r.nrows() - frames;
         if cut as f64 > settings.max_dropped_fraction * r.nrows() as f64 {
-            return Err(GpError::InvalidData(format!(
-                "replication {i} has {} frames but the shortest has {frames}: truncating would drop {cut} frames, more than {} of it",
-                r.nrows(),
-                settings.max_dropped_fraction
-            )));
+            return Err(GpError::TooMuchTruncation {
+                replication: i,
+                frames: r.nrows(),
+                shortest: frames,
+                max_dropped_fraction: settings.max_dropped_fraction,
+            });
         }
         dropped.push(cut);
     }
@@ -102,8 +102,12 @@ mod tests {
         let b = Mat::<f64>::zeros(50, 2);
         let err = unify_lengths(&[a, b], &UnifySettings::default()).unwrap_err();
         assert_eq!(
+            err,
+            GpError::TooMuchTruncation { replication: 0, frames: 100, shortest: 50, max_dropped_fraction: 0.05 }
+        );
+        assert_eq!(
             err.to_string(),
-            "invalid data: replication 0 has 100 frames but the shortest has 50: truncating would drop 50 frames, more than 0.05 of it"
+            "replication 0 has 100 frames but the shortest has 50: truncating would drop 50 frames, more than 0.05 of it"
         );
     }
 
@@ -111,6 +115,7 @@ mod tests {
     fn refuses_mismatched_joints() {
         let err =
             unify_lengths(&[Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)], &UnifySettings::default()).unwrap_err();
-        assert!(err.to_string().contains("replication 1 has 3 joints"));
+        assert_eq!(err, GpError::ReplicationJoints { replication: 1, expected: 2, got: 3 });
+        assert_eq!(err.to_string(), "replication 1 has 3 joints, replication 0 has 2");
     }
 }

@@ -129,10 +129,14 @@ fn near_singular_kernel_gets_reported_jitter() {
 #[test]
 fn bad_settings_are_named() {
     let err = MvgpSettings { step: -1.0, ..Default::default() }.check().unwrap_err();
+    assert_eq!(err, GpError::InvalidSetting { name: "step", value: -1.0, reason: "must be finite and positive" });
     assert_eq!(err.to_string(), "invalid setting `step`: must be finite and positive (got -1)");
     let err =
         MvgpSettings::default().check().unwrap().fit(&[Mat::<f64>::zeros(10, 2), Mat::<f64>::zeros(9, 2)]).unwrap_err();
-    assert!(err.to_string().contains("replication 1 is 9x2"), "{err}");
+    assert_eq!(err, GpError::ReplicationShape { replication: 1, expected: (10, 2), got: (9, 2) });
+    assert!(err.to_string().starts_with("replication 1 is 9x2, replication 0 is 10x2"), "{err}");
+    let err = MvgpSettings::default().check().unwrap().fit(&[Mat::<f64>::zeros(10, 2)]).unwrap_err();
+    assert_eq!(err, GpError::TooFewReplications { got: 1, need: 2 });
 }
 
 #[cfg(feature = "serde")]
@@ -191,4 +195,26 @@ fn a_skipped_frame_restarts_the_conditioning_set() {
     let mut p = iid.one_step(&OneStepConfig::default()).unwrap();
     p.skip().unwrap();
     assert_eq!(p.next_frame(), 1);
+}
+
+#[test]
+fn a_state_of_another_predictor_is_refused_with_its_sizes() {
+    let model = common::truth(KernelFamily::SquaredExponential, hyper(), 30, 2);
+    let mut mvgp = model.one_step(&cfg(Window::Last(4))).unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&common::sample(&model, 3, 7)).unwrap();
+    let mut p = iid.one_step(&OneStepConfig::default()).unwrap();
+    let state = mvgp.state();
+    let err = p.restore(state.clone()).unwrap_err();
+    assert_eq!(err, GpError::StateMismatch { frame: 0, observed: 0, history: 16, horizon: None, expected_history: 0 });
+    assert_eq!(
+        err.to_string(),
+        "a predictor state at frame 0 (0 observed) with 16 history values does not fit a predictor with 0 history values"
+    );
+    let err = mvgp.restore(p.state()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "a predictor state at frame 0 (0 observed) with 0 history values does not fit a predictor of horizon 30 \
+         with 16 history values"
+    );
+    assert!(mvgp.restore(state).is_ok());
 }

@@ -55,8 +55,11 @@ impl CheckedIidSettings {
     /// one sample).
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] if there are no frames, the joint counts
-    /// differ, a value is not finite, or `Σ̂_1` is singular.
+    /// [`GpError::TooFewReplications`] for none, [`GpError::NoJoints`],
+    /// [`GpError::TooFewFrames`] for fewer than two frames in all,
+    /// [`GpError::ReplicationJoints`] if the joint counts differ,
+    /// [`GpError::NonFiniteReplication`] for a value that is not finite,
+    /// [`GpError::NotPositiveDefinite`] if `Σ̂_1` is singular.
     pub fn fit(&self, replications: &[Mat<f64>]) -> Result<IidGaussian> {
         let j = crate::data::checked_joints(replications)?;
         let mut count = 0usize;
@@ -69,10 +72,11 @@ impl CheckedIidSettings {
             }
             count += r.nrows();
         }
-        if count < 2 || j == 0 {
-            return Err(GpError::InvalidData(format!(
-                "need at least 2 frames and 1 joint, got {count} frames of {j} joints"
-            )));
+        if j == 0 {
+            return Err(GpError::NoJoints);
+        }
+        if count < 2 {
+            return Err(GpError::TooFewFrames { got: count, need: 2 });
         }
         for m in &mut mean {
             *m /= count as f64;
@@ -95,7 +99,7 @@ impl CheckedIidSettings {
                 sigma[(b, a)] = v;
             }
         }
-        SigmaFactor::new(&sigma)?;
+        SigmaFactor::new(&sigma, "Sigma")?;
         Ok(IidGaussian { mean, sigma: RowMajor::from_mat(sigma.as_ref()), samples: count })
     }
 }
@@ -125,7 +129,7 @@ impl IidGaussian {
     pub fn one_step(&self, _config: &OneStepConfig) -> Result<IidPredictor> {
         let sigma = self.sigma();
         Ok(IidPredictor {
-            factor: SigmaFactor::new(&sigma)?,
+            factor: SigmaFactor::new(&sigma, "Sigma")?,
             sigma,
             mean: self.mean.clone(),
             frame: 0,
@@ -185,11 +189,7 @@ impl OneStepPredictor for IidPredictor {
 
     fn restore(&mut self, state: PredictorState) -> Result<()> {
         if !state.history.is_empty() {
-            return Err(GpError::InvalidData(format!(
-                "a predictor state at frame {} with {} history values does not fit this i.i.d. predictor",
-                state.frame,
-                state.history.len()
-            )));
+            return Err(state.mismatch(None, 0));
         }
         self.frame = state.frame;
         Ok(())

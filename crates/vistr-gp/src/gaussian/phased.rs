@@ -35,6 +35,9 @@ use crate::predictive::{
     FrameScore, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, SigmaFactor,
 };
 
+/// What [`GpError::NotPositiveDefinite`] calls `C`.
+const CORRELATION: &str = "the standardized residuals' correlation C";
+
 /// How a [`PhaseIndexed`] model is fitted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseSettings {
@@ -83,11 +86,7 @@ impl PhaseSettings {
     pub fn check(&self) -> Result<CheckedPhaseSettings> {
         for (name, value) in [("floor_fraction", self.floor_fraction), ("phase_sd", self.phase_sd)] {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(GpError::InvalidSetting {
-                    name,
-                    reason: "must be finite and non-negative",
-                    value: value.to_string(),
-                });
+                return Err(GpError::InvalidSetting { name, value, reason: "must be finite and non-negative" });
             }
         }
         Ok(CheckedPhaseSettings(*self))
@@ -106,23 +105,27 @@ impl CheckedPhaseSettings {
     /// last phase the predictive holds its last value.
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for fewer than 2 replications, differing joint
-    /// counts, non-finite values, or a singular correlation.
+    /// [`GpError::TooFewReplications`] for fewer than 2 replications,
+    /// [`GpError::ReplicationJoints`] for differing joint counts,
+    /// [`GpError::NonFiniteReplication`] for a non-finite value,
+    /// [`GpError::NoJoints`], [`GpError::TooFewFrames`] if no frame is reached
+    /// by two replications, [`GpError::NotPositiveDefinite`] for a singular
+    /// correlation.
     pub fn fit(&self, replications: &[Mat<f64>]) -> Result<PhaseIndexed> {
         let settings = &self.0;
         if replications.len() < 2 {
-            return Err(GpError::InvalidData(format!(
-                "a phase-indexed model needs at least 2 replications, got {}",
-                replications.len()
-            )));
+            return Err(GpError::TooFewReplications { got: replications.len(), need: 2 });
         }
         let j = crate::data::checked_joints(replications)?;
         // Phases reached by at least two replications.
         let mut lengths: Vec<usize> = replications.iter().map(|r| r.nrows()).collect();
         lengths.sort_unstable();
         let phases = lengths[lengths.len() - 2];
-        if phases == 0 || j == 0 {
-            return Err(GpError::InvalidData("the replications have no frames or no joints".into()));
+        if j == 0 {
+            return Err(GpError::NoJoints);
+        }
+        if phases == 0 {
+            return Err(GpError::TooFewFrames { got: 0, need: 1 });
         }
         let counts: Vec<usize> = (0..phases).map(|p| replications.iter().filter(|r| r.nrows() > p).count()).collect();
 
@@ -199,8 +202,7 @@ impl CheckedPhaseSettings {
                 cov[(hi, lo)] / (diag[a] * diag[b])
             }
         });
-        SigmaFactor::new(&correlation)
-            .map_err(|e| GpError::InvalidData(format!("the standardized residuals' correlation: {e}")))?;
+        SigmaFactor::new(&correlation, CORRELATION)?;
 
         let sd = floored.iter().enumerate().map(|(k, v)| (v * (1.0 + 1.0 / counts[k / j] as f64)).sqrt()).collect();
         Ok(PhaseIndexed { mean, sd, correlation: RowMajor::from_mat(correlation.as_ref()), counts, floor, joints: j })
@@ -254,7 +256,7 @@ impl PhaseIndexed {
     /// [`GpError::NotPositiveDefinite`] if `C` is not positive definite (only
     /// possible for a value deserialised from elsewhere).
     pub fn one_step(&self, config: &OneStepConfig) -> Result<PhasePredictor> {
-        let factor = SigmaFactor::new(&self.correlation())?;
+        let factor = SigmaFactor::new(&self.correlation(), CORRELATION)?;
         Ok(PhasePredictor {
             model: Arc::new(self.clone()),
             factor: Arc::new(factor),
@@ -339,11 +341,7 @@ impl OneStepPredictor for PhasePredictor {
 
     fn restore(&mut self, state: PredictorState) -> Result<()> {
         if !state.history.is_empty() || state.frame > self.horizon {
-            return Err(GpError::InvalidData(format!(
-                "a predictor state at frame {} with {} history values does not fit this phase-indexed predictor",
-                state.frame,
-                state.history.len()
-            )));
+            return Err(state.mismatch(Some(self.horizon), 0));
         }
         self.frame = state.frame;
         Ok(())
@@ -466,17 +464,22 @@ mod tests {
 
     #[test]
     fn bad_input_is_refused() {
+        let fit = PhaseSettings::default().check().unwrap();
         let one = vec![Mat::<f64>::zeros(5, 2)];
-        assert!(PhaseSettings::default().check().unwrap().fit(&one).is_err());
+        assert_eq!(fit.fit(&one).unwrap_err(), GpError::TooFewReplications { got: 1, need: 2 });
         let mixed = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)];
-        assert!(
-            PhaseSettings::default().check().unwrap().fit(&mixed).unwrap_err().to_string().contains("replication 1")
-        );
+        assert_eq!(fit.fit(&mixed).unwrap_err(), GpError::ReplicationJoints { replication: 1, expected: 2, got: 3 });
         let mut nan = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 2)];
         nan[1][(3, 1)] = f64::NAN;
-        assert!(PhaseSettings::default().check().unwrap().fit(&nan).unwrap_err().to_string().contains("frame 3"));
+        assert!(matches!(
+            fit.fit(&nan).unwrap_err(),
+            GpError::NonFiniteReplication { replication: 1, frame: 3, joint: 1, value } if value.is_nan()
+        ));
         let bad = PhaseSettings { floor_fraction: -1.0, ..PhaseSettings::default() };
-        assert!(bad.check().is_err());
+        assert_eq!(
+            bad.check().unwrap_err(),
+            GpError::InvalidSetting { name: "floor_fraction", value: -1.0, reason: "must be finite and non-negative" }
+        );
     }
 
     #[test]
