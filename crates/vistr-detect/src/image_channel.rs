@@ -21,7 +21,7 @@ use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vistr_data::{Mask, StoredMatrix};
-use vistr_gp::{PhaseIndexed, PhaseSettings};
+use vistr_gp::gaussian::{PhaseIndexed, PhaseSettings};
 use vistr_tr::{GramAccumulator, MaskBasis, ModeRank, project_all};
 
 use crate::accumulate::{Accumulation, Accumulator};
@@ -86,7 +86,8 @@ impl ImageChannelSettings {
     /// Checks the settings.
     ///
     /// # Errors
-    /// An energy share outside (0, 1], or a negative or non-finite CUSUM `k` per `√K`.
+    /// An energy share outside (0, 1], a negative or non-finite CUSUM `k` per `√K`, or
+    /// bad settings of the coefficients' phase-indexed model.
     pub fn check(&self) -> std::result::Result<(), SettingsError> {
         if !(self.energy > 0.0 && self.energy <= 1.0) {
             return Err(SettingsError::out_of_range("image.energy", self.energy, "must lie in (0, 1]"));
@@ -96,6 +97,7 @@ impl ImageChannelSettings {
         {
             return Err(SettingsError::out_of_range("image.cusum_k_unit", k, "must be finite and >= 0"));
         }
+        self.phase.check().map_err(SettingsError::Residuals)?;
         Ok(())
     }
 
@@ -144,7 +146,7 @@ impl ImageChannelSettings {
                     .filter(|&r| r != left_out)
                     .map(|r| by_phase(&coefficients[r], k, &phases[r], data.fold_phase_counts[left_out]))
                     .collect();
-                let model = self.phase.fit(&cycles)?;
+                let model = self.phase.check()?.fit(&cycles)?;
                 Ok(standardized_run(&model, &coefficients[left_out], k, &phases[left_out]))
             })
             .collect::<Result<Vec<_>>>()?;
@@ -170,7 +172,7 @@ impl ImageChannelSettings {
             data.masks.iter().map(|m| project_all(&basis, m)).collect::<std::result::Result<Vec<_>, _>>()?;
         let cycles: Vec<Mat<f64>> =
             (0..n).map(|r| by_phase(&coefficients[r], k, &data.phases[r], data.phase_count)).collect();
-        let model = self.phase.fit(&cycles)?;
+        let model = self.phase.check()?.fit(&cycles)?;
         let stored = |m: faer::MatRef<'_, f64>| StoredMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)]);
         let energies = (basis.energies_h().to_vec(), basis.energies_w().to_vec());
         Ok(ImageChannel {

@@ -7,7 +7,8 @@ use std::sync::Arc;
 use faer::Mat;
 use faer::linalg::solvers::DenseSolveCore;
 use serde::{Deserialize, Serialize};
-use vistr_gp::{IidGaussian, Mvgp, OneStepConfig, PhaseIndexed, ResidualModel};
+use vistr_gp::gaussian::{IidGaussian, IidSettings, PhaseIndexed};
+use vistr_gp::{Mvgp, OneStepConfig, ResidualModel};
 
 use crate::error::{FitDataError, Result};
 use crate::predictor::ResidualPredictor;
@@ -49,15 +50,16 @@ impl Residuals {
     /// Fits the model `settings` name to nominal cycles of residuals.
     ///
     /// # Errors
-    /// As [`vistr_gp::CheckedMvgpSettings::fit`], [`IidGaussian::fit`] and
-    /// [`vistr_gp::PhaseSettings::fit`].
+    /// As [`vistr_gp::CheckedMvgpSettings::fit`],
+    /// [`vistr_gp::gaussian::CheckedIidSettings::fit`] and
+    /// [`vistr_gp::gaussian::CheckedPhaseSettings::fit`], and the settings' `check`.
     pub fn fit(settings: &ResidualSettings, data: ResidualFit<'_>) -> Result<Self> {
         let config = settings.one_step(data.extra_frames);
         Ok(match settings {
             ResidualSettings::Mvgp { fit, .. } => Self::Mvgp { model: fit.check()?.fit(data.unified)?, config },
-            ResidualSettings::Iid => Self::Iid(IidGaussian::fit(data.unified)?),
+            ResidualSettings::Iid => Self::Iid(IidSettings::default().check()?.fit(data.unified)?),
             ResidualSettings::Phase { fit, .. } => {
-                let model = fit.fit(data.cycles)?;
+                let model = fit.check()?.fit(data.cycles)?;
                 let longest = data.unified.first().map_or(0, |r| r.nrows()) + data.extra_frames;
                 Self::Phase { extra_frames: longest.saturating_sub(model.phases()), model }
             }
@@ -135,7 +137,7 @@ impl Residuals {
     pub(crate) fn predictor(&self) -> Result<ResidualPredictor> {
         Ok(match self {
             Self::Mvgp { model, config } => ResidualPredictor::Mvgp(model.one_step(config)?),
-            Self::Iid(m) => ResidualPredictor::Iid(m.one_step()?),
+            Self::Iid(m) => ResidualPredictor::Iid(m.one_step(&OneStepConfig::default())?),
             Self::Phase { model, .. } => ResidualPredictor::Phase(Arc::new(model.clone())),
         })
     }

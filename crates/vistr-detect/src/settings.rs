@@ -5,7 +5,8 @@
 //! [`CheckedDetectorSettings`] → `fit` (in [`crate::fit`]) → [`crate::Detector`].
 
 use vistr_data::MaskCleanup;
-use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, PhaseSettings, UnifySettings, Window};
+use vistr_gp::gaussian::PhaseSettings;
+use vistr_gp::{MeanUncertainty, MvgpSettings, OneStepConfig, UnifySettings, Window};
 
 use crate::accumulate::Accumulation;
 use crate::bootstrap::BootstrapSettings;
@@ -182,7 +183,8 @@ impl DetectorSettings {
                 fit.check().map_err(SettingsError::Residuals)?;
             }
             ResidualSettings::Iid => {}
-            ResidualSettings::Phase { image, .. } => {
+            ResidualSettings::Phase { fit, image } => {
+                fit.check().map_err(SettingsError::Residuals)?;
                 if let Some(image) = image {
                     image.check()?;
                 }

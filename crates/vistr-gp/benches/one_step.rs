@@ -9,7 +9,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vistr_gp::{Hyperparameters, IidGaussian, KernelFamily, Mvgp, OneStepConfig, OneStepPredictor, Window};
+use vistr_gp::gaussian::IidSettings;
+use vistr_gp::{Hyperparameters, KernelFamily, Mvgp, MvgpParameters, OneStepConfig, OneStepPredictor, Window};
 
 const T: usize = 634;
 const J: usize = 6;
@@ -17,20 +18,20 @@ const J: usize = 6;
 fn bench_one_step(c: &mut Criterion) {
     let sigma = Mat::from_fn(J, J, |r, c| if r == c { 1.0 } else { 0.2 });
     let mean = Mat::from_fn(T, J, |r, c| ((r as f64) / 40.0 + c as f64).sin());
-    let model = Mvgp::new(
-        KernelFamily::SquaredExponential,
-        Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
-        1.0,
+    let model = Mvgp::new(MvgpParameters {
+        family: KernelFamily::SquaredExponential,
+        hyperparameters: Hyperparameters { length_scale: 15.0, noise_variance: 0.05 },
+        step: 1.0,
         mean,
         sigma,
-    )
+    })
     .expect("valid model");
     let dist = model.distribution().expect("distribution");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let cycle = dist.sample(&mut rng);
     let rows: Vec<Vec<f64>> = (0..T).map(|t| (0..J).map(|j| cycle[(t, j)]).collect()).collect();
     let train: Vec<Mat<f64>> = (0..4).map(|_| dist.sample(&mut rng)).collect();
-    let iid = IidGaussian::fit(&train).expect("iid");
+    let iid = IidSettings::default().check().expect("iid settings").fit(&train).expect("iid");
 
     let mut group = c.benchmark_group("one_step_cycle_T634_J6");
     group.throughput(Throughput::Elements(T as u64));
@@ -47,7 +48,7 @@ fn bench_one_step(c: &mut Criterion) {
             })
         });
     }
-    let mut p = iid.one_step().expect("iid predictor");
+    let mut p = iid.one_step(&OneStepConfig::default()).expect("iid predictor");
     group.bench_function(BenchmarkId::from_parameter("iid"), |b| {
         b.iter(|| {
             p.reset();

@@ -53,9 +53,26 @@ pub struct FitReport {
     pub method: crate::LikelihoodMethod,
 }
 
+/// Everything that defines an MVGP known in advance, by name: what
+/// [`Mvgp::new`] takes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MvgpParameters {
+    /// The kernel family.
+    pub family: KernelFamily,
+    /// `(ℓ, σ²)` under the unit-signal-variance convention, `ℓ` in units of
+    /// `step`.
+    pub hyperparameters: Hyperparameters,
+    /// Spacing of the time grid (1: the length scale is in frames).
+    pub step: f64,
+    /// The prior mean `M` (`T × J`, one row per frame, `T ≥ 1`).
+    pub mean: Mat<f64>,
+    /// The output covariance `Σ` (`J × J`, positive definite).
+    pub sigma: Mat<f64>,
+}
+
 /// A matrix-variate GP on a regular grid of `T` frames with `J` outputs:
 /// `R ~ MN(M, K', Σ)`, `K' = K_corr(ℓ) + σ² I` (unit signal variance, see
-/// [`crate::likelihood`] for the scale convention).
+/// the crate docs' [conventions](crate#conventions) for the scale).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Mvgp {
@@ -73,39 +90,32 @@ pub struct Mvgp {
 
 impl Mvgp {
     /// An MVGP with known parameters (e.g. to sample from, or loaded from
-    /// elsewhere): prior mean `mean` (`T × J`, one row per frame) and output
-    /// covariance `sigma` (`J × J`).
+    /// elsewhere); see [`MvgpParameters`].
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for mismatched shapes,
-    /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite,
-    /// [`GpError::InvalidSetting`] for a non-positive parameter.
-    pub fn new(
-        family: KernelFamily,
-        hyper: Hyperparameters,
-        step: f64,
-        mean: Mat<f64>,
-        sigma: Mat<f64>,
-    ) -> Result<Self> {
+    /// [`GpError::InvalidSetting`] for a parameter that is not finite and
+    /// positive, [`GpError::TooFewFrames`] for a mean of no rows,
+    /// [`GpError::ShapeMismatch`] for a `sigma` that is not `J × J`,
+    /// [`GpError::NotPositiveDefinite`] if `sigma` is not positive definite.
+    pub fn new(parameters: MvgpParameters) -> Result<Self> {
+        let MvgpParameters { family, hyperparameters: hyper, step, mean, sigma } = parameters;
         for (name, v) in
             [("length_scale", hyper.length_scale), ("noise_variance", hyper.noise_variance), ("step", step)]
         {
             if !(v.is_finite() && v > 0.0) {
-                return Err(GpError::InvalidSetting {
-                    name,
-                    reason: "must be finite and positive",
-                    value: v.to_string(),
-                });
+                return Err(GpError::InvalidSetting { name, value: v, reason: "must be finite and positive" });
             }
         }
         let j = mean.ncols();
-        if sigma.nrows() != j || sigma.ncols() != j || mean.nrows() == 0 {
-            return Err(GpError::InvalidData(format!(
-                "mean is {}x{j} and Sigma {}x{}: need a T x J mean with T >= 1 and a J x J Sigma",
-                mean.nrows(),
-                sigma.nrows(),
-                sigma.ncols()
-            )));
+        if mean.nrows() == 0 {
+            return Err(GpError::TooFewFrames { got: 0, need: 1 });
+        }
+        if (sigma.nrows(), sigma.ncols()) != (j, j) {
+            return Err(GpError::ShapeMismatch {
+                what: "Sigma (J x J, J the mean's columns)",
+                expected: (j, j),
+                got: (sigma.nrows(), sigma.ncols()),
+            });
         }
         JitteredCholesky::factor(sigma.as_ref(), "Sigma", &NO_JITTER)?;
         Ok(Self {
@@ -253,18 +263,16 @@ impl Mvgp {
     ///
     /// # Errors
     /// As [`crate::Centered::empirical`] and [`profiled_log_likelihood`];
-    /// [`GpError::InvalidData`] if the replications have another number of
+    /// [`GpError::ShapeMismatch`] if the replications have another number of
     /// frames or joints.
     pub fn with_kernel_held(&self, replications: &[Mat<f64>]) -> Result<Self> {
         let data = Centered::empirical(replications)?;
         if data.frames() != self.frames() || data.joints() != self.joints() {
-            return Err(GpError::InvalidData(format!(
-                "replications of {} x {} cannot refit a model of {} frames and {} joints",
-                data.frames(),
-                data.joints(),
-                self.frames(),
-                self.joints()
-            )));
+            return Err(GpError::ShapeMismatch {
+                what: "the replications refitting the model (frames x joints)",
+                expected: (self.frames(), self.joints()),
+                got: (data.frames(), data.joints()),
+            });
         }
         let at = profiled_log_likelihood(&data, self.family, self.grid.step, self.hyper, &JitterPolicy::default())?;
         let n = data.replications() as f64;

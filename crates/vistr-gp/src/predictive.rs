@@ -1,14 +1,16 @@
-//! The one-step-ahead predictive interface both residual models implement.
+//! The one-step-ahead predictive interface every residual model implements.
 //!
 //! A detector walks through a cycle frame by frame: it asks the predictor for
 //! the predictive distribution `N(m̂_t, Σ̂_t)` of the next residual, scores
 //! the residual it observed, and the predictor appends it to the cycle's
 //! history. For the MVGP `Σ̂_t = Ω̂_t Σ`; for the i.i.d. model `Ω̂_t = 1`
-//! and `Σ = Σ_1`.
+//! and `Σ = Σ_1`; for the phase-indexed model `Ω̂_t = 1` and `Σ` that of
+//! frame `t`'s phase. Every model hands out its predictor with
+//! `one_step(&OneStepConfig)`.
 
 use faer::Mat;
 
-use crate::error::Result;
+use crate::error::{GpError, Result};
 
 /// Which of the current cycle's earlier residuals the MVGP conditions on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,18 +43,21 @@ pub enum MeanUncertainty {
     Ignore,
 }
 
-/// How a one-step predictor is set up.
+/// How a one-step predictor is set up: what every model's `one_step` takes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct OneStepConfig {
-    /// The conditioning set (ignored by the i.i.d. model).
+    /// The MVGP's conditioning set (the i.i.d. and phase-indexed models do
+    /// not condition on the cycle).
     pub window: Window,
-    /// Whether `Ω̂` includes the uncertainty of an empirical mean (ignored by
-    /// the i.i.d. model).
+    /// Whether the MVGP's `Ω̂` includes the uncertainty of an empirical mean
+    /// (the phase-indexed model's spread always includes it, the i.i.d.
+    /// model's never).
     pub mean_uncertainty: MeanUncertainty,
-    /// Frames allowed past the model's grid of `T` frames, for cycles a few
-    /// frames longer than the training ones; there the prior mean holds its
-    /// last value `m(T − 1)`. Ignored by the i.i.d. model, which has no grid.
+    /// Frames allowed past the model's grid of `T` frames (the MVGP) or its
+    /// last phase (the phase-indexed model), for cycles a few frames longer
+    /// than the training ones; there the prior mean holds its last value
+    /// `m(T − 1)`. Ignored by the i.i.d. model, which has no grid.
     pub extra_frames: usize,
 }
 
@@ -114,6 +119,20 @@ pub struct PredictorState {
     pub history: Vec<f64>,
 }
 
+impl PredictorState {
+    /// The refusal of this state by a predictor of `horizon` (`None`: none)
+    /// and `expected_history` history values.
+    pub(crate) fn mismatch(&self, horizon: Option<usize>, expected_history: usize) -> GpError {
+        GpError::StateMismatch {
+            frame: self.frame,
+            observed: self.observed,
+            history: self.history.len(),
+            horizon,
+            expected_history,
+        }
+    }
+}
+
 /// A stateful one-step-ahead predictor for one cycle at a time.
 pub trait OneStepPredictor: Send {
     /// Number of joints `J`.
@@ -153,7 +172,7 @@ pub trait OneStepPredictor: Send {
     /// Continues from `state`, taken from a predictor of the same model and configuration.
     ///
     /// # Errors
-    /// [`crate::GpError::InvalidData`] if `state` cannot be this predictor's (a history of
+    /// [`GpError::StateMismatch`] if `state` cannot be this predictor's (a history of
     /// another size, a frame past the horizon); the predictor is then unchanged.
     fn restore(&mut self, state: PredictorState) -> Result<()>;
 }
@@ -180,8 +199,9 @@ pub(crate) struct SigmaFactor {
 }
 
 impl SigmaFactor {
-    pub(crate) fn new(sigma: &Mat<f64>) -> Result<Self> {
-        let ch = crate::cholesky::JitteredCholesky::factor(sigma.as_ref(), "Sigma", &crate::likelihood::NO_JITTER)?;
+    /// Factors `sigma`, called `what` in a [`GpError::NotPositiveDefinite`].
+    pub(crate) fn new(sigma: &Mat<f64>, what: &'static str) -> Result<Self> {
+        let ch = crate::cholesky::JitteredCholesky::factor(sigma.as_ref(), what, &crate::likelihood::NO_JITTER)?;
         let j = sigma.nrows();
         let l = ch.l();
         let mut flat = vec![0.0; j * j];

@@ -4,8 +4,9 @@
 
 use faer::Mat;
 use serde_json::Value;
+use vistr_gp::gaussian::IidSettings;
 use vistr_gp::{
-    Centered, Hyperparameters, IidGaussian, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, OneStepConfig,
+    Centered, Hyperparameters, KernelFamily, LikelihoodMethod, MatrixNormal, Mvgp, MvgpParameters, OneStepConfig,
     OneStepPredictor, Window, chi2_threshold, profiled_log_likelihood_with,
 };
 
@@ -84,7 +85,14 @@ fn one_step_predictive_matches_numpy() {
     let sigma = mat(&g["model_sigma"]);
     let cycle = mat(&g["cycle"]);
     for name in ["se", "m52"] {
-        let model = Mvgp::new(family(name), hyper(&g), 1.0, mean.clone(), sigma.clone()).unwrap();
+        let model = Mvgp::new(MvgpParameters {
+            family: family(name),
+            hyperparameters: hyper(&g),
+            step: 1.0,
+            mean: mean.clone(),
+            sigma: sigma.clone(),
+        })
+        .unwrap();
         for (key, window) in [("all", Window::All), ("last5", Window::Last(5)), ("prior", Window::Last(0))] {
             let config = OneStepConfig { window, ..Default::default() };
             let mut p = model.one_step(&config).unwrap();
@@ -119,7 +127,7 @@ fn matrix_normal_matches_scipy() {
 fn iid_baseline_matches_numpy() {
     let g = golden();
     let reps: Vec<Mat<f64>> = g["replications"].as_array().unwrap().iter().map(mat).collect();
-    let iid = IidGaussian::fit(&reps).unwrap();
+    let iid = IidSettings::default().check().unwrap().fit(&reps).unwrap();
     for (a, b) in iid.mean().iter().zip(vec(&g["iid"]["mean"])) {
         close(*a, b, "m1");
     }
@@ -131,7 +139,7 @@ fn iid_baseline_matches_numpy() {
         }
     }
     let cycle = mat(&g["cycle"]);
-    let mut p = iid.one_step().unwrap();
+    let mut p = iid.one_step(&OneStepConfig::default()).unwrap();
     let mut last = None;
     for t in 0..8 {
         let r: Vec<f64> = (0..3).map(|j| cycle[(t, j)]).collect();

@@ -35,6 +35,9 @@ use crate::predictive::{
     FrameScore, OneStepConfig, OneStepPredictor, Prediction, PredictorState, ResidualModel, SigmaFactor,
 };
 
+/// What [`GpError::NotPositiveDefinite`] calls `C`.
+const CORRELATION: &str = "the standardized residuals' correlation C";
+
 /// How a [`PhaseIndexed`] model is fitted.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseSettings {
@@ -47,11 +50,15 @@ pub struct PhaseSettings {
 }
 
 impl Default for PhaseSettings {
-    /// `w = 5` frames, `f = 0.1`, `σ_φ = 1` frame.
+    /// `w = 5` frames, `f = 0.1`, `σ_φ = 2` frames.
     fn default() -> Self {
         Self { smoothing: 5, floor_fraction: 0.1, phase_sd: 2.0 }
     }
 }
+
+/// Settings that passed [`PhaseSettings::check`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckedPhaseSettings(PhaseSettings);
 
 /// The fitted phase-indexed model.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,38 +78,54 @@ pub struct PhaseIndexed {
 }
 
 impl PhaseSettings {
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// [`GpError::InvalidSetting`] naming the first bad field: a negative or
+    /// non-finite `floor_fraction` or `phase_sd`.
+    pub fn check(&self) -> Result<CheckedPhaseSettings> {
+        for (name, value) in [("floor_fraction", self.floor_fraction), ("phase_sd", self.phase_sd)] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(GpError::InvalidSetting { name, value, reason: "must be finite and non-negative" });
+            }
+        }
+        Ok(CheckedPhaseSettings(*self))
+    }
+}
+
+impl CheckedPhaseSettings {
+    /// The settings.
+    pub fn settings(&self) -> &PhaseSettings {
+        &self.0
+    }
+
     /// Fits to replications (`T_i × J`, lengths may differ; phase `p` is row `p`).
     ///
     /// Phases reached by fewer than two replications are dropped; past the
     /// last phase the predictive holds its last value.
     ///
     /// # Errors
-    /// [`GpError::InvalidData`] for fewer than 2 replications, differing joint
-    /// counts, non-finite values, a negative or non-finite floor fraction, or a
-    /// singular correlation.
+    /// [`GpError::TooFewReplications`] for fewer than 2 replications,
+    /// [`GpError::ReplicationJoints`] for differing joint counts,
+    /// [`GpError::NonFiniteReplication`] for a non-finite value,
+    /// [`GpError::NoJoints`], [`GpError::TooFewFrames`] if no frame is reached
+    /// by two replications, [`GpError::NotPositiveDefinite`] for a singular
+    /// correlation.
     pub fn fit(&self, replications: &[Mat<f64>]) -> Result<PhaseIndexed> {
+        let settings = &self.0;
         if replications.len() < 2 {
-            return Err(GpError::InvalidData(format!(
-                "a phase-indexed model needs at least 2 replications, got {}",
-                replications.len()
-            )));
-        }
-        if !(self.floor_fraction.is_finite() && self.floor_fraction >= 0.0) {
-            return Err(GpError::InvalidData(format!(
-                "floor_fraction {} must be finite and >= 0",
-                self.floor_fraction
-            )));
-        }
-        if !(self.phase_sd.is_finite() && self.phase_sd >= 0.0) {
-            return Err(GpError::InvalidData(format!("phase_sd {} must be finite and >= 0", self.phase_sd)));
+            return Err(GpError::TooFewReplications { got: replications.len(), need: 2 });
         }
         let j = crate::data::checked_joints(replications)?;
         // Phases reached by at least two replications.
         let mut lengths: Vec<usize> = replications.iter().map(|r| r.nrows()).collect();
         lengths.sort_unstable();
         let phases = lengths[lengths.len() - 2];
-        if phases == 0 || j == 0 {
-            return Err(GpError::InvalidData("the replications have no frames or no joints".into()));
+        if j == 0 {
+            return Err(GpError::NoJoints);
+        }
+        if phases == 0 {
+            return Err(GpError::TooFewFrames { got: 0, need: 1 });
         }
         let counts: Vec<usize> = (0..phases).map(|p| replications.iter().filter(|r| r.nrows() > p).count()).collect();
 
@@ -122,7 +145,7 @@ impl PhaseSettings {
                 }
             }
         }
-        let w = self.smoothing;
+        let w = settings.smoothing;
         let mut variance = vec![0.0; phases * j];
         for p in 0..phases {
             let window = p.saturating_sub(w)..(p + w + 1).min(phases);
@@ -148,11 +171,11 @@ impl PhaseSettings {
             }
             for c in 0..j {
                 let slope = (smoothed[after * j + c] - smoothed[before * j + c]) / (after - before) as f64;
-                variance[p * j + c] += (slope * self.phase_sd).powi(2);
+                variance[p * j + c] += (slope * settings.phase_sd).powi(2);
             }
         }
         let typical = (variance.iter().sum::<f64>() / variance.len() as f64).sqrt();
-        let floor = self.floor_fraction * typical;
+        let floor = settings.floor_fraction * typical;
         let floored: Vec<f64> = variance.iter().map(|v| v.max(floor * floor).max(f64::MIN_POSITIVE)).collect();
 
         // Correlation of the standardized residuals, pooled over every frame.
@@ -179,8 +202,7 @@ impl PhaseSettings {
                 cov[(hi, lo)] / (diag[a] * diag[b])
             }
         });
-        SigmaFactor::new(&correlation)
-            .map_err(|e| GpError::InvalidData(format!("the standardized residuals' correlation: {e}")))?;
+        SigmaFactor::new(&correlation, CORRELATION)?;
 
         let sd = floored.iter().enumerate().map(|(k, v)| (v * (1.0 + 1.0 / counts[k / j] as f64)).sqrt()).collect();
         Ok(PhaseIndexed { mean, sd, correlation: RowMajor::from_mat(correlation.as_ref()), counts, floor, joints: j })
@@ -225,17 +247,20 @@ impl PhaseIndexed {
         self.counts.first().copied().unwrap_or(0)
     }
 
-    /// A predictor for a new cycle, scoring up to `extra_frames` past the last phase.
+    /// A predictor for a new cycle, scoring up to `config.extra_frames` frames
+    /// past the last phase (the rest of `config` is not used: the model does
+    /// not condition on the cycle, and its spread already includes the
+    /// uncertainty of each phase's mean).
     ///
     /// # Errors
     /// [`GpError::NotPositiveDefinite`] if `C` is not positive definite (only
     /// possible for a value deserialised from elsewhere).
-    pub fn one_step(&self, extra_frames: usize) -> Result<PhasePredictor> {
-        let factor = SigmaFactor::new(&self.correlation())?;
+    pub fn one_step(&self, config: &OneStepConfig) -> Result<PhasePredictor> {
+        let factor = SigmaFactor::new(&self.correlation(), CORRELATION)?;
         Ok(PhasePredictor {
             model: Arc::new(self.clone()),
             factor: Arc::new(factor),
-            horizon: self.phases() + extra_frames,
+            horizon: self.phases() + config.extra_frames,
             frame: 0,
             scratch: vec![0.0; self.joints],
         })
@@ -316,11 +341,7 @@ impl OneStepPredictor for PhasePredictor {
 
     fn restore(&mut self, state: PredictorState) -> Result<()> {
         if !state.history.is_empty() || state.frame > self.horizon {
-            return Err(GpError::InvalidData(format!(
-                "a predictor state at frame {} with {} history values does not fit this phase-indexed predictor",
-                state.frame,
-                state.history.len()
-            )));
+            return Err(state.mismatch(Some(self.horizon), 0));
         }
         self.frame = state.frame;
         Ok(())
@@ -334,7 +355,7 @@ impl ResidualModel for PhaseIndexed {
 
     /// Uses `config.extra_frames` only (there is no conditioning set).
     fn predictor(&self, config: &OneStepConfig) -> Result<Box<dyn OneStepPredictor>> {
-        Ok(Box::new(self.one_step(config.extra_frames)?))
+        Ok(Box::new(self.one_step(config)?))
     }
 }
 
@@ -368,7 +389,7 @@ mod tests {
     fn recovers_mean_spread_and_correlation() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let reps = sample(400, 60, &mut rng);
-        let model = PhaseSettings { phase_sd: 0.0, ..PhaseSettings::default() }.fit(&reps).unwrap();
+        let model = PhaseSettings { phase_sd: 0.0, ..PhaseSettings::default() }.check().unwrap().fit(&reps).unwrap();
         // Lengths 60, 61, 62: phase 61 is reached by a third of them.
         assert_eq!(model.phases(), 62);
         for p in [0, 30, 59] {
@@ -390,10 +411,13 @@ mod tests {
     fn fresh_cycles_score_chi_square() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let reps = sample(30, 200, &mut rng);
-        let model =
-            PhaseSettings { floor_fraction: 0.0, phase_sd: 0.0, ..PhaseSettings::default() }.fit(&reps).unwrap();
+        let model = PhaseSettings { floor_fraction: 0.0, phase_sd: 0.0, ..PhaseSettings::default() }
+            .check()
+            .unwrap()
+            .fit(&reps)
+            .unwrap();
         let fresh = sample(30, 200, &mut rng);
-        let mut predictor = model.one_step(0).unwrap();
+        let mut predictor = model.one_step(&OneStepConfig::default()).unwrap();
         let (mut sum, mut above, mut count) = (0.0, 0usize, 0usize);
         // chi^2_3 95% quantile.
         let q95 = 7.814727903251178;
@@ -418,8 +442,8 @@ mod tests {
     #[test]
     fn the_predictive_ignores_the_cycle_so_far() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let model = PhaseSettings::default().fit(&sample(10, 50, &mut rng)).unwrap();
-        let mut p = model.one_step(2).unwrap();
+        let model = PhaseSettings::default().check().unwrap().fit(&sample(10, 50, &mut rng)).unwrap();
+        let mut p = model.one_step(&OneStepConfig { extra_frames: 2, ..OneStepConfig::default() }).unwrap();
         let before = p.predict().unwrap();
         for _ in 0..5 {
             p.step(&[10.0, 10.0, 10.0]).unwrap();
@@ -440,15 +464,22 @@ mod tests {
 
     #[test]
     fn bad_input_is_refused() {
+        let fit = PhaseSettings::default().check().unwrap();
         let one = vec![Mat::<f64>::zeros(5, 2)];
-        assert!(PhaseSettings::default().fit(&one).is_err());
+        assert_eq!(fit.fit(&one).unwrap_err(), GpError::TooFewReplications { got: 1, need: 2 });
         let mixed = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 3)];
-        assert!(PhaseSettings::default().fit(&mixed).unwrap_err().to_string().contains("replication 1"));
+        assert_eq!(fit.fit(&mixed).unwrap_err(), GpError::ReplicationJoints { replication: 1, expected: 2, got: 3 });
         let mut nan = vec![Mat::<f64>::zeros(5, 2), Mat::<f64>::zeros(5, 2)];
         nan[1][(3, 1)] = f64::NAN;
-        assert!(PhaseSettings::default().fit(&nan).unwrap_err().to_string().contains("frame 3"));
+        assert!(matches!(
+            fit.fit(&nan).unwrap_err(),
+            GpError::NonFiniteReplication { replication: 1, frame: 3, joint: 1, value } if value.is_nan()
+        ));
         let bad = PhaseSettings { floor_fraction: -1.0, ..PhaseSettings::default() };
-        assert!(bad.fit(&[Mat::zeros(5, 2), Mat::zeros(5, 2)]).is_err());
+        assert_eq!(
+            bad.check().unwrap_err(),
+            GpError::InvalidSetting { name: "floor_fraction", value: -1.0, reason: "must be finite and non-negative" }
+        );
     }
 
     #[test]
@@ -465,10 +496,10 @@ mod tests {
             })
             .collect();
         let settings = PhaseSettings { floor_fraction: 0.0, phase_sd: 2.0, ..PhaseSettings::default() };
-        let model = settings.fit(&reps).unwrap();
+        let model = settings.check().unwrap().fit(&reps).unwrap();
         // sd ≈ √(0.01² + (0.1 · 2)²) ≈ 0.2 on the ramp, 0.01 on the constant.
         assert!((model.sd(20)[0] - 0.2).abs() < 0.01, "{}", model.sd(20)[0]);
         assert!((model.sd(20)[1] - 0.01).abs() < 0.002, "{}", model.sd(20)[1]);
-        assert!(PhaseSettings { phase_sd: f64::NAN, ..settings }.fit(&reps).is_err());
+        assert!(PhaseSettings { phase_sd: f64::NAN, ..settings }.check().is_err());
     }
 }
