@@ -14,6 +14,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use anyhow::{Context, Result, anyhow, bail, ensure};
 use rayon::prelude::*;
 use serde_json::json;
 use vistr_data::{CacheLocation, Dataset, OpenOptions, Run, RunKind};
@@ -39,7 +40,7 @@ pub const METHODS: [&str; 4] = ["default", "paper", "tr-phase-cusum", "cnn-mvgp"
 /// A burst of alarms closer together than this (frames) is one episode.
 const EPISODE_GAP: usize = 30;
 
-fn settings(method: &str, width: usize) -> Result<DetectorSettings, String> {
+fn settings(method: &str, width: usize) -> Result<DetectorSettings> {
     Ok(match method {
         "default" => DetectorSettings::default(),
         "paper" => DetectorSettings::paper(),
@@ -50,7 +51,7 @@ fn settings(method: &str, width: usize) -> Result<DetectorSettings, String> {
             estimator: EstimatorSettings::Cnn(vistr_cnn::CnnSettings::for_width(width)),
             ..DetectorSettings::paper()
         },
-        other => return Err(format!("unknown method `{other}` (expected one of {})", METHODS.join(", "))),
+        other => bail!("unknown method `{other}` (expected one of {})", METHODS.join(", ")),
     })
 }
 
@@ -108,8 +109,8 @@ impl Rates {
 }
 
 /// Runs the study.
-pub fn run(options: &FarOptions) -> Result<(), String> {
-    std::fs::create_dir_all(&options.out).map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+pub fn run(options: &FarOptions) -> Result<()> {
+    std::fs::create_dir_all(&options.out).with_context(|| format!("cannot create {}", options.out.display()))?;
     let mut cases = Vec::new();
     for &preset in &options.presets {
         for &seed in &options.seeds {
@@ -117,13 +118,10 @@ pub fn run(options: &FarOptions) -> Result<(), String> {
             // No mask cache: it would take 5 GB a dataset (the hour-long
             // stream), and each mask is decoded once for every method anyway.
             let dataset = Dataset::load(&data, &OpenOptions { cache: CacheLocation::Off }).map_err(|e| {
-                format!("{}: {}", data.display(), e.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("; "))
+                anyhow!("{}: {}", data.display(), e.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("; "))
             })?;
-            let fit: Vec<TrainingRun> = dataset
-                .fit_runs()
-                .map(|r| TrainingRun::from_run(r, || {}))
-                .collect::<Result<_, _>>()
-                .map_err(|e| e.to_string())?;
+            let fit: Vec<TrainingRun> =
+                dataset.fit_runs().map(|r| TrainingRun::from_run(r, || {})).collect::<Result<_, _>>()?;
             let info = ModelInfo::of_dataset(dataset.info());
             let holdout: Vec<&Run> = dataset
                 .runs()
@@ -135,14 +133,14 @@ pub fn run(options: &FarOptions) -> Result<(), String> {
                 let started = Instant::now();
                 let detector = settings(method, info.width)?
                     .fit(info.clone(), &fit, &|_, _, _| {})
-                    .map_err(|e| format!("{} seed {seed}, {method}: {e}", preset_name(preset)))?;
+                    .with_context(|| format!("{} seed {seed}, {method}", preset_name(preset)))?;
                 fitted.push((method.clone(), detector, started.elapsed().as_secs_f64()));
             }
             let detectors: Vec<&Detector> = fitted.iter().map(|(_, d, _)| d).collect();
             let per_run = holdout
                 .iter()
                 .map(|run| Ok((run.info().cycles >= 100, statistics(&detectors, run)?)))
-                .collect::<Result<Vec<_>, String>>()?;
+                .collect::<Result<Vec<_>>>()?;
             for (m, (method, detector, fit_seconds)) in fitted.iter().enumerate() {
                 let runs: Vec<(bool, &[Option<f64>])> =
                     per_run.iter().map(|(long, s)| (*long, s[m].as_slice())).collect();
@@ -160,13 +158,12 @@ const CHUNK: usize = 512;
 
 /// Per detector, the statistics of every frame of `run` (`None` where
 /// degraded): each mask is decoded once for all detectors.
-fn statistics(detectors: &[&Detector], run: &Run) -> Result<Vec<Vec<Option<f64>>>, String> {
+fn statistics(detectors: &[&Detector], run: &Run) -> Result<Vec<Vec<Option<f64>>>> {
     let mut streams = detectors.iter().map(|d| d.stream()).collect::<Vec<_>>();
     let mut out: Vec<Vec<Option<f64>>> = vec![Vec::with_capacity(run.len()); detectors.len()];
     for start in (0..run.len()).step_by(CHUNK) {
         let frames: Vec<usize> = (start..(start + CHUNK).min(run.len())).collect();
-        let masks =
-            frames.par_iter().map(|&k| run.mask(k)).collect::<Result<Vec<_>, _>>().map_err(|e| e.to_string())?;
+        let masks = frames.par_iter().map(|&k| run.mask(k)).collect::<Result<Vec<_>, _>>()?;
         streams.par_iter_mut().zip(out.par_iter_mut()).for_each(|(stream, out)| {
             for (&k, mask) in frames.iter().zip(&masks) {
                 let input = FrameInput { mask, reported: run.reported().frame(k), time_s: run.times()[k] };
@@ -218,29 +215,31 @@ fn measure(
 }
 
 /// The preset's nominal runs, simulated once into `target/far-data/<preset>-seed<seed>`.
-fn nominal_data(preset: Preset, seed: u64) -> Result<PathBuf, String> {
+fn nominal_data(preset: Preset, seed: u64) -> Result<PathBuf> {
     let root = Path::new("target/far-data").join(format!("{}-seed{seed}", preset_name(preset)));
     if root.join("dataset.json").is_file() {
         return Ok(root);
     }
     if root.exists() {
-        std::fs::remove_dir_all(&root).map_err(|e| format!("cannot clear {}: {e}", root.display()))?;
+        std::fs::remove_dir_all(&root).with_context(|| format!("cannot clear {}", root.display()))?;
     }
     let mut config = SimConfig::preset(preset);
     // Only nominal runs, and only at the front of the list: the simulator keys
     // its random streams by run index, so these are the full preset's frames.
     let keep = config.runs.iter().take_while(|r| matches!(r.kind, RunKindSpec::Nominal { .. })).count();
     config.runs.truncate(keep);
-    if !config.runs.iter().any(|r| matches!(r.kind, RunKindSpec::Nominal { split: Split::Holdout })) {
-        return Err(format!("the {} preset has no holdout runs before its first attack", preset_name(preset)));
-    }
+    ensure!(
+        config.runs.iter().any(|r| matches!(r.kind, RunKindSpec::Nominal { split: Split::Holdout })),
+        "the {} preset has no holdout runs before its first attack",
+        preset_name(preset)
+    );
     let progress = crate::progress::bar(0, &format!("simulating {} seed {seed}", preset_name(preset)));
     let result = vistr_sim::simulate(config, seed, &root, |p| {
         progress.set_length(p.frames_total as u64);
         progress.set_position(p.frames_done as u64);
     });
     progress.finish_and_clear();
-    result.map_err(|e| format!("simulation into {} failed: {e}", root.display()))?;
+    result.with_context(|| format!("simulation into {} failed", root.display()))?;
     Ok(root)
 }
 
@@ -285,7 +284,7 @@ fn episodes_per_hour(r: Rates) -> f64 {
 
 const HEADER: &str = "| preset | seed | method | threshold: leave-one-out / bootstrap | exact-alpha threshold: holdout / hour | bootstrap's expected rate (90 % interval) | holdout rate: before / after | holdout runs alarming: before / after | hour-long stream rate: before / after | ARL0 (frames): before / after | alarm episodes per hour: before / after | fit s |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 
-fn write_report(out: &Path, cases: &[Case]) -> Result<(), String> {
+fn write_report(out: &Path, cases: &[Case]) -> Result<()> {
     let mut md = String::from(
         "# False-alarm study (`cargo xtask far`)\n\nBefore: the leave-one-run-out empirical quantile (the rule vistr used until issue 16); after: the bootstrap threshold (vistr's default). Rates per tested frame at alpha = 0.005.\n\n",
     );
@@ -335,14 +334,14 @@ fn write_report(out: &Path, cases: &[Case]) -> Result<(), String> {
         })
         .collect();
     write_atomically(&out.join("far.md"), &md)?;
-    write_atomically(&out.join("far.json"), &serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?)?;
+    write_atomically(&out.join("far.json"), &serde_json::to_string_pretty(&json)?)?;
     println!("wrote {}", out.join("far.md").display());
     Ok(())
 }
 
 /// Writes `text` to a temporary file beside `path`, then renames it into place.
-fn write_atomically(path: &Path, text: &str) -> Result<(), String> {
+fn write_atomically(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename {} to {}: {e}", tmp.display(), path.display()))
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
 }

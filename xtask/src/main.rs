@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 mod bench;
@@ -103,31 +104,37 @@ enum ThresholdArg {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    match run(Cli::parse()) {
+        Ok(true) => ExitCode::SUCCESS,
+        // A regression of `bench --compare`, already reported.
+        Ok(false) => ExitCode::FAILURE,
+        Err(error) => {
+            // The whole chain of context, outermost first.
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs the command; `Ok(false)` when `bench --compare` found a regression.
+fn run(cli: Cli) -> Result<bool> {
     let root = workspace_root();
     // Paths on the command line are relative to where it was typed.
     let invocation = std::env::current_dir().unwrap_or_else(|_| root.clone());
-    if let Err(message) = std::env::set_current_dir(&root) {
-        eprintln!("error: cannot enter the workspace root {}: {message}", root.display());
-        return ExitCode::FAILURE;
-    }
-    let result = match cli.command {
-        Task::Eval { data, out, quick, preset, threshold, seed } => {
-            preset.parse::<vistr_sim::Preset>().map_err(|e| e.to_string()).and_then(|preset| {
-                eval::run(&eval::EvalOptions {
-                    data,
-                    out: if out.is_absolute() { out } else { root.join(out) },
-                    quick,
-                    preset,
-                    threshold: match threshold {
-                        ThresholdArg::Bootstrap => vistr_detect::ThresholdRule::Bootstrap,
-                        ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
-                        ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
-                    },
-                    seed,
-                })
-            })
-        }
+    std::env::set_current_dir(&root).with_context(|| format!("cannot enter the workspace root {}", root.display()))?;
+    match cli.command {
+        Task::Eval { data, out, quick, preset, threshold, seed } => eval::run(&eval::EvalOptions {
+            data,
+            out: if out.is_absolute() { out } else { root.join(out) },
+            quick,
+            preset: preset.parse()?,
+            threshold: match threshold {
+                ThresholdArg::Bootstrap => vistr_detect::ThresholdRule::Bootstrap,
+                ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
+                ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
+            },
+            seed,
+        })?,
         Task::Bench { quick, save, compare, factor, package, criterion_args } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { invocation.join(p) };
             let options = bench::BenchOptions {
@@ -138,25 +145,13 @@ fn main() -> ExitCode {
                 package,
                 criterion_args,
             };
-            match bench::run(&options, &root) {
-                Ok(true) => Ok(()),
-                Ok(false) => return ExitCode::FAILURE,
-                Err(e) => Err(e),
-            }
+            return bench::run(&options, &root);
         }
-        Task::Far { presets, seeds, methods, out } => {
-            far_options(&presets, &seeds, methods, out, &root).and_then(|o| far::run(&o))
-        }
-        Task::BenchProbeFit { data } => bench::fit_probe(&data),
-        Task::Scaling => bench::scaling(),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("error: {message}");
-            ExitCode::FAILURE
-        }
+        Task::Far { presets, seeds, methods, out } => far::run(&far_options(&presets, &seeds, methods, out, &root)?)?,
+        Task::BenchProbeFit { data } => bench::fit_probe(&data)?,
+        Task::Scaling => bench::scaling().map_err(anyhow::Error::msg)?,
     }
+    Ok(true)
 }
 
 fn far_options(
@@ -165,24 +160,23 @@ fn far_options(
     methods: Vec<String>,
     out: PathBuf,
     root: &Path,
-) -> Result<far::FarOptions, String> {
-    let presets =
-        presets.iter().map(|p| p.parse::<vistr_sim::Preset>().map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+) -> Result<far::FarOptions> {
+    let presets = presets.iter().map(|p| p.parse::<vistr_sim::Preset>()).collect::<Result<_, _>>()?;
     let seeds = match seeds.split_once('-') {
         Some((a, b)) => {
             let (a, b): (u64, u64) = (
-                a.parse().map_err(|_| format!("--seeds {seeds}: not a range A-B"))?,
-                b.parse().map_err(|_| format!("--seeds {seeds}: not a range A-B"))?,
+                a.parse().with_context(|| format!("--seeds {seeds}: not a range A-B"))?,
+                b.parse().with_context(|| format!("--seeds {seeds}: not a range A-B"))?,
             );
             (a..=b).collect()
         }
         None => seeds
             .split(',')
-            .map(|s| s.trim().parse().map_err(|_| format!("--seeds: `{s}` is not a seed")))
-            .collect::<Result<_, _>>()?,
+            .map(|s| s.trim().parse().with_context(|| format!("--seeds: `{s}` is not a seed")))
+            .collect::<Result<_>>()?,
     };
     if let Some(m) = methods.iter().find(|m| !far::METHODS.contains(&m.as_str())) {
-        return Err(format!("--methods: unknown method `{m}` (expected one of {})", far::METHODS.join(", ")));
+        bail!("--methods: unknown method `{m}` (expected one of {})", far::METHODS.join(", "));
     }
     Ok(far::FarOptions { presets, seeds, methods, out: if out.is_absolute() { out } else { root.join(out) } })
 }

@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use anyhow::{Context, Result, anyhow, bail};
 use serde_json::{Value, json};
 
 /// The schema tag of `bench.json`.
@@ -65,33 +66,33 @@ impl BenchFile {
     /// # Errors
     /// A missing or unreadable file, or one that is not of this schema; the
     /// message names the file and the field.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let value: Value = serde_json::from_str(&text).map_err(|e| format!("{}: not JSON: {e}", path.display()))?;
-        Self::from_json(&value).map_err(|field| format!("{}: {field}", path.display()))
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+        let value: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+        Self::from_json(&value).with_context(|| path.display().to_string())
     }
 
-    fn from_json(value: &Value) -> Result<Self, String> {
+    fn from_json(value: &Value) -> Result<Self> {
         if value["schema"] != SCHEMA {
-            return Err(format!("field schema: expected \"{SCHEMA}\", found {}", value["schema"]));
+            bail!("field schema: expected \"{SCHEMA}\", found {}", value["schema"]);
         }
-        let number = |v: &Value, field: &str| v[field].as_f64().ok_or_else(|| format!("field {field}: not a number"));
+        let number = |v: &Value, field: &str| v[field].as_f64().ok_or_else(|| anyhow!("field {field}: not a number"));
         let figures = value["figures"]
             .as_array()
-            .ok_or("field figures: not an array")?
+            .ok_or_else(|| anyhow!("field figures: not an array"))?
             .iter()
             .enumerate()
             .map(|(k, f)| {
-                let name = f["name"].as_str().ok_or(format!("figures[{k}].name: not a string"))?;
-                let unit = f["unit"].as_str().ok_or(format!("figures[{k}].unit: not a string"))?;
-                let median = number(f, "median").map_err(|e| format!("figures[{k}].{e}"))?;
-                let normalised = number(f, "normalised").map_err(|e| format!("figures[{k}].{e}"))?;
+                let name = f["name"].as_str().ok_or_else(|| anyhow!("figures[{k}].name: not a string"))?;
+                let unit = f["unit"].as_str().ok_or_else(|| anyhow!("figures[{k}].unit: not a string"))?;
+                let median = number(f, "median").with_context(|| format!("figures[{k}]"))?;
+                let normalised = number(f, "normalised").with_context(|| format!("figures[{k}]"))?;
                 Ok(Figure { name: name.into(), median, unit: unit.into(), normalised })
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_>>()?;
         Ok(Self {
             quick: value["quick"].as_bool().unwrap_or(false),
-            reference_s: number(&value["reference"], "median_s").map_err(|e| format!("reference.{e}"))?,
+            reference_s: number(&value["reference"], "median_s").context("reference")?,
             figures,
         })
     }
@@ -100,11 +101,11 @@ impl BenchFile {
     ///
     /// # Errors
     /// The file cannot be written.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        let text = serde_json::to_string_pretty(&self.to_json()).map_err(|e| e.to_string())?;
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(&self.to_json())?;
         let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, text + "\n").map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, path).map_err(|e| format!("cannot rename {} to {}: {e}", tmp.display(), path.display()))
+        std::fs::write(&tmp, text + "\n").with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
     }
 }
 
@@ -236,12 +237,13 @@ mod tests {
 
     #[test]
     fn a_file_of_another_schema_is_refused_by_field() {
-        let error = BenchFile::from_json(&json!({"schema": "other"})).unwrap_err();
+        let error = format!("{:#}", BenchFile::from_json(&json!({"schema": "other"})).unwrap_err());
         assert!(error.contains("schema"), "{error}");
         let error = BenchFile::from_json(
             &json!({"schema": SCHEMA, "reference": {"median_s": 1.0}, "figures": [{"name": "x"}]}),
         )
         .unwrap_err();
+        let error = format!("{error:#}");
         assert!(error.contains("figures[0].unit"), "{error}");
     }
 }

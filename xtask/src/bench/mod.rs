@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Instant, SystemTime};
 
+use anyhow::{Context, Result, anyhow, bail, ensure};
 use serde_json::Value;
 
 pub use figures::{BenchFile, Figure, compare};
@@ -37,10 +38,12 @@ pub struct BenchOptions {
 const PACKAGES: [&str; 6] = ["vistr-data", "vistr-sim", "vistr-tr", "vistr-gp", "vistr-cnn", "vistr-detect"];
 
 /// Runs the suite; `Ok(false)` when the comparison found a regression.
-pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
-    if !(options.factor > 1.0 && options.factor.is_finite()) {
-        return Err(format!("--factor {}: must be a number above 1", options.factor));
-    }
+pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
+    ensure!(
+        options.factor > 1.0 && options.factor.is_finite(),
+        "--factor {}: must be a number above 1",
+        options.factor
+    );
     // Read the baseline first: a bad file should fail before a long run.
     let baseline = options.compare.as_deref().map(BenchFile::load).transpose()?;
     let started = SystemTime::now();
@@ -63,10 +66,8 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
     command.args(&options.criterion_args);
     // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
     command.env("RAYON_NUM_THREADS", "2");
-    let status = command.status().map_err(|e| format!("cannot run cargo bench: {e}"))?;
-    if !status.success() {
-        return Err(format!("cargo bench failed ({status})"));
-    }
+    let status = command.status().context("cannot run cargo bench")?;
+    ensure!(status.success(), "cargo bench failed ({status})");
 
     let mut end_to_end = Vec::new();
     if options.package.is_none() {
@@ -85,9 +86,7 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
             Figure::time(name, value, &unit, 1.0, reference_s)
         });
     }
-    if figures.is_empty() {
-        return Err("the benchmarks ran but no criterion results were found".into());
-    }
+    ensure!(!figures.is_empty(), "the benchmarks ran but no criterion results were found");
     let file = BenchFile { quick: options.quick, reference_s, figures };
     println!("\n| figure | median | unit | normalised |\n|---|---|---|---|");
     for f in &file.figures {
@@ -117,24 +116,24 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool, String> {
 
 /// The fit at the preset's scale (wall time and peak memory of a separate
 /// process) and, for the full suite, the evaluation's wall time.
-fn end_to_end_figures(quick: bool, root: &Path) -> Result<Vec<(String, f64, String)>, String> {
+fn end_to_end_figures(quick: bool, root: &Path) -> Result<Vec<(String, f64, String)>> {
     let (preset, data) = if quick {
         ("small", crate::eval::simulated(vistr_sim::Preset::Small, 0)?)
     } else {
         ("paper", crate::eval::simulated(vistr_sim::Preset::Paper, 0)?)
     };
-    let exe = std::env::current_exe().map_err(|e| format!("cannot find the xtask binary: {e}"))?;
+    let exe = std::env::current_exe().context("cannot find the xtask binary")?;
     eprintln!("end to end: vistr fit (TR + MVGP) on the {preset} preset");
     let output = Command::new(&exe)
         .args(["bench-probe-fit", "--data"])
         .arg(&data)
         .env("RAYON_NUM_THREADS", "2")
         .output()
-        .map_err(|e| format!("cannot run the fit probe: {e}"))?;
+        .context("cannot run the fit probe")?;
     if !output.status.success() {
-        return Err(format!("the fit probe failed: {}", String::from_utf8_lossy(&output.stderr)));
+        bail!("the fit probe failed: {}", String::from_utf8_lossy(&output.stderr));
     }
-    let probe: Value = serde_json::from_slice(&output.stdout).map_err(|e| format!("the fit probe's output: {e}"))?;
+    let probe: Value = serde_json::from_slice(&output.stdout).context("the fit probe's output")?;
     let mut figures =
         vec![(format!("end_to_end/fit_{preset}/wall"), probe["fit_s"].as_f64().unwrap_or(f64::NAN), "s".into())];
     if let Some(peak) = probe["peak_rss_bytes"].as_f64() {
@@ -148,10 +147,8 @@ fn end_to_end_figures(quick: bool, root: &Path) -> Result<Vec<(String, f64, Stri
             .arg(root.join("target/bench-eval"))
             .env("RAYON_NUM_THREADS", "2")
             .status()
-            .map_err(|e| format!("cannot run the evaluation: {e}"))?;
-        if !status.success() {
-            return Err(format!("the evaluation failed ({status})"));
-        }
+            .context("cannot run the evaluation")?;
+        ensure!(status.success(), "the evaluation failed ({status})");
         figures.push(("end_to_end/eval_paper/wall".into(), started.elapsed().as_secs_f64(), "s".into()));
     }
     Ok(figures)
@@ -159,7 +156,7 @@ fn end_to_end_figures(quick: bool, root: &Path) -> Result<Vec<(String, f64, Stri
 
 /// Every criterion result written since `since`: the median per iteration,
 /// or per element where the benchmark declares a throughput.
-fn criterion_figures(dir: &Path, since: SystemTime, reference_s: f64) -> Result<Vec<Figure>, String> {
+fn criterion_figures(dir: &Path, since: SystemTime, reference_s: f64) -> Result<Vec<Figure>> {
     let mut found = Vec::new();
     let mut stack = vec![dir.to_path_buf()];
     while let Some(folder) = stack.pop() {
@@ -179,19 +176,19 @@ fn criterion_figures(dir: &Path, since: SystemTime, reference_s: f64) -> Result<
         }
     }
     found.sort();
-    let read = |path: &Path| -> Result<Value, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    let read = |path: &Path| -> Result<Value> {
+        let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+        serde_json::from_str(&text).with_context(|| path.display().to_string())
     };
     found
         .iter()
         .map(|path| {
             let benchmark = read(path)?;
             let estimates = read(&path.with_file_name("estimates.json"))?;
-            let name = benchmark["full_id"].as_str().ok_or_else(|| format!("{}: no full_id", path.display()))?;
+            let name = benchmark["full_id"].as_str().ok_or_else(|| anyhow!("{}: no full_id", path.display()))?;
             let median_ns = estimates["median"]["point_estimate"]
                 .as_f64()
-                .ok_or_else(|| format!("{}: no median", path.with_file_name("estimates.json").display()))?;
+                .ok_or_else(|| anyhow!("{}: no median", path.with_file_name("estimates.json").display()))?;
             let elements = benchmark["throughput"]["Elements"].as_f64().filter(|&n| n > 0.0);
             Ok(match elements {
                 Some(n) => Figure::time(name, median_ns * 1e-9 / n, "ns/element", 1e9, reference_s),

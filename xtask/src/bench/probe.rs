@@ -4,24 +4,21 @@
 use std::path::Path;
 use std::time::Instant;
 
+use anyhow::{Result, anyhow};
 use vistr_data::{CacheLocation, Dataset, OpenOptions};
 use vistr_detect::{DetectorSettings, ModelInfo, TrainingRun};
 
 /// Reads the fit runs of `data`, fits the default detector, and prints
 /// `{"fit_s": ..., "peak_rss_bytes": ...}` (the peak is the process's
 /// high-water mark, Linux only, else null).
-pub fn fit_probe(data: &Path) -> Result<(), String> {
+pub fn fit_probe(data: &Path) -> Result<()> {
     let started = Instant::now();
     let dataset = Dataset::load(data, &OpenOptions { cache: CacheLocation::BesideDataset })
-        .map_err(|errors| format!("{}: {} problem(s), first: {}", data.display(), errors.len(), errors[0]))?;
-    let runs = dataset
-        .fit_runs()
-        .map(|run| TrainingRun::from_run(run, || {}))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| e.to_string())?;
+        .map_err(|errors| anyhow!("{}: {} problem(s), first: {}", data.display(), errors.len(), errors[0]))?;
+    let runs = dataset.fit_runs().map(|run| TrainingRun::from_run(run, || {})).collect::<Result<Vec<_>, _>>()?;
     let info = dataset.info();
     let model_info = ModelInfo::of_dataset(info);
-    DetectorSettings::default().fit(model_info, &runs, &|_, _, _| {}).map_err(|e| e.to_string())?;
+    DetectorSettings::default().fit(model_info, &runs, &|_, _, _| {})?;
     let fit_s = started.elapsed().as_secs_f64();
     println!("{}", serde_json::json!({ "fit_s": fit_s, "peak_rss_bytes": peak_rss_bytes() }));
     Ok(())

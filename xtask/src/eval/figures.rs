@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use anyhow::{Context, Result, ensure};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use vistr_data::Run;
@@ -30,17 +31,12 @@ const COLORS: [RGBColor; 14] = [
     RGBColor(0, 0, 0),
 ];
 
-type DrawResult<T> = Result<T, String>;
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
-}
-
 /// Registers the embedded font once.
-fn font() -> DrawResult<()> {
+fn font() -> Result<()> {
     static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok());
-    if ok { Ok(()) } else { Err("the embedded font does not load".into()) }
+    ensure!(ok, "the embedded font does not load");
+    Ok(())
 }
 
 /// Draws to `<out>/<name>` through a temporary file renamed into place.
@@ -48,18 +44,20 @@ fn draw(
     out: &Path,
     name: &str,
     size: (u32, u32),
-    paint: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> DrawResult<()>,
-) -> DrawResult<PathBuf> {
+    paint: impl FnOnce(&DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<()>,
+) -> Result<PathBuf> {
     font()?;
     let path = out.join(name);
     let tmp = out.join(format!(".{name}.tmp.png"));
-    {
+    let drawn = || -> Result<()> {
         let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+        root.fill(&WHITE)?;
         paint(&root)?;
-        root.present().map_err(err)?;
-    }
-    std::fs::rename(&tmp, &path).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        root.present()?;
+        Ok(())
+    };
+    drawn().with_context(|| format!("cannot draw {}", path.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(path)
 }
 
@@ -80,7 +78,7 @@ fn band(series: &[&[f64]], frames: usize, joints: usize, j: usize) -> Vec<(f64, 
 }
 
 /// Measured vs TR vs CNN angles per joint over a cycle (out-of-sample estimates of the fit runs).
-pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], names: &[String]) -> DrawResult<PathBuf> {
+pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], names: &[String]) -> Result<PathBuf> {
     let j = names.len();
     let frames = runs.iter().map(TrainingRun::frames).min().unwrap_or(0);
     let measured: Vec<&[f64]> = runs.iter().map(|r| r.reported.as_slice()).collect();
@@ -88,7 +86,7 @@ pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], name
     let cnn: Vec<&[f64]> = fitted[1].out_of_sample.iter().flatten().map(Vec::as_slice).collect();
     draw(out, "angles.png", (1800, 1000), |root| {
         let (title, body) = root.split_vertically(40);
-        title.titled("Joint angles over a cycle: measured (reported, black), TR (blue) and CNN (red) out of sample; mean and 2.5-97.5% band over the fit runs", ("sans-serif", 22)).map_err(err)?;
+        title.titled("Joint angles over a cycle: measured (reported, black), TR (blue) and CNN (red) out of sample; mean and 2.5-97.5% band over the fit runs", ("sans-serif", 22))?;
         let panels = body.split_evenly((2, j.div_ceil(2)));
         for (c, panel) in panels.iter().enumerate().take(j) {
             let series = [("measured", &measured, BLACK), ("TR", &tr, COLORS[0]), ("CNN", &cnn, COLORS[1])];
@@ -103,34 +101,23 @@ pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], name
                 .margin(10)
                 .x_label_area_size(35)
                 .y_label_area_size(60)
-                .build_cartesian_2d(0f64..frames as f64, (lo - pad)..(hi + pad))
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("frame in cycle")
-                .y_desc("degrees")
-                .label_style(("sans-serif", 14))
-                .draw()
-                .map_err(err)?;
+                .build_cartesian_2d(0f64..frames as f64, (lo - pad)..(hi + pad))?;
+            chart.configure_mesh().x_desc("frame in cycle").y_desc("degrees").label_style(("sans-serif", 14)).draw()?;
             // The title names the colours: a legend box would cover the curves.
             for ((_, _, color), b) in series.iter().zip(&bands) {
                 let fill = color.mix(0.15);
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        b.iter()
-                            .enumerate()
-                            .map(|(t, x)| (t as f64, x.2))
-                            .chain(b.iter().enumerate().rev().map(|(t, x)| (t as f64, x.1)))
-                            .collect::<Vec<_>>(),
-                        fill.filled(),
-                    )))
-                    .map_err(err)?;
-                chart
-                    .draw_series(LineSeries::new(
-                        b.iter().enumerate().map(|(t, x)| (t as f64, x.0)),
-                        color.stroke_width(2),
-                    ))
-                    .map_err(err)?;
+                chart.draw_series(std::iter::once(Polygon::new(
+                    b.iter()
+                        .enumerate()
+                        .map(|(t, x)| (t as f64, x.2))
+                        .chain(b.iter().enumerate().rev().map(|(t, x)| (t as f64, x.1)))
+                        .collect::<Vec<_>>(),
+                    fill.filled(),
+                )))?;
+                chart.draw_series(LineSeries::new(
+                    b.iter().enumerate().map(|(t, x)| (t as f64, x.0)),
+                    color.stroke_width(2),
+                ))?;
             }
         }
         Ok(())
@@ -146,7 +133,7 @@ pub fn residuals(
     methods: &[(usize, &Method)],
     names: &[String],
     name: &str,
-) -> DrawResult<PathBuf> {
+) -> Result<PathBuf> {
     let onset = run.info().attack().map_or(0, |a| a.onset_frame);
     // One attacked cycle and a little of the clean one before it.
     let cycle = run.len() / run.info().cycles.max(1);
@@ -154,7 +141,7 @@ pub fn residuals(
     let j = names.len();
     draw(out, name, (1800, 1600), |root| {
         let (title, body) = root.split_vertically(40);
-        title.titled(&format!("{}: residual (black), predictive mean and ±2σ (colour), statistic and threshold; onset at frame {onset}", run.id()), ("sans-serif", 22)).map_err(err)?;
+        title.titled(&format!("{}: residual (black), predictive mean and ±2σ (colour), statistic and threshold; onset at frame {onset}", run.id()), ("sans-serif", 22))?;
         let columns = body.split_evenly((1, methods.len()));
         for (position, ((m, method), column)) in methods.iter().zip(&columns).enumerate() {
             let rows = column.split_evenly((j + 1, 1));
@@ -185,31 +172,22 @@ pub fn residuals(
                     .margin(4)
                     .x_label_area_size(20)
                     .y_label_area_size(55)
-                    .build_cartesian_2d(from as f64..to as f64, lo..hi)
-                    .map_err(err)?;
-                chart.configure_mesh().y_desc("deg").label_style(("sans-serif", 12)).draw().map_err(err)?;
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        points
-                            .iter()
-                            .map(|p| (p.0, p.2 + 2.0 * p.3))
-                            .chain(points.iter().rev().map(|p| (p.0, p.2 - 2.0 * p.3)))
-                            .collect::<Vec<_>>(),
-                        color.mix(0.2).filled(),
-                    )))
-                    .map_err(err)?;
-                chart
-                    .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), color.stroke_width(1)))
-                    .map_err(err)?;
-                chart
-                    .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), BLACK.stroke_width(1)))
-                    .map_err(err)?;
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        vec![(onset as f64, lo), (onset as f64, hi)],
-                        RED.stroke_width(1),
-                    )))
-                    .map_err(err)?;
+                    .build_cartesian_2d(from as f64..to as f64, lo..hi)?;
+                chart.configure_mesh().y_desc("deg").label_style(("sans-serif", 12)).draw()?;
+                chart.draw_series(std::iter::once(Polygon::new(
+                    points
+                        .iter()
+                        .map(|p| (p.0, p.2 + 2.0 * p.3))
+                        .chain(points.iter().rev().map(|p| (p.0, p.2 - 2.0 * p.3)))
+                        .collect::<Vec<_>>(),
+                    color.mix(0.2).filled(),
+                )))?;
+                chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.2)), color.stroke_width(1)))?;
+                chart.draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), BLACK.stroke_width(1)))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(onset as f64, lo), (onset as f64, hi)],
+                    RED.stroke_width(1),
+                )))?;
             }
             let threshold = method.detector.threshold().value;
             let stats: Vec<(f64, f64)> =
@@ -221,22 +199,17 @@ pub fn residuals(
                 .margin(4)
                 .x_label_area_size(30)
                 .y_label_area_size(55)
-                .build_cartesian_2d(from as f64..to as f64, (1e-2f64..top).log_scale())
-                .map_err(err)?;
-            chart.configure_mesh().x_desc("frame").label_style(("sans-serif", 12)).draw().map_err(err)?;
-            chart.draw_series(LineSeries::new(stats, color.stroke_width(1))).map_err(err)?;
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    vec![(from as f64, threshold), (to as f64, threshold)],
-                    BLACK.stroke_width(2),
-                )))
-                .map_err(err)?;
-            chart
-                .draw_series(std::iter::once(PathElement::new(
-                    vec![(onset as f64, 1e-2), (onset as f64, top)],
-                    RED.stroke_width(1),
-                )))
-                .map_err(err)?;
+                .build_cartesian_2d(from as f64..to as f64, (1e-2f64..top).log_scale())?;
+            chart.configure_mesh().x_desc("frame").label_style(("sans-serif", 12)).draw()?;
+            chart.draw_series(LineSeries::new(stats, color.stroke_width(1)))?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(from as f64, threshold), (to as f64, threshold)],
+                BLACK.stroke_width(2),
+            )))?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(onset as f64, 1e-2), (onset as f64, top)],
+                RED.stroke_width(1),
+            )))?;
         }
         Ok(())
     })
@@ -250,10 +223,10 @@ pub fn alarms(
     delay: &[Vec<f64>],
     false_alarm: &[f64],
     methods: &[&str],
-) -> DrawResult<PathBuf> {
+) -> Result<PathBuf> {
     draw(out, "alarms.png", (1600, 700), |root| {
         let (title, body) = root.split_vertically(40);
-        title.titled("Constant replays: alarm frequency on false-data frames (dashes: each method's false-alarm rate) and mean delay", ("sans-serif", 20)).map_err(err)?;
+        title.titled("Constant replays: alarm frequency on false-data frames (dashes: each method's false-alarm rate) and mean delay", ("sans-serif", 20))?;
         let (left, right) = body.split_horizontally(800);
         let groups = severities.len() as f64;
         let width = 0.8 / methods.len() as f64;
@@ -274,8 +247,7 @@ pub fn alarms(
                 .margin(10)
                 .x_label_area_size(40)
                 .y_label_area_size(60)
-                .build_cartesian_2d(0f64..groups, 0f64..y_max)
-                .map_err(err)?;
+                .build_cartesian_2d(0f64..groups, 0f64..y_max)?;
             chart
                 .configure_mesh()
                 .disable_x_mesh()
@@ -289,26 +261,22 @@ pub fn alarms(
                     }
                 })
                 .label_style(("sans-serif", 14))
-                .draw()
-                .map_err(err)?;
+                .draw()?;
             for (m, name) in methods.iter().enumerate() {
                 let color = COLORS[m % COLORS.len()];
                 chart
                     .draw_series(values[m].iter().enumerate().map(|(g, &v)| {
                         let x0 = g as f64 + 0.1 + m as f64 * width;
                         Rectangle::new([(x0, 0.0), (x0 + width * 0.9, v)], color.filled())
-                    }))
-                    .map_err(err)?
+                    }))?
                     .label(*name)
                     .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 15, y + 5)], color.filled()));
                 if is_frequency {
                     let far = false_alarm[m];
-                    chart
-                        .draw_series((0..severities.len()).map(|g| {
-                            let x0 = g as f64 + 0.1 + m as f64 * width;
-                            PathElement::new(vec![(x0, far), (x0 + width * 0.9, far)], BLACK.stroke_width(2))
-                        }))
-                        .map_err(err)?;
+                    chart.draw_series((0..severities.len()).map(|g| {
+                        let x0 = g as f64 + 0.1 + m as f64 * width;
+                        PathElement::new(vec![(x0, far), (x0 + width * 0.9, far)], BLACK.stroke_width(2))
+                    }))?;
                 }
             }
             if is_frequency {
@@ -320,8 +288,7 @@ pub fn alarms(
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(err)?;
+                .draw()?;
         }
         Ok(())
     })

@@ -14,6 +14,8 @@ mod stealth;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use anyhow::{Context, Result, anyhow};
+
 use crate::progress::bar;
 use vistr_cnn::CnnSettings;
 use vistr_data::{CacheLocation, Dataset, MaskCleanup, OpenOptions, Run};
@@ -130,7 +132,7 @@ const GLR_WINDOW: usize = 120;
 const QUICK_EPOCHS: usize = 20;
 
 /// Runs the evaluation.
-pub fn run(options: &EvalOptions) -> Result<(), String> {
+pub fn run(options: &EvalOptions) -> Result<()> {
     let started = Instant::now();
     let mut timings = Vec::new();
     let data = match &options.data {
@@ -143,7 +145,7 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     // hour-long stream alone would take 4 GB.
     let dataset = Dataset::load(&data, &OpenOptions { cache: CacheLocation::Off }).map_err(|errors| {
         let list: Vec<String> = errors.iter().map(|e| format!("  {e}")).collect();
-        format!("{} problem(s) in {}:\n{}", errors.len(), data.display(), list.join("\n"))
+        anyhow!("{} problem(s) in {}:\n{}", errors.len(), data.display(), list.join("\n"))
     })?;
     let t = Instant::now();
     let runs = load_fit_runs(&dataset)?;
@@ -198,9 +200,9 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
         };
         let detector = settings
             .check()
-            .map_err(|e| format!("{name}: {e}"))?
+            .with_context(|| name)?
             .fit_on_estimates(model_info.clone(), e.runs(&runs), e.fit.clone(), e.seconds, &|_, _, _| {})
-            .map_err(|e| format!("{name}: {e}"))?;
+            .with_context(|| name)?;
         methods.push(Method { name, estimator, detector });
     }
     timings.push(("residual_models", t.elapsed().as_secs_f64()));
@@ -212,13 +214,13 @@ pub fn run(options: &EvalOptions) -> Result<(), String> {
     timings.push(("total", started.elapsed().as_secs_f64()));
 
     let mut report = Report::new(&dataset, &runs, &estimators, &methods, &eval_runs, &scores, options, timings);
-    std::fs::create_dir_all(&options.out).map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+    std::fs::create_dir_all(&options.out).with_context(|| format!("cannot create {}", options.out.display()))?;
     // Every fitted detector, for `vistr detect` and `vistr inspect`.
     let models = options.out.join("models");
-    std::fs::create_dir_all(&models).map_err(|e| format!("cannot create {}: {e}", models.display()))?;
+    std::fs::create_dir_all(&models).with_context(|| format!("cannot create {}", models.display()))?;
     for m in &methods {
         let path = models.join(format!("{}.vmodel", m.name));
-        m.detector.save(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        m.detector.save(&path).with_context(|| path.display().to_string())?;
     }
     if !options.quick {
         report.add_stealth(&stealth_envelopes(&dataset, options, &methods, &models)?);
@@ -245,7 +247,7 @@ fn stealth_envelopes(
     options: &EvalOptions,
     methods: &[Method],
     models: &Path,
-) -> Result<Vec<stealth::StealthReport>, String> {
+) -> Result<Vec<stealth::StealthReport>> {
     let sim = options.data.is_none().then(|| (vistr_sim::SimConfig::preset(options.preset), options.seed));
     let config = sim.as_ref().map(|(c, _)| c.clone());
     let windows = stealth::Windows::new(dataset, sim)?;
@@ -277,7 +279,7 @@ fn fit_estimators(
     width: usize,
     j: usize,
     timings: &mut Vec<(&'static str, f64)>,
-) -> Result<Vec<EvalEstimator>, String> {
+) -> Result<Vec<EvalEstimator>> {
     let mut estimators = Vec::new();
     let t = Instant::now();
     let fit = fit_estimator("TR cross-fit", &EstimatorSettings::default(), runs, j)?;
@@ -339,21 +341,16 @@ fn fit_estimators(
 }
 
 /// Fits an estimator with its own residual source (cross-fit for TR, hold-out for the CNN).
-fn fit_estimator(
-    what: &str,
-    settings: &EstimatorSettings,
-    runs: &[TrainingRun],
-    j: usize,
-) -> Result<EstimatorFit, String> {
+fn fit_estimator(what: &str, settings: &EstimatorSettings, runs: &[TrainingRun], j: usize) -> Result<EstimatorFit> {
     let source = settings.default_source();
     let progress = bar(EstimatorSettings::fits(source, runs.len()) as u64, what);
     let fitted = settings.fit_for_residuals(runs, j, source, &|done, _| progress.set_position(done as u64));
     progress.finish_and_clear();
-    fitted.map_err(|e| format!("{what}: {e}"))
+    fitted.with_context(|| what.to_string())
 }
 
 /// The preset simulated once into `target/eval-data/<preset>-seed<seed>`, reused after.
-pub(crate) fn simulated(preset: vistr_sim::Preset, seed: u64) -> Result<PathBuf, String> {
+pub(crate) fn simulated(preset: vistr_sim::Preset, seed: u64) -> Result<PathBuf> {
     let name = crate::far::preset_name(preset);
     let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap_or(Path::new("."));
     let root = workspace.join("target/eval-data").join(format!("{name}-seed{seed}"));
@@ -361,7 +358,7 @@ pub(crate) fn simulated(preset: vistr_sim::Preset, seed: u64) -> Result<PathBuf,
         return Ok(root);
     }
     if root.exists() {
-        std::fs::remove_dir_all(&root).map_err(|e| format!("cannot clear {}: {e}", root.display()))?;
+        std::fs::remove_dir_all(&root).with_context(|| format!("cannot clear {}", root.display()))?;
     }
     let progress = bar(0, &format!("simulating the {name} preset"));
     let result = vistr_sim::simulate(vistr_sim::SimConfig::preset(preset), seed, &root, |p| {
@@ -369,16 +366,16 @@ pub(crate) fn simulated(preset: vistr_sim::Preset, seed: u64) -> Result<PathBuf,
         progress.set_position(p.frames_done as u64);
     });
     progress.finish_and_clear();
-    result.map_err(|e| format!("simulation into {} failed: {e}", root.display()))?;
+    result.with_context(|| format!("simulation into {} failed", root.display()))?;
     Ok(root)
 }
 
-fn load_fit_runs(dataset: &Dataset) -> Result<Vec<TrainingRun>, String> {
+fn load_fit_runs(dataset: &Dataset) -> Result<Vec<TrainingRun>> {
     let fit: Vec<&Run> = dataset.fit_runs().collect();
     let progress = bar(fit.iter().map(|r| r.len()).sum::<usize>() as u64, "reading fit masks");
     let runs = fit.iter().map(|run| TrainingRun::from_run(run, || progress.inc(1))).collect::<Result<Vec<_>, _>>();
     progress.finish_and_clear();
-    runs.map_err(|e| e.to_string())
+    Ok(runs?)
 }
 
 /// The constant-profile replay runs, grouped by severity (ascending).
@@ -421,7 +418,7 @@ fn draw_figures(
     eval_runs: &[&Run],
     scores: &[score::RunScores],
     names: &[String],
-) -> Result<Vec<String>, String> {
+) -> Result<Vec<String>> {
     let mut files = vec![figures::angles(out, runs, fitted, names)?];
     let groups = replay_groups(eval_runs);
     // The paper's method, its i.i.d. baseline and the phase-indexed CUSUM, side by side.

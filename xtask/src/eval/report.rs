@@ -3,6 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use anyhow::Result;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
 use vistr_detect::metrics::{self, AttackGroup, estimate_errors_deg};
@@ -192,10 +193,11 @@ impl Report {
     }
 
     /// Writes `report.json` and `report.md` into `out` (each atomically).
-    pub fn write(&self, out: &Path) -> Result<(), String> {
-        let text = serde_json::to_string_pretty(&self.json).map_err(|e| e.to_string())?;
-        model_file::write_atomically(&out.join("report.json"), text.as_bytes()).map_err(|e| e.to_string())?;
-        model_file::write_atomically(&out.join("report.md"), self.markdown.as_bytes()).map_err(|e| e.to_string())
+    pub fn write(&self, out: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(&self.json)?;
+        model_file::write_atomically(&out.join("report.json"), text.as_bytes())?;
+        model_file::write_atomically(&out.join("report.md"), self.markdown.as_bytes())?;
+        Ok(())
     }
 }
 

@@ -1,6 +1,7 @@
 //! Streams the evaluation runs through every detector at once: masks are
 //! decoded once and each estimator runs once per frame (the CNN in batches).
 
+use anyhow::Result;
 use rayon::prelude::*;
 use vistr_data::{Mask, Run};
 use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
@@ -60,7 +61,7 @@ pub struct RunScores {
 }
 
 /// Scores every run (in parallel over runs).
-pub fn score_runs(runs: &[&Run], methods: &[Method], estimators: &[EvalEstimator]) -> Result<Vec<RunScores>, String> {
+pub fn score_runs(runs: &[&Run], methods: &[Method], estimators: &[EvalEstimator]) -> Result<Vec<RunScores>> {
     let limit = metrics::false_data_limit_deg(runs);
     let frames: usize = runs.iter().map(|r| r.len()).sum();
     let progress = crate::progress::bar(frames as u64, &format!("detecting ({} methods)", methods.len()));
@@ -75,7 +76,7 @@ fn score_run(
     estimators: &[EvalEstimator],
     limit: Option<f64>,
     progress: &indicatif::ProgressBar,
-) -> Result<RunScores, String> {
+) -> Result<RunScores> {
     let class = super::RunClass::of(run);
     // NLL and log-VOL on the holdout runs; per-frame series where a figure or
     // the early-alarm chances need them (not the hour-long stream).
@@ -106,7 +107,7 @@ fn score_run(
     let mut masks = run.masks();
     let mut k = 0usize;
     loop {
-        let chunk: Vec<Mask> = masks.by_ref().take(CHUNK).collect::<Result<_, _>>().map_err(|e| e.to_string())?;
+        let chunk: Vec<Mask> = masks.by_ref().take(CHUNK).collect::<Result<_, _>>()?;
         if chunk.is_empty() {
             break;
         }

@@ -20,6 +20,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use anyhow::{Context, Result, anyhow, bail, ensure};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split};
@@ -79,7 +80,7 @@ impl<'a> Windows<'a> {
     ///
     /// # Errors
     /// No held-out nominal run, or a configuration that did not write this dataset.
-    pub fn new(dataset: &'a Dataset, sim: Option<(SimConfig, u64)>) -> Result<Self, String> {
+    pub fn new(dataset: &'a Dataset, sim: Option<(SimConfig, u64)>) -> Result<Self> {
         let held_out: Vec<&Run> = dataset
             .runs()
             .iter()
@@ -89,11 +90,9 @@ impl<'a> Windows<'a> {
                     && r.info().cycles >= 2
             })
             .collect();
-        if held_out.is_empty() {
-            return Err("no held-out nominal run of 2 cycles or more without a fault".into());
-        }
+        ensure!(!held_out.is_empty(), "no held-out nominal run of 2 cycles or more without a fault");
         let simulator = match &sim {
-            Some((config, _)) => Some(Simulator::new(config.clone()).map_err(|e| e.to_string())?),
+            Some((config, _)) => Some(Simulator::new(config.clone())?),
             None => None,
         };
         let runs = held_out
@@ -106,21 +105,21 @@ impl<'a> Windows<'a> {
                     .runs
                     .iter()
                     .position(|r| r.id == run.id())
-                    .ok_or_else(|| format!("run {} is not in the simulator's configuration", run.id()))?;
-                let trace = simulator.trace(index, *seed).map_err(|e| e.to_string())?;
+                    .ok_or_else(|| anyhow!("run {} is not in the simulator's configuration", run.id()))?;
+                let trace = simulator.trace(index, *seed)?;
                 if trace.len() != run.len() || trace.cycle_start_frames.len() != run.info().cycles {
-                    return Err(format!(
+                    bail!(
                         "run {}: the configuration gives {} frames in {} cycles, the dataset {} in {}",
                         run.id(),
                         trace.len(),
                         trace.cycle_start_frames.len(),
                         run.len(),
                         run.info().cycles
-                    ));
+                    );
                 }
                 Ok(WindowRun { run, index: Some(index), cycle_starts: Some(trace.cycle_start_frames) })
             })
-            .collect::<Result<Vec<_>, String>>()?;
+            .collect::<Result<Vec<_>>>()?;
         let longest = (0..runs.len()).max_by_key(|&k| runs[k].run.info().cycles).expect("at least one run");
         let long_cycles = runs[longest].run.info().cycles;
         let mut stretches = Vec::new();
@@ -257,7 +256,7 @@ pub fn evaluate(
     name: &str,
     windows: &Windows<'_>,
     kinematics: Option<&dyn Kinematics>,
-) -> Result<StealthReport, String> {
+) -> Result<StealthReport> {
     evaluate_with(detector, name, windows, kinematics, &SearchSettings::default())
 }
 
@@ -271,7 +270,7 @@ pub fn evaluate_with(
     windows: &Windows<'_>,
     kinematics: Option<&dyn Kinematics>,
     settings: &SearchSettings,
-) -> Result<StealthReport, String> {
+) -> Result<StealthReport> {
     let started = Instant::now();
     let j = detector.joints();
     let flat = |run: &Run, a: &vistr_data::Angles| (0..run.len()).flat_map(|k| a.frame(k).to_vec()).collect::<Vec<_>>();
@@ -289,9 +288,9 @@ pub fn evaluate_with(
                 run.truth().map(|t| flat(run, t)),
                 run.masks(),
             )
-            .map_err(|e| format!("{name}: {e}"))
+            .with_context(|| name.to_string())
         })
-        .collect::<Result<Vec<_>, String>>()?;
+        .collect::<Result<Vec<_>>>()?;
     let read_s = started.elapsed().as_secs_f64();
     let mut stretches: Vec<Stretch> = windows
         .stretches
@@ -317,11 +316,11 @@ pub fn evaluate_with(
         }
         keep
     });
-    let shapes = Shape::all(detector).map_err(|e| e.to_string())?;
+    let shapes = Shape::all(detector)?;
     let found = stealth::search_all(&recordings, &stretches, &shapes, settings, kinematics)
-        .map_err(|e| format!("{name}: {e}"))?;
-    let q = stealth::offset_cost(detector).map_err(|e| e.to_string())?;
-    let v = stealth::worst_direction(detector).map_err(|e| e.to_string())?;
+        .with_context(|| name.to_string())?;
+    let q = stealth::offset_cost(detector)?;
+    let v = stealth::worst_direction(detector)?;
     let mut shift_per_deg = vec![stealth::quadratic_form(&q, &v).sqrt()];
     shift_per_deg.extend((0..j).map(|c| q[(c, c)].sqrt()));
     let threshold = detector.threshold();
@@ -332,7 +331,7 @@ pub fn evaluate_with(
         silence: settings.silence,
         joints: detector.info().joints.clone(),
         worst_direction: v,
-        standardized_direction: stealth::standardized_worst_direction(detector).map_err(|e| e.to_string())?,
+        standardized_direction: stealth::standardized_worst_direction(detector)?,
         shift_per_deg,
         envelopes: stealth::envelopes(&found),
         found,
@@ -360,7 +359,7 @@ impl StealthReport {
         detector: &Detector,
         model: &Path,
         out: &Path,
-    ) -> Result<(), String> {
+    ) -> Result<()> {
         let Some((config, seed)) = &windows.sim else {
             self.both_ways_note = Some("the dataset was not simulated here: no configuration to reproduce it".into());
             return Ok(());
@@ -386,10 +385,10 @@ impl StealthReport {
         let chosen = candidates[candidates.len() / 2].clone();
         let w = &windows.runs[chosen.stretch.recording];
         let index = w.index.expect("filtered");
-        let loaded = if model.is_file() { Some(Detector::load(model).map_err(|e| e.to_string())?) } else { None };
+        let loaded = if model.is_file() { Some(Detector::load(model)?) } else { None };
         let d = loaded.as_ref().unwrap_or(detector);
         let dir = out.join("stealth");
-        std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let nominal = alarms(d, w.run)?;
         let offsets = chosen.offsets_deg.clone().expect("a constant shape");
         let mut runs = Vec::new();
@@ -414,16 +413,16 @@ impl StealthReport {
             });
             let config_path = dir.join(format!("{stem}.json"));
             std::fs::write(&config_path, crafted.to_json())
-                .map_err(|e| format!("cannot write {}: {e}", config_path.display()))?;
+                .with_context(|| format!("cannot write {}", config_path.display()))?;
             let data = dir.join(&stem);
             if data.exists() {
-                std::fs::remove_dir_all(&data).map_err(|e| format!("cannot clear {}: {e}", data.display()))?;
+                std::fs::remove_dir_all(&data).with_context(|| format!("cannot clear {}", data.display()))?;
             }
-            vistr_sim::simulate(crafted, *seed, &data, |_| {}).map_err(|e| format!("simulating {stem}: {e}"))?;
+            vistr_sim::simulate(crafted, *seed, &data, |_| {}).with_context(|| format!("simulating {stem}"))?;
             // Read once: no packed mask cache beside it.
             let options = vistr_data::OpenOptions { cache: vistr_data::CacheLocation::Off };
-            let dataset = Dataset::load(&data, &options).map_err(|e| format!("{}: {}", data.display(), e[0]))?;
-            let run = dataset.run(&id).ok_or_else(|| format!("{}: no run {id}", data.display()))?;
+            let dataset = Dataset::load(&data, &options).map_err(|e| anyhow!("{}: {}", data.display(), e[0]))?;
+            let run = dataset.run(&id).ok_or_else(|| anyhow!("{}: no run {id}", data.display()))?;
             let onset = run.info().attack().map(|a| a.onset_frame);
             let s = chosen.stretch;
             let masks_identical = same_mask_files(run, w.run)?;
@@ -623,25 +622,25 @@ impl StealthReport {
 }
 
 /// Each frame's alarm, the run streamed through a fresh stream as `vistr detect` streams it.
-fn alarms(detector: &Detector, run: &Run) -> Result<Vec<bool>, String> {
+fn alarms(detector: &Detector, run: &Run) -> Result<Vec<bool>> {
     let mut stream = detector.stream();
     run.masks()
         .enumerate()
         .map(|(k, mask)| {
-            let mask = mask.map_err(|e| e.to_string())?;
+            let mask = mask?;
             Ok(stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s: run.times()[k] }).alarm)
         })
         .collect()
 }
 
 /// Whether every mask file of `a` has the bytes of `b`'s.
-fn same_mask_files(a: &Run, b: &Run) -> Result<bool, String> {
+fn same_mask_files(a: &Run, b: &Run) -> Result<bool> {
     let (fa, fb) = (a.mask_files(), b.mask_files());
     if fa.len() != fb.len() {
         return Ok(false);
     }
     for (x, y) in fa.iter().zip(fb) {
-        let read = |p: &Path| std::fs::read(p).map_err(|e| format!("cannot read {}: {e}", p.display()));
+        let read = |p: &Path| std::fs::read(p).with_context(|| format!("cannot read {}", p.display()));
         if read(&x.path)? != read(&y.path)? {
             return Ok(false);
         }
