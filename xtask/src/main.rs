@@ -109,8 +109,7 @@ fn main() -> ExitCode {
         // A regression of `bench --compare`, already reported.
         Ok(false) => ExitCode::FAILURE,
         Err(error) => {
-            // The whole chain of context, outermost first.
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", chain(&error));
             ExitCode::FAILURE
         }
     }
@@ -184,4 +183,18 @@ fn far_options(
 /// The workspace root: xtask lives in `<root>/xtask`.
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask sits one level below the workspace root").to_path_buf()
+}
+
+/// The error's context and causes, outermost first, leaving out a cause whose
+/// message the one before it already holds (many library errors print their source).
+fn chain(error: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in error.chain().map(ToString::to_string) {
+        if text.is_empty() {
+            text = cause;
+        } else if !text.contains(&cause) {
+            text = format!("{text}: {cause}");
+        }
+    }
+    text
 }

@@ -233,8 +233,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            // The whole chain of context, outermost first.
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", chain(&error));
             ExitCode::FAILURE
         }
     }
@@ -352,4 +351,18 @@ fn parse_cleanup(text: &str) -> Result<vistr_data::MaskCleanup, String> {
     }
     cleanup.check().map_err(|e| e.to_string())?;
     Ok(cleanup)
+}
+
+/// The error's context and causes, outermost first, leaving out a cause whose
+/// message the one before it already holds (many library errors print their source).
+fn chain(error: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in error.chain().map(ToString::to_string) {
+        if text.is_empty() {
+            text = cause;
+        } else if !text.contains(&cause) {
+            text = format!("{text}: {cause}");
+        }
+    }
+    text
 }

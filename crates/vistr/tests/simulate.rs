@@ -115,6 +115,8 @@ fn fit_inspect_and_detect(folder: &std::path::Path, data: &str) {
     let (code, _, stderr) = vistr(&["detect", "--model", missing.to_str().unwrap(), "--data", data, "--out", none_arg]);
     assert_eq!(code, 1);
     assert!(stderr.contains("missing.vmodel"), "{stderr}");
+    // The file's I/O error is said once, not once per level of the chain.
+    assert_eq!(stderr.matches("No such file").count(), 1, "{stderr}");
     let (code, _, stderr) = vistr(&["inspect", csv_arg]);
     assert_eq!(code, 1);
     assert!(stderr.contains("detect.csv"), "{stderr}");
