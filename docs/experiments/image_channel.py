@@ -112,7 +112,7 @@ def main(root, fit_csv, eval_csv):
         reported = np.loadtxt(os.path.join(run, "encoder.csv"), delimiter=",", skiprows=1)[:, 2:]
         return np.abs(truth - reported).max(1)
 
-    # False data: more than the largest deviation on any clean frame (as vistr-detect's metrics).
+    # False data: more than the largest deviation on any clean frame (as vistr-eval's metrics).
     limit = max(deviation(r)[: onsets[r]].max() for r in onsets)
     for name, test in tests:
         calibration = []

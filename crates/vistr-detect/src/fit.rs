@@ -32,12 +32,11 @@ use crate::detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
 use crate::error::{FitDataError, Result};
 use crate::estimator::{EstimatorFit, TrainingRun};
 use crate::image_channel::ImageFitData;
-use crate::metrics::estimate_errors_deg;
 use crate::phase::PhaseTemplate;
 use crate::predictor::{ResidualPredictor, standardized};
 use crate::residuals::{ResidualFit, Residuals};
 use crate::settings::{CheckedDetectorSettings, DetectorSettings, ResidualSettings};
-use crate::summary::FitSummary;
+use crate::summary::{FitSummary, estimate_errors_deg};
 use crate::threshold::{Threshold, ThresholdRule};
 
 /// A long step of the fit, for progress bars.
@@ -92,7 +91,7 @@ impl CheckedDetectorSettings {
             .estimator
             .fit_for_residuals(runs, j, source, &|done, total| progress(FitStage::Estimator, done, total))?;
         let estimated = started.elapsed().as_secs_f64();
-        self.fit_on_estimates(info, runs, fitted, estimated, progress)
+        self.fit_after_estimator(info, runs, fitted, estimated, progress)
     }
 
     /// Fits the residual model and the threshold on an estimator already
@@ -100,10 +99,24 @@ impl CheckedDetectorSettings {
     /// fit; `self.residual_source` is then unused); `estimated` (seconds) is
     /// recorded in the summary. With a clean-up, `runs` must hold the
     /// cleaned masks (as [`CheckedDetectorSettings::fit`] passes them).
+    /// With the `shared-estimates` feature.
     ///
     /// # Errors
     /// As [`CheckedDetectorSettings::fit`], and estimates that do not match the runs.
+    #[cfg(feature = "shared-estimates")]
     pub fn fit_on_estimates(
+        &self,
+        info: ModelInfo,
+        runs: &[TrainingRun],
+        fitted: EstimatorFit,
+        estimated: f64,
+        progress: &FitProgress<'_>,
+    ) -> Result<Detector> {
+        self.fit_after_estimator(info, runs, fitted, estimated, progress)
+    }
+
+    /// The fit after the estimator's: the residual model, the calibration and the threshold.
+    fn fit_after_estimator(
         &self,
         info: ModelInfo,
         runs: &[TrainingRun],

@@ -20,11 +20,14 @@
 //! | checkpoints of a stream, resumed exactly | [`checkpoint`] |
 //! | what identifies a model's content | [`fingerprint`] |
 //! | model files | [`store`] |
-//! | false-alarm rate, alarm frequency, delay | [`metrics`] |
 //! | the cycle phase from vision (online alignment to a template) | [`phase`] |
 //! | the image-space channel (mask coefficients by phase) | [`image_channel`] |
 //! | camera health from the mask alone, re-registering a bumped camera | [`camera`] |
-//! | the attacker who knows the detector: the largest silent false data | [`stealth`] |
+//!
+//! Metrics on ground truth and the attacker who knows the detector are the
+//! evaluation's, in the `vistr-eval` crate. With the `shared-estimates` feature
+//! (which `vistr-eval` turns on), several residual models can be fitted on one
+//! estimator fit and several streams fed estimates computed once.
 #![forbid(unsafe_code)]
 
 pub mod accumulate;
@@ -40,14 +43,12 @@ pub mod fit;
 pub mod frame;
 pub mod generator;
 pub mod image_channel;
-pub mod metrics;
 pub mod phase;
 mod predictor;
 mod quantile;
 mod recent;
 pub mod residuals;
 pub mod settings;
-pub mod stealth;
 pub mod store;
 pub mod stream;
 pub mod summary;
@@ -66,7 +67,6 @@ pub use fit::{FitProgress, FitStage};
 pub use frame::{Degradation, FrameInput, FrameReport};
 pub use generator::{CycleGenerator, GeneratorSettings};
 pub use image_channel::{ImageChannel, ImageChannelSettings};
-pub use metrics::{AttackSummary, CameraTally, FaultTally, RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 pub use phase::{PhaseTemplate, PhaseTracker};
 pub use residuals::{ResidualFit, Residuals};
 pub use settings::{CheckedDetectorSettings, DetectorSettings, RECOMMENDED_TERMS, ResidualSettings};

@@ -168,6 +168,8 @@ impl DetectorStream {
     /// still checked, cleaned and given to the image channel. While the camera is
     /// re-registered ([`FrameReport::camera_shift`] not zero), `estimate` is of the unshifted
     /// mask and is not used: the detector's own estimator estimates the shifted one.
+    /// With the `shared-estimates` feature.
+    #[cfg(feature = "shared-estimates")]
     pub fn push_estimated(&mut self, input: FrameInput<'_>, estimate: &[f64]) -> FrameReport {
         self.push_with(input, |_, _, out| {
             let fits = estimate.len() == out.len();

@@ -32,3 +32,19 @@ pub struct FitSummary {
     /// Seconds spent: estimator cross-fit, residual model, calibration.
     pub seconds: [f64; 3],
 }
+
+/// Per-joint RMSE and MAE in degrees of estimates (per run, frames x `j`,
+/// radians, paired with the run) against the runs' reported angles.
+pub fn estimate_errors_deg(runs: &[(&crate::TrainingRun, &[f64])], j: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
+    for (run, estimate) in runs {
+        for (k, (a, e)) in run.reported.iter().zip(estimate.iter()).enumerate() {
+            let d = (a - e).to_degrees();
+            sq[k % j] += d * d;
+            abs[k % j] += d.abs();
+        }
+        count += run.frames();
+    }
+    let n = count.max(1) as f64;
+    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
+}

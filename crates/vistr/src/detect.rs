@@ -9,7 +9,8 @@ use indicatif::ProgressBar;
 use rayon::prelude::*;
 use tempfile::NamedTempFile;
 use vistr_data::{CacheLocation, Dataset, Run, RunKind};
-use vistr_detect::{Detector, FrameInput, RunTally, arl0_frames, attack_summaries, false_alarm_rate, metrics};
+use vistr_detect::{Detector, FrameInput};
+use vistr_eval::{RunTally, arl0_frames, attack_summaries, false_alarm_rate, metrics};
 
 use crate::fit::{bar, open_dataset};
 
@@ -309,7 +310,7 @@ fn summary(runs: &[&Run], tallies: &[&RunTally], detector: &Detector, deviation_
     let _ = writeln!(
         s,
         "detected: any alarm after the onset / first alarm after the onset inside a deviating segment (false data, or at most {} frames after); delays: from the onset / from the first false-data frame (censored)",
-        vistr_detect::metrics::DEVIATION_GAP_FRAMES
+        vistr_eval::metrics::DEVIATION_GAP_FRAMES
     );
     let _ = writeln!(
         s,

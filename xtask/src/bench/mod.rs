@@ -37,6 +37,12 @@ pub struct BenchOptions {
 /// The packages with criterion benchmarks.
 const PACKAGES: [&str; 6] = ["vistr-data", "vistr-sim", "vistr-tr", "vistr-gp", "vistr-cnn", "vistr-detect"];
 
+/// How many times a figure over the allowance is measured again before the
+/// comparison fails. A slowdown in the code is there in every measurement;
+/// a noisy neighbour on a shared CI machine seldom is (2026-12-17: one quick
+/// figure at 2.02x on CI, 1.39x on the machine of record).
+const CONFIRMATIONS: usize = 2;
+
 /// Runs the suite; `Ok(false)` when the comparison found a regression.
 pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
     ensure!(
@@ -46,31 +52,70 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
     );
     // Read the baseline first: a bad file should fail before a long run.
     let baseline = options.compare.as_deref().map(BenchFile::load).transpose()?;
+    let (reference_s, figures) = measure(options, root, None)?;
+    ensure!(!figures.is_empty(), "the benchmarks ran but no criterion results were found");
+    let mut file = BenchFile { quick: options.quick, reference_s, figures };
+    println!("\n| figure | median | unit | normalised |\n|---|---|---|---|");
+    for f in &file.figures {
+        println!("| {} | {:.4} | {} | {:.4e} |", f.name, f.median, f.unit, f.normalised);
+    }
+    let mut comparison = baseline.as_ref().map(|b| compare(&file, b, options.factor));
+    for attempt in 1..=CONFIRMATIONS {
+        let Some(found) = comparison.as_ref().filter(|c| !c.regressions.is_empty()) else { break };
+        let names: Vec<String> = found.regressions.iter().map(|(name, _)| name.clone()).collect();
+        eprintln!("measuring again ({attempt} of {CONFIRMATIONS}) what is over the allowance: {}", names.join(", "));
+        let (_, again) = measure(options, root, Some(&names))?;
+        keep_the_faster(&mut file.figures, again);
+        comparison = baseline.as_ref().map(|b| compare(&file, b, options.factor));
+    }
+    if let Some(path) = &options.save {
+        file.save(path)?;
+        println!("wrote {}", path.display());
+    }
+    let Some(comparison) = comparison else { return Ok(true) };
+    println!(
+        "\nagainst {} (fails above {}x; a figure over it is measured up to {CONFIRMATIONS} more times, the fastest kept):\n\n{}",
+        options.compare.as_ref().unwrap().display(),
+        options.factor,
+        comparison.table
+    );
+    if comparison.regressions.is_empty() {
+        println!("no figure is worse than {}x the baseline", options.factor);
+        return Ok(true);
+    }
+    for (name, ratio) in &comparison.regressions {
+        eprintln!("regression: {name} is {ratio:.2}x the baseline (normalised) in every measurement");
+    }
+    Ok(false)
+}
+
+/// Replaces each figure by its new measurement where that one is faster
+/// (lower normalised value): the fastest of repeated runs is the one least
+/// disturbed by the rest of the machine.
+fn keep_the_faster(figures: &mut [Figure], again: Vec<Figure>) {
+    for new in again {
+        if let Some(old) = figures.iter_mut().find(|f| f.name == new.name)
+            && new.normalised < old.normalised
+        {
+            *old = new;
+        }
+    }
+}
+
+/// One measurement of the suite, or of the named figures only: the reference
+/// workload's time (mean of before and after) and the normalised figures.
+fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Result<(f64, Vec<Figure>)> {
     let started = SystemTime::now();
     let reference_before = reference::measure();
     eprintln!("reference workload: {:.2} ms", reference_before * 1e3);
-
-    let mut command = Command::new(env!("CARGO"));
-    // xtask is selected too (it has no benchmarks) so that cargo unifies the
-    // dependencies' features with xtask's own release build and reuses it:
-    // without it, syn, clap and serde differ and the whole tree is rebuilt.
-    command.args(["bench", "-p", "xtask"]);
-    match &options.package {
-        Some(package) => command.args(["-p", package]),
-        None => command.args(PACKAGES.iter().flat_map(|p| ["-p", p])),
-    };
-    command.args(["--bench", "*", "--"]);
-    if options.quick {
-        command.arg("--quick");
+    let criterion_names: Option<Vec<&String>> =
+        only.map(|names| names.iter().filter(|n| !n.starts_with(END_TO_END)).collect());
+    if criterion_names.as_ref().is_none_or(|names| !names.is_empty()) {
+        run_criterion(options, criterion_names.as_deref())?;
     }
-    command.args(&options.criterion_args);
-    // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
-    command.env("RAYON_NUM_THREADS", "2");
-    let status = command.status().context("cannot run cargo bench")?;
-    ensure!(status.success(), "cargo bench failed ({status})");
-
     let mut end_to_end = Vec::new();
-    if options.package.is_none() {
+    let end_to_end_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(END_TO_END)));
+    if options.package.is_none() && end_to_end_wanted {
         end_to_end = end_to_end_figures(options.quick, root)?;
     }
     let reference_after = reference::measure();
@@ -86,32 +131,60 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
             Figure::time(name, value, &unit, 1.0, reference_s)
         });
     }
-    ensure!(!figures.is_empty(), "the benchmarks ran but no criterion results were found");
-    let file = BenchFile { quick: options.quick, reference_s, figures };
-    println!("\n| figure | median | unit | normalised |\n|---|---|---|---|");
-    for f in &file.figures {
-        println!("| {} | {:.4} | {} | {:.4e} |", f.name, f.median, f.unit, f.normalised);
+    if let Some(names) = only {
+        figures.retain(|f| names.contains(&f.name));
     }
-    if let Some(path) = &options.save {
-        file.save(path)?;
-        println!("wrote {}", path.display());
+    Ok((reference_s, figures))
+}
+
+/// The prefix of the figures measured outside criterion.
+const END_TO_END: &str = "end_to_end/";
+
+/// `cargo bench` on 2 threads; with `only`, just the benchmarks of those ids.
+fn run_criterion(options: &BenchOptions, only: Option<&[&String]>) -> Result<()> {
+    let mut command = Command::new(env!("CARGO"));
+    // xtask is selected too (it has no benchmarks) so that cargo unifies the
+    // dependencies' features with xtask's own release build and reuses it:
+    // without it, syn, clap and serde differ and the whole tree is rebuilt.
+    command.args(["bench", "-p", "xtask"]);
+    match &options.package {
+        Some(package) => command.args(["-p", package]),
+        None => command.args(PACKAGES.iter().flat_map(|p| ["-p", p])),
+    };
+    command.args(["--bench", "*", "--"]);
+    if options.quick {
+        command.arg("--quick");
     }
-    let Some(baseline) = baseline else { return Ok(true) };
-    let comparison = compare(&file, &baseline, options.factor);
-    println!(
-        "\nagainst {} (fails above {}x):\n\n{}",
-        options.compare.as_ref().unwrap().display(),
-        options.factor,
-        comparison.table
-    );
-    if comparison.regressions.is_empty() {
-        println!("no figure is worse than {}x the baseline", options.factor);
-        return Ok(true);
+    match only {
+        // Criterion takes one filter, a regular expression on the full id.
+        Some(names) => {
+            command.arg(exact_ids(names));
+        }
+        None => {
+            command.args(&options.criterion_args);
+        }
     }
-    for (name, ratio) in &comparison.regressions {
-        eprintln!("regression: {name} is {ratio:.2}x the baseline (normalised)");
-    }
-    Ok(false)
+    // The benchmark machine of record has 2 cores; measure on 2 threads everywhere.
+    command.env("RAYON_NUM_THREADS", "2");
+    let status = command.status().context("cannot run cargo bench")?;
+    ensure!(status.success(), "cargo bench failed ({status})");
+    Ok(())
+}
+
+/// A regular expression matching exactly these benchmark ids.
+fn exact_ids(names: &[&String]) -> String {
+    let escaped: Vec<String> = names
+        .iter()
+        .map(|name| {
+            name.chars()
+                .flat_map(|c| {
+                    let special = "\\.+*?()|[]{}^$".contains(c);
+                    special.then_some('\\').into_iter().chain([c])
+                })
+                .collect()
+        })
+        .collect();
+    format!("^({})$", escaped.join("|"))
 }
 
 /// The fit at the preset's scale (wall time and peak memory of a separate
@@ -196,4 +269,25 @@ fn criterion_figures(dir: &Path, since: SystemTime, reference_s: f64) -> Result<
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_filter_matches_exactly_the_named_ids() {
+        let names = ["mvgp_fit/fit/N10_T300_J6".to_string(), "a.b+(c)".to_string()];
+        let filter = exact_ids(&names.iter().collect::<Vec<_>>());
+        assert_eq!(filter, r"^(mvgp_fit/fit/N10_T300_J6|a\.b\+\(c\))$");
+    }
+
+    #[test]
+    fn a_second_measurement_replaces_a_figure_only_when_faster() {
+        let figure =
+            |name: &str, normalised| Figure { name: name.into(), median: normalised, unit: "s".into(), normalised };
+        let mut figures = vec![figure("a", 2.0), figure("b", 1.0)];
+        keep_the_faster(&mut figures, vec![figure("a", 1.5), figure("b", 1.2), figure("c", 0.1)]);
+        assert_eq!(figures.iter().map(|f| f.normalised).collect::<Vec<_>>(), [1.5, 1.0]);
+    }
 }

@@ -163,7 +163,7 @@ pub fn residuals(
                 let mut chart = ChartBuilder::on(&rows[c])
                     .caption(
                         if c == 0 {
-                            format!("{} — joint {}", method.name, names[c])
+                            format!("{} — joint {}", method.name(), names[c])
                         } else {
                             format!("joint {}", names[c])
                         },

@@ -42,14 +42,135 @@ pub struct EvalOptions {
     pub seed: u64,
 }
 
-/// One evaluated method: an estimator, a residual model, a test.
-pub struct Method {
+/// The evaluation's state estimators, fitted once each and shared by their methods.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EstimatorId {
+    /// The paper's tensor regression (1 bilinear term), cross-fitted.
+    Tr,
+    /// The paper's CNN baseline, on a hold-out split.
+    Cnn,
+    /// TR on masks cleaned by [`EVAL_CLEANUP`].
+    TrClean,
+    /// TR with [`EVAL_TERMS`] bilinear terms (vistr's recommended estimator).
+    Tr3,
+}
+
+impl EstimatorId {
+    /// Every estimator, in the order [`fit_estimators`] fits them.
+    pub const ALL: [Self; 4] = [Self::Tr, Self::Cnn, Self::TrClean, Self::Tr3];
+
+    /// Its place in the fitted estimators.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its name in the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tr => "tr",
+            Self::Cnn => "cnn",
+            Self::TrClean => "tr-clean",
+            Self::Tr3 => "tr3",
+        }
+    }
+}
+
+/// The residual model of a method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ResidualChoice {
+    /// The paper's matrix-variate GP.
+    Mvgp,
+    /// i.i.d. Gaussian residuals (the paper's baseline).
+    Iid,
+    /// Phase-indexed along the phase tracked from vision.
+    Phase,
+    /// Phase-indexed, with the image-space channel.
+    PhaseImage,
+}
+
+impl ResidualChoice {
+    /// The detector's settings for it.
+    pub fn settings(self) -> ResidualSettings {
+        match self {
+            Self::Mvgp => ResidualSettings::mvgp(),
+            Self::Iid => ResidualSettings::Iid,
+            Self::Phase => ResidualSettings::phase(),
+            Self::PhaseImage => ResidualSettings::phase_with(Some(ImageChannelSettings::default())),
+        }
+    }
+}
+
+/// One row of the evaluation's method table: an estimator, a residual model, a test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MethodSpec {
     /// `vistr-gp`, `tr-iid`, `cnn-mvgp`, `cnn-iid`, then vistr's extensions.
     pub name: &'static str,
-    /// Its estimator's index in the evaluation's [`EvalEstimator`]s.
-    pub estimator: usize,
+    /// Its estimator.
+    pub estimator: EstimatorId,
+    /// Its residual model.
+    pub residuals: ResidualChoice,
+    /// Its test.
+    pub accumulation: Accumulation,
+    /// Whether `alarms.png` shows it (the paper's four and the main extensions).
+    pub in_alarm_figure: bool,
+}
+
+/// The evaluated methods: the paper's four, then vistr's extensions (issue 9);
+/// `tr3-phase-cusum` is vistr's default detector.
+pub const METHODS: [MethodSpec; 16] = {
+    use Accumulation::{Cusum, Glr, Mewma, PerFrame};
+    use EstimatorId::{Cnn, Tr, Tr3, TrClean};
+    use ResidualChoice::{Iid, Mvgp, Phase, PhaseImage};
+    const MEWMA: Accumulation = Mewma { lambda: MEWMA_LAMBDA };
+    const CUSUM: Accumulation = Cusum { k: CUSUM_K };
+    const GLR: Accumulation = Glr { window: GLR_WINDOW };
+    const fn row(
+        name: &'static str,
+        estimator: EstimatorId,
+        residuals: ResidualChoice,
+        accumulation: Accumulation,
+        in_alarm_figure: bool,
+    ) -> MethodSpec {
+        MethodSpec { name, estimator, residuals, accumulation, in_alarm_figure }
+    }
+    [
+        row("vistr-gp", Tr, Mvgp, PerFrame, true),
+        row("tr-iid", Tr, Iid, PerFrame, true),
+        row("cnn-mvgp", Cnn, Mvgp, PerFrame, true),
+        row("cnn-iid", Cnn, Iid, PerFrame, true),
+        row("vistr-gp-mewma", Tr, Mvgp, MEWMA, false),
+        row("vistr-gp-cusum", Tr, Mvgp, CUSUM, true),
+        row("tr-phase", Tr, Phase, PerFrame, false),
+        row("tr-phase-mewma", Tr, Phase, MEWMA, false),
+        row("tr-phase-cusum", Tr, Phase, CUSUM, true),
+        row("tr-phase-glr", Tr, Phase, GLR, false),
+        row("cnn-phase-cusum", Cnn, Phase, CUSUM, true),
+        row("tr-clean-phase-cusum", TrClean, Phase, CUSUM, false),
+        row("tr3-gp", Tr3, Mvgp, PerFrame, false),
+        row("tr3-phase", Tr3, Phase, PerFrame, false),
+        row("tr3-phase-cusum", Tr3, Phase, CUSUM, true),
+        row("tr3-phase-cusum-image", Tr3, PhaseImage, CUSUM, true),
+    ]
+};
+
+/// One evaluated method, fitted.
+pub struct Method {
+    /// Its row of [`METHODS`].
+    pub spec: MethodSpec,
     /// The fitted detector.
     pub detector: Detector,
+}
+
+impl Method {
+    /// Its name.
+    pub fn name(&self) -> &'static str {
+        self.spec.name
+    }
+
+    /// Its estimator's place in the fitted estimators.
+    pub fn estimator(&self) -> usize {
+        self.spec.estimator.index()
+    }
 }
 
 /// A state estimator of the evaluation, fitted once and shared by its methods.
@@ -166,34 +287,12 @@ pub fn run(options: &EvalOptions) -> Result<()> {
 
     let t = Instant::now();
     let mut methods = Vec::new();
-    let cusum = Accumulation::Cusum { k: CUSUM_K };
-    let (mvgp, iid, phase) = (ResidualSettings::mvgp(), ResidualSettings::Iid, ResidualSettings::phase());
-    let phase_image = ResidualSettings::phase_with(Some(ImageChannelSettings::default()));
-    // The paper's four methods, then vistr's extensions (issue 9). Estimators:
-    // 0 TR, 1 CNN, 2 TR on cleaned masks, 3 TR with 3 bilinear terms
-    // (`tr3-phase-cusum` is vistr's default detector).
-    for (name, estimator, residuals, accumulation) in [
-        ("vistr-gp", 0, &mvgp, Accumulation::PerFrame),
-        ("tr-iid", 0, &iid, Accumulation::PerFrame),
-        ("cnn-mvgp", 1, &mvgp, Accumulation::PerFrame),
-        ("cnn-iid", 1, &iid, Accumulation::PerFrame),
-        ("vistr-gp-mewma", 0, &mvgp, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
-        ("vistr-gp-cusum", 0, &mvgp, cusum),
-        ("tr-phase", 0, &phase, Accumulation::PerFrame),
-        ("tr-phase-mewma", 0, &phase, Accumulation::Mewma { lambda: MEWMA_LAMBDA }),
-        ("tr-phase-cusum", 0, &phase, cusum),
-        ("tr-phase-glr", 0, &phase, Accumulation::Glr { window: GLR_WINDOW }),
-        ("cnn-phase-cusum", 1, &phase, cusum),
-        ("tr-clean-phase-cusum", 2, &phase, cusum),
-        ("tr3-gp", 3, &mvgp, Accumulation::PerFrame),
-        ("tr3-phase", 3, &phase, Accumulation::PerFrame),
-        ("tr3-phase-cusum", 3, &phase, cusum),
-        ("tr3-phase-cusum-image", 3, &phase_image, cusum),
-    ] {
-        let e = &estimators[estimator];
+    for spec in METHODS {
+        let name = spec.name;
+        let e = &estimators[spec.estimator.index()];
         let settings = DetectorSettings {
-            residuals: residuals.clone(),
-            accumulation,
+            residuals: spec.residuals.settings(),
+            accumulation: spec.accumulation,
             threshold: options.threshold,
             cleanup: e.cleanup,
             ..DetectorSettings::paper()
@@ -203,7 +302,7 @@ pub fn run(options: &EvalOptions) -> Result<()> {
             .with_context(|| name)?
             .fit_on_estimates(model_info.clone(), e.runs(&runs), e.fit.clone(), e.seconds, &|_, _, _| {})
             .with_context(|| name)?;
-        methods.push(Method { name, estimator, detector });
+        methods.push(Method { spec, detector });
     }
     timings.push(("residual_models", t.elapsed().as_secs_f64()));
 
@@ -219,13 +318,13 @@ pub fn run(options: &EvalOptions) -> Result<()> {
     let models = options.out.join("models");
     std::fs::create_dir_all(&models).with_context(|| format!("cannot create {}", models.display()))?;
     for m in &methods {
-        let path = models.join(format!("{}.vmodel", m.name));
+        let path = models.join(format!("{}.vmodel", m.name()));
         m.detector.save(&path).with_context(|| path.display().to_string())?;
     }
     if !options.quick {
         report.add_stealth(&stealth_envelopes(&dataset, options, &methods, &models)?);
     }
-    let fitted = [&estimators[0].fit, &estimators[1].fit];
+    let fitted = [&estimators[EstimatorId::Tr.index()].fit, &estimators[EstimatorId::Cnn.index()].fit];
     let figures = draw_figures(&options.out, &runs, fitted, &methods, &eval_runs, &scores, &info.joints)?;
     report.add_figures(&figures);
     report.write(&options.out)?;
@@ -254,7 +353,7 @@ fn stealth_envelopes(
     let kinematics = stealth::gp8(config.as_ref());
     let mut reports = Vec::new();
     for name in STEALTH_METHODS {
-        let Some(method) = methods.iter().find(|m| m.name == name) else { continue };
+        let Some(method) = methods.iter().find(|m| m.name() == name) else { continue };
         println!("the attacker who knows {name}: searching the silent envelope");
         let mut r = stealth::evaluate(&method.detector, name, &windows, Some(&kinematics))?;
         r.check_both_ways(&windows, &method.detector, &models.join(format!("{name}.vmodel")), &options.out)?;
@@ -298,7 +397,7 @@ fn fit_estimators(
     estimators.push(EvalEstimator {
         paper: Some((2.79, 2.09)),
         gain_method: "tr-phase",
-        ..tr("tr", "the paper's tensor regression", fit, None, MaskCleanup::NONE, seconds)
+        ..tr(EstimatorId::Tr.name(), "the paper's tensor regression", fit, None, MaskCleanup::NONE, seconds)
     });
 
     let t = Instant::now();
@@ -309,7 +408,7 @@ fn fit_estimators(
     estimators.push(EvalEstimator {
         paper: Some((6.19, 4.99)),
         gain_method: "cnn-phase-cusum",
-        ..tr("cnn", "the paper's CNN baseline", fit, None, MaskCleanup::NONE, seconds)
+        ..tr(EstimatorId::Cnn.name(), "the paper's CNN baseline", fit, None, MaskCleanup::NONE, seconds)
     });
 
     let t = Instant::now();
@@ -320,7 +419,7 @@ fn fit_estimators(
     estimators.push(EvalEstimator {
         gain_method: "tr-clean-phase-cusum",
         ..tr(
-            "tr-clean",
+            EstimatorId::TrClean.name(),
             "TR on masks cleaned by a 3-frame median, opening and closing",
             fit,
             Some(cleaned),
@@ -335,8 +434,10 @@ fn fit_estimators(
     timings.push(("tr3_cross_fit", seconds));
     estimators.push(EvalEstimator {
         gain_method: "tr3-phase",
-        ..tr("tr3", "TR with 3 bilinear terms", fit, None, MaskCleanup::NONE, seconds)
+        ..tr(EstimatorId::Tr3.name(), "TR with 3 bilinear terms", fit, None, MaskCleanup::NONE, seconds)
     });
+    let order: Vec<&str> = estimators.iter().map(|e| e.name).collect();
+    assert_eq!(order, EstimatorId::ALL.map(EstimatorId::name), "fitted in EstimatorId's order");
     Ok(estimators)
 }
 
@@ -397,19 +498,6 @@ fn replay_groups(runs: &[&Run]) -> Vec<(f64, Vec<usize>)> {
     groups
 }
 
-/// The methods `alarms.png` shows.
-const ALARM_FIGURE_METHODS: [&str; 9] = [
-    "vistr-gp",
-    "tr-iid",
-    "cnn-mvgp",
-    "cnn-iid",
-    "vistr-gp-cusum",
-    "tr-phase-cusum",
-    "cnn-phase-cusum",
-    "tr3-phase-cusum",
-    "tr3-phase-cusum-image",
-];
-
 fn draw_figures(
     out: &Path,
     runs: &[TrainingRun],
@@ -425,7 +513,7 @@ fn draw_figures(
     let tr_methods: Vec<(usize, &Method)> = methods
         .iter()
         .enumerate()
-        .filter(|(_, m)| ["vistr-gp", "tr-iid", "tr3-phase-cusum"].contains(&m.name))
+        .filter(|(_, m)| ["vistr-gp", "tr-iid", "tr3-phase-cusum"].contains(&m.name()))
         .collect();
     for (severity, members) in &groups {
         let k = members[0];
@@ -433,18 +521,17 @@ fn draw_figures(
         files.push(figures::residuals(out, eval_runs[k], &scores[k], &tr_methods, names, &name)?);
     }
     // The alarm figure: the paper's four and the main extensions (all are in report.md).
-    let shown: Vec<usize> = (0..methods.len()).filter(|&m| ALARM_FIGURE_METHODS.contains(&methods[m].name)).collect();
-    let method_names: Vec<&str> = shown.iter().map(|&m| methods[m].name).collect();
+    let shown: Vec<usize> = (0..methods.len()).filter(|&m| methods[m].spec.in_alarm_figure).collect();
+    let method_names: Vec<&str> = shown.iter().map(|&m| methods[m].name()).collect();
     // Per method and severity: the group's summary (alarm frequency on false data, delay from the deviation).
-    let summaries: Vec<Vec<vistr_detect::AttackSummary>> = shown
+    let summaries: Vec<Vec<vistr_eval::AttackSummary>> = shown
         .iter()
         .map(|&m| {
             groups
                 .iter()
                 .map(|(severity, ks)| {
-                    let tallies: Vec<&vistr_detect::RunTally> =
-                        ks.iter().map(|&k| &scores[k].methods[m].tally).collect();
-                    vistr_detect::AttackSummary::from_runs("replay", "constant", Some(*severity), &tallies)
+                    let tallies: Vec<&vistr_eval::RunTally> = ks.iter().map(|&k| &scores[k].methods[m].tally).collect();
+                    vistr_eval::AttackSummary::from_runs("replay", "constant", Some(*severity), &tallies)
                 })
                 .collect()
         })
@@ -461,7 +548,7 @@ fn draw_figures(
                 .zip(scores)
                 .filter(|(r, _)| RunClass::of(r) == RunClass::Holdout)
                 .map(|(_, s)| &s.methods[m].tally);
-            vistr_detect::false_alarm_rate(nominal).unwrap_or(0.0)
+            vistr_eval::false_alarm_rate(nominal).unwrap_or(0.0)
         })
         .collect();
     let severities: Vec<f64> = groups.iter().map(|g| g.0).collect();

@@ -6,8 +6,10 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split, model_file};
-use vistr_detect::metrics::{self, AttackGroup, estimate_errors_deg};
-use vistr_detect::{RunTally, TrainingRun, arl0_frames, attack_summaries, false_alarm_rate};
+use vistr_detect::TrainingRun;
+use vistr_detect::summary::estimate_errors_deg;
+use vistr_eval::metrics::{self, AttackGroup};
+use vistr_eval::{RunTally, arl0_frames, attack_summaries, false_alarm_rate};
 
 use super::score::RunScores;
 use super::{EvalEstimator, EvalOptions, Method, RunClass, cnn_settings};
@@ -102,9 +104,9 @@ impl Report {
             let gain: Vec<Option<f64>> = gain_sums.iter().map(|&(n, d)| (d > 0.0).then(|| n / d)).collect();
             let (n, d) = gain_sums.iter().fold((0.0, 0.0), |a, g| (a.0 + g.0, a.1 + g.1));
             method_values.insert(
-                method.name.to_string(),
+                method.name().to_string(),
                 json!({
-                    "estimator": estimators[method.estimator].name,
+                    "estimator": estimators[method.estimator()].name,
                     "image_channel": parts.image.as_ref().map(|c| c.describe()),
                     "residuals": parts.residuals.name(),
                     "nll": nll, "log_vol": log_vol, "nll_frames": tested,
@@ -159,7 +161,7 @@ impl Report {
             "estimators": estimator_values,
             "estimator_order": estimators.iter().map(|e| e.name).collect::<Vec<_>>(),
             "methods": method_values,
-            "method_order": methods.iter().map(|m| m.name).collect::<Vec<_>>(),
+            "method_order": methods.iter().map(|m| m.name()).collect::<Vec<_>>(),
             "timings_s": timings.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
         });
         let markdown = markdown(&json);

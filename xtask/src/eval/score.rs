@@ -4,7 +4,8 @@
 use anyhow::Result;
 use rayon::prelude::*;
 use vistr_data::{Mask, Run};
-use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, RunTally, StateEstimator, metrics};
+use vistr_detect::{Detector, Estimator, FrameInput, FrameReport, StateEstimator};
+use vistr_eval::{RunTally, metrics};
 
 use super::{EvalEstimator, Method};
 
@@ -101,7 +102,13 @@ fn score_run(
     // Each estimator's deployed model (from any of its methods).
     let deployed: Vec<&Estimator> = (0..estimators.len())
         .map(|e| {
-            &methods.iter().find(|m| m.estimator == e).expect("every estimator is evaluated").detector.parts().estimator
+            &methods
+                .iter()
+                .find(|m| m.estimator() == e)
+                .expect("every estimator is evaluated")
+                .detector
+                .parts()
+                .estimator
         })
         .collect();
     let mut masks = run.masks();
@@ -131,7 +138,7 @@ fn score_run(
                 .flatten()
                 .map(|truth| truth.frame(k).iter().zip(run.reported().frame(k)).map(|(a, b)| a - b).collect());
             for (m, method) in methods.iter().enumerate() {
-                let estimate = &estimates[method.estimator][i];
+                let estimate = &estimates[method.estimator()][i];
                 let report = if estimate.is_empty() {
                     streams[m].push(input)
                 } else {

@@ -2,7 +2,7 @@
 //!
 //! For a fitted detector: the largest false data on the reported angles
 //! that stays silent for 1, 10 and 100 cycles of the held-out nominal runs
-//! (`vistr_detect::stealth` has the definitions; docs/detector.md, "The
+//! (`vistr_eval::stealth` has the definitions; docs/detector.md, "The
 //! attacker who knows the detector", the design; docs/measurements/2026-12-17-eval-seed0.md
 //! the numbers), in degrees and at the
 //! tool (the simulator's GP8 forward kinematics on `truth.csv`). Then,
@@ -24,10 +24,10 @@ use anyhow::{Context, Result, anyhow, bail, ensure};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 use vistr_data::{Dataset, Run, RunKind, Split};
-use vistr_detect::stealth::{
+use vistr_detect::{Detector, FrameInput};
+use vistr_eval::stealth::{
     self, Envelope, Kinematics, Recording, SearchSettings, Shape, Silence, Silent, Spread, Stretch,
 };
-use vistr_detect::{Detector, FrameInput};
 use vistr_sim::{AttackSpec, InjectionProfile, RunKindSpec, RunSpec, SimConfig, Simulator};
 
 /// Stretch lengths (cycles) and how many stretches of each: enough for a

@@ -2,13 +2,9 @@
 //!
 //! The paper tests each frame's one-step statistic `g_t` on its own. A
 //! persistent shift of a fraction of the residual's spread is invisible
-//! frame by frame and obvious in sum. The multivariate EWMA (Lowry et al.,
-//! 1992) keeps `S_t = (1 − λ) S_{t−1} + λ u_t` of the standardized innovations
-//! `u_t = (r_t − m̂_t) / √Ω̂_t` (covariance `Σ` under normal operation) and
-//! tests `T²_t = (2 − λ)/λ · S_tᵀ Σ⁻¹ S_t`. For independent Gaussian
-//! innovations `T²_t` is `χ²_J` at stationarity, so a threshold means a
-//! per-frame false-alarm rate as for `g_t`; the calibrated threshold does not
-//! rely on that.
+//! frame by frame and obvious in sum. vistr's default accumulates the
+//! standardized innovations `u_t = (r_t − m̂_t) / √Ω̂_t` (covariance `Σ` under
+//! normal operation) in a multivariate CUSUM.
 //!
 //! The multivariate CUSUM (Crosier, 1988) keeps `S_t = 0` when
 //! `C_t = ‖S_{t−1} + u_t‖_Σ ≤ k` and `S_t = (S_{t−1} + u_t)(1 − k/C_t)`
@@ -16,10 +12,9 @@
 //! the reference `k` (in units of the innovation's spread) drain it, larger
 //! ones in a steady direction build it up.
 //!
-//! The windowed GLR (generalized likelihood ratio, Lai 1995) tests a mean
-//! shift that began at most `W` frames ago: `G_t = max_{1≤k≤W} k ū_kᵀ Σ⁻¹ ū_k`,
-//! `ū_k` the mean of the last `k` innovations. Each term is `χ²_J` in
-//! control; the maximum picks the onset that fits best. `O(W J²)` a frame.
+//! Two more accumulations were measured against it and are not the default
+//! (`docs/measurements/`): the multivariate EWMA ([`mewma`]) and the windowed
+//! GLR of a mean shift ([`glr`]), each in a module of its own.
 //!
 //! **Heavy tails.** Before either accumulates it, an innovation longer than
 //! `2√J` (Mahalanobis norm; `g_t > 4J`, a `χ²_J` probability of 5e-4 for
@@ -42,6 +37,9 @@
 //! covariance. `examples/arl_clip.rs` measures what the clip changes: next
 //! to nothing on Gaussian innovations, a longer in-control ARL on heavy-tailed
 //! ones.
+
+pub mod glr;
+pub mod mewma;
 
 use serde::{Deserialize, Serialize};
 
@@ -174,10 +172,8 @@ impl Accumulator {
                 (&self.state, 1.0)
             }
             Accumulation::Mewma { lambda } => {
-                for (s, x) in self.state.iter_mut().zip(e) {
-                    *s = (1.0 - lambda) * *s + lambda * clip * x;
-                }
-                (&self.state, (2.0 - lambda) / lambda)
+                let scale = mewma::update(&mut self.state, e, lambda, clip);
+                (&self.state, scale)
             }
             Accumulation::Cusum { k } => {
                 for (s, x) in self.state.iter_mut().zip(e) {
@@ -189,27 +185,9 @@ impl Accumulator {
                 (&self.state, 1.0)
             }
             Accumulation::Glr { window } => {
-                let slot = self.seen % window;
-                for (h, x) in self.history[slot * j..(slot + 1) * j].iter_mut().zip(e) {
-                    *h = clip * x;
-                }
-                self.seen += 1;
-                // Sums of the last k innovations, newest first; keep the best k.
-                let mut sum = vec![0.0; j];
-                let (mut best, mut best_k) = (f64::NEG_INFINITY, 1);
-                for k in 1..=self.seen.min(window) {
-                    let slot = (self.seen - k) % window;
-                    for (s, h) in sum.iter_mut().zip(&self.history[slot * j..(slot + 1) * j]) {
-                        *s += h;
-                    }
-                    // k ūᵀ Σ⁻¹ ū = (Σu)ᵀ Σ⁻¹ (Σu) / k.
-                    let g = quadratic(&sum, sigma_inverse) / k as f64;
-                    if g > best {
-                        (best, best_k) = (g, k);
-                        self.state.copy_from_slice(&sum);
-                    }
-                }
-                (&self.state, 1.0 / best_k as f64)
+                let ring = glr::Ring { history: &mut self.history, seen: &mut self.seen, window };
+                let scale = glr::update(ring, &mut self.state, e, clip, sigma_inverse);
+                (&self.state, scale)
             }
         };
         for (a, c) in contributions.iter_mut().enumerate().take(j) {
@@ -227,7 +205,7 @@ impl Accumulator {
 }
 
 /// `xᵀ A x` for `A` row-major.
-fn quadratic(x: &[f64], a: &[f64]) -> f64 {
+pub(crate) fn quadratic(x: &[f64], a: &[f64]) -> f64 {
     let j = x.len();
     (0..j).map(|r| x[r] * a[r * j..(r + 1) * j].iter().zip(x).map(|(s, y)| s * y).sum::<f64>()).sum()
 }

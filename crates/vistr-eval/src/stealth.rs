@@ -12,7 +12,7 @@
 //! nominal recording if it adds no alarm there: the frames of the stretch
 //! that alarm with `δ` added are a subset of those that alarm without it (a
 //! nominal false alarm is not the attacker's doing). Both streams are fresh
-//! [`DetectorStream`](crate::DetectorStream)s fed from the recording's first
+//! [`DetectorStream`](vistr_detect::DetectorStream)s fed from the recording's first
 //! frame, as `vistr detect` feeds a run; `δ` is zero before the stretch.
 //!
 //! **The envelope.** For a unit pattern (a [`Shape`]) and a stretch, `s*` is
@@ -49,12 +49,12 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vistr_data::Mask;
 
-use crate::accumulate::Accumulator;
-use crate::detector::Detector;
-use crate::error::{AttackProblem, DetectError, FitDataError, Result};
-use crate::estimator::StateEstimator;
-use crate::frame::{FrameInput, FrameReport};
-use crate::residuals::Residuals;
+use vistr_detect::Detector;
+use vistr_detect::Residuals;
+use vistr_detect::StateEstimator;
+use vistr_detect::accumulate::Accumulator;
+use vistr_detect::{AttackProblem, DetectError, FitDataError, Result};
+use vistr_detect::{FrameInput, FrameReport};
 
 /// The robot's forward kinematics: the tool's position (metres) at joint
 /// angles (radians, the detector's joint order).
@@ -210,7 +210,7 @@ impl Recording {
             detector.clone()
         } else {
             // The camera's checks read the pixels; their verdicts are in the stand-ins.
-            Detector::from_parts(crate::DetectorParts { camera: None, ..parts.clone() })?
+            Detector::from_parts(vistr_detect::DetectorParts { camera: None, ..parts.clone() })?
         };
         let mut recording = Self {
             id,
@@ -296,7 +296,7 @@ impl Recording {
     }
 
     /// Pushes frame `t` with `reported` angles.
-    fn push(&self, stream: &mut crate::DetectorStream, t: usize, reported: &[f64]) -> FrameReport {
+    fn push(&self, stream: &mut vistr_detect::DetectorStream, t: usize, reported: &[f64]) -> FrameReport {
         let input = FrameInput { mask: &self.masks[self.mask_of[t] as usize], reported, time_s: self.times[t] };
         stream.push_estimated(input, &self.estimates[t])
     }

@@ -29,7 +29,7 @@
 //!   other frames: a camera fault should not raise attack alarms, so both should be at most
 //!   the false-alarm rate;
 //! - **faults flagged**: the share of fault frames degraded with a camera reason
-//!   ([`crate::Degradation::is_camera`]), and the delay in frames from the fault's onset to
+//!   ([`vistr_detect::Degradation::is_camera`]), and the delay in frames from the fault's onset to
 //!   the first such frame. For dropped frames the fault frames are the first recorded frame
 //!   after each gap (the only frames that can show it).
 //!
@@ -37,7 +37,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::frame::FrameReport;
+use vistr_detect::FrameReport;
 
 /// The largest `|truth − reported|` (degrees, any joint) over the clean
 /// frames of `runs` that have a `truth.csv` (nominal runs, attack runs before
@@ -249,7 +249,7 @@ pub struct CameraTally {
 impl CameraTally {
     /// Adds the report of frame `frame`.
     pub fn add(&mut self, frame: u64, report: &FrameReport) {
-        use crate::Degradation as D;
+        use vistr_detect::Degradation as D;
         match &report.degraded {
             Some(D::EmptyMask | D::TrackerLost { .. }) => self.tracker_lost += 1,
             Some(D::Occluded { .. }) => self.occluded += 1,
@@ -358,7 +358,7 @@ impl FaultTally {
 
     /// Adds the report of frame `frame`.
     pub fn add(&mut self, frame: u64, report: &FrameReport) {
-        let camera = report.degraded.as_ref().is_some_and(crate::Degradation::is_camera);
+        let camera = report.degraded.as_ref().is_some_and(vistr_detect::Degradation::is_camera);
         if camera && frame >= self.onset {
             self.first_flag.get_or_insert(frame);
         }
@@ -492,22 +492,6 @@ pub fn attack_summaries(runs: &[&vistr_data::Run], tallies: &[&RunTally]) -> Vec
         .collect()
 }
 
-/// Per-joint RMSE and MAE in degrees of estimates (per run, frames x `j`,
-/// radians, paired with the run) against the runs' reported angles.
-pub fn estimate_errors_deg(runs: &[(&crate::TrainingRun, &[f64])], j: usize) -> (Vec<f64>, Vec<f64>) {
-    let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
-    for (run, estimate) in runs {
-        for (k, (a, e)) in run.reported.iter().zip(estimate.iter()).enumerate() {
-            let d = (a - e).to_degrees();
-            sq[k % j] += d * d;
-            abs[k % j] += d.abs();
-        }
-        count += run.frames();
-    }
-    let n = count.max(1) as f64;
-    (sq.iter().map(|s| (s / n).sqrt()).collect(), abs.iter().map(|a| a / n).collect())
-}
-
 /// The false-alarm rate over the clean frames of `runs`.
 pub fn false_alarm_rate<'a>(runs: impl IntoIterator<Item = &'a RunTally>) -> Option<f64> {
     rate(runs.into_iter().fold((0, 0), |acc, r| (acc.0 + r.clean.0, acc.1 + r.clean.1)))
@@ -533,7 +517,7 @@ mod tests {
             image_statistic: None,
             image_threshold: None,
             contributions: None,
-            degraded: degraded.then_some(crate::Degradation::EmptyMask),
+            degraded: degraded.then_some(vistr_detect::Degradation::EmptyMask),
             camera_shift: (0, 0),
             vision_lost: false,
         }
@@ -607,13 +591,13 @@ mod tests {
         vistr_data::Fault { kind, onset_frame: onset, end_frame: end, extra: Default::default() }
     }
 
-    fn with(degraded: Option<crate::Degradation>, alarm: bool) -> FrameReport {
+    fn with(degraded: Option<vistr_detect::Degradation>, alarm: bool) -> FrameReport {
         FrameReport { degraded, ..report(alarm, false) }
     }
 
     #[test]
     fn a_fault_tally_counts_flags_from_the_onset_and_alarms_inside_and_outside_the_fault() {
-        use crate::Degradation as D;
+        use vistr_detect::Degradation as D;
         // Fault on frames 10..20: frames 10 and 11 are still tested (one alarms), 12..20 are
         // occluded; frame 25 alarms outside the fault; frame 3 is a controller-side
         // degradation, which is not a camera flag.
@@ -638,7 +622,7 @@ mod tests {
 
     #[test]
     fn dropped_frames_are_flagged_on_the_frame_after_each_gap() {
-        use crate::Degradation as D;
+        use vistr_detect::Degradation as D;
         let gaps = vec![
             vistr_data::FrameGap { after_frame: 4, missing: 2 },
             vistr_data::FrameGap { after_frame: 9, missing: 1 },
@@ -662,7 +646,7 @@ mod tests {
 
     #[test]
     fn the_camera_status_names_re_registrations_refits_and_stretches_of_lost_vision() {
-        use crate::Degradation as D;
+        use vistr_detect::Degradation as D;
         assert_eq!(CameraTally::default().status(), "ok");
         let mut c = CameraTally::default();
         let moved = |seen| with(Some(D::CameraMoved { registered: (0, 0), seen }), false);

@@ -1,7 +1,7 @@
 //! The camera checks measured against the same detector without them
 //! (docs/detector.md, "Camera faults"):
 //!
-//! `cargo run --release -p vistr-detect --example camera_faults -- MODEL DATA`
+//! `cargo run --release -p vistr-eval --example camera_faults -- MODEL DATA`
 //!
 //! MODEL is a model file from `vistr fit`, DATA the dataset it was fitted on. Every run the
 //! model was not fitted on is streamed through the model as it is and through a copy without
@@ -10,8 +10,9 @@
 
 use rayon::prelude::*;
 use vistr_data::{Dataset, Run, RunKind};
-use vistr_detect::metrics::{self, AttackSummary};
-use vistr_detect::{Detector, DetectorParts, FrameInput, RunTally, attack_summaries, false_alarm_rate};
+use vistr_detect::{Detector, DetectorParts, FrameInput};
+use vistr_eval::metrics::{self, AttackSummary};
+use vistr_eval::{RunTally, attack_summaries, false_alarm_rate};
 
 fn tally(detector: &Detector, run: &Run, limit: Option<f64>) -> RunTally {
     let mut t = RunTally::of_run(run);

@@ -1,4 +1,4 @@
-//! The attacker who knows the detector (`vistr_detect::stealth`): the
+//! The attacker who knows the detector (`vistr_eval::stealth`): the
 //! largest silent scale found is silent through a real stream and 1.2 times
 //! it is caught; the worst direction is cheaper than every joint axis; a
 //! larger threshold lets more false data through; and on the simulator's
@@ -6,15 +6,13 @@
 //! held-out run's index, reproduces that run's masks byte for byte and is
 //! silent at `s*` and caught at 1.2 `s*` when streamed as `vistr detect` does.
 
-mod common;
-
 use std::path::Path;
 
 use vistr_data::{Dataset, Mask, Run};
-use vistr_detect::stealth::{
+use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualSettings, TrainingRun};
+use vistr_eval::stealth::{
     self, Recording, SearchSettings, Shape, Silence, Stretch, offset_cost, quadratic_form, worst_direction,
 };
-use vistr_detect::{Accumulation, Detector, DetectorSettings, FrameInput, ModelInfo, ResidualSettings, TrainingRun};
 use vistr_tr::SyntheticArm;
 
 const JOINTS: usize = 3;
@@ -22,17 +20,32 @@ const CYCLE: usize = 80;
 /// Cycles of the synthetic recording.
 const CYCLES: usize = 4;
 
+/// A three-joint synthetic cell with masks of `height` x `width`, at 30 fps.
+fn synthetic_cell(height: usize, width: usize) -> ModelInfo {
+    ModelInfo { robot: "synthetic".into(), joints: vec!["a".into(), "b".into(), "c".into()], fps: 30.0, height, width }
+}
+
+/// Runs `0..n` of `arm`, one cycle each, as nominal fit runs.
+fn nominal_runs(arm: &SyntheticArm, n: usize) -> Vec<TrainingRun> {
+    (0..n)
+        .map(|k| {
+            let (masks, reported) = arm.run(k);
+            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+        })
+        .collect()
+}
+
 fn arm() -> SyntheticArm {
     SyntheticArm { height: 48, width: 64, joints: JOINTS, cycle_length: CYCLE, seed: 4 }
 }
 
 fn detector(residuals: ResidualSettings, accumulation: Accumulation) -> Detector {
-    let runs = common::nominal_runs(&arm(), 8);
+    let runs = nominal_runs(&arm(), 8);
     let base = if residuals.name() == "phase" { DetectorSettings::default() } else { DetectorSettings::paper() };
     // The synthetic arm has no static base for the camera checks to watch
     // (they would call most frames occluded).
     let settings = DetectorSettings { residuals, accumulation, alpha: 0.02, camera: None, ..base };
-    settings.fit(common::synthetic_cell(48, 64), &runs, &|_, _, _| {}).expect("the detector fits")
+    settings.fit(synthetic_cell(48, 64), &runs, &|_, _, _| {}).expect("the detector fits")
 }
 
 /// New cycles of the arm (runs 20..24), back to back, with the masks of
@@ -216,10 +229,10 @@ fn added_alarms(detector: &Detector, s: &Stretch, delta_deg: &[f64]) -> usize {
 fn the_camera_checks_withdrawals_are_replayed_and_the_real_detector_agrees() {
     // The camera checks call an empty mask a fault, and the stream then
     // withdraws the evidence of the frames before it: the search must too.
-    let runs = common::nominal_runs(&arm(), 8);
+    let runs = nominal_runs(&arm(), 8);
     let settings = DetectorSettings { alpha: 0.02, ..DetectorSettings::default() };
     assert!(settings.camera.is_some());
-    let d = settings.fit(common::synthetic_cell(48, 64), &runs, &|_, _, _| {}).unwrap();
+    let d = settings.fit(synthetic_cell(48, 64), &runs, &|_, _, _| {}).unwrap();
     let rec = recording_with(&d, &DROPOUTS);
     assert!(rec.withdrawals() >= 3, "{} withdrawals", rec.withdrawals());
     assert_eq!(rec.exact_frames(), rec.len(), "{:?}", rec.departure());
