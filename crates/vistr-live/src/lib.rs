@@ -1,0 +1,5 @@
+//! Live detection beside running robot cells.
+//!
+//! | concept | module |
+//! | --- | --- |
+#![forbid(unsafe_code)]
