@@ -93,6 +93,20 @@ pub enum Degradation {
     },
     /// The residual model cannot score this phase (should not happen).
     PastHorizon,
+    /// No controller reading close enough in time to pair with the mask (a live feed:
+    /// the encoder stream stalled or lags the camera by more than the allowed skew).
+    EncoderStale {
+        /// Seconds from the latest reading before the mask, if any.
+        before_s: Option<f64>,
+        /// Seconds to the earliest reading after it, if any.
+        after_s: Option<f64>,
+    },
+    /// The mask's image could not be read (a live feed: a file that never became a valid
+    /// PNG); the stream saw an empty mask in its place.
+    MaskUnreadable {
+        /// What the decoder said.
+        reason: String,
+    },
 }
 
 impl Degradation {
@@ -110,13 +124,18 @@ impl Degradation {
             Self::BadTimestamp { .. } => "bad_timestamp",
             Self::TimestampGap { .. } => "timestamp_gap",
             Self::PastHorizon => "past_horizon",
+            Self::EncoderStale { .. } => "encoder_stale",
+            Self::MaskUnreadable { .. } => "mask_unreadable",
         }
     }
 
     /// Whether the camera's side caused it (the mask, its size, the frame timing), not the
     /// controller's stream or the residual model.
     pub fn is_camera(&self) -> bool {
-        !matches!(self, Self::AngleCount { .. } | Self::NonFiniteAngle { .. } | Self::PastHorizon)
+        !matches!(
+            self,
+            Self::AngleCount { .. } | Self::NonFiniteAngle { .. } | Self::PastHorizon | Self::EncoderStale { .. }
+        )
     }
 }
 
@@ -154,6 +173,16 @@ impl fmt::Display for Degradation {
             }
             Self::TimestampGap { missing } => write!(f, "{missing} frames are missing before this one"),
             Self::PastHorizon => write!(f, "the phase is past the residual model's horizon"),
+            Self::EncoderStale { before_s, after_s } => {
+                let skew = |s: &Option<f64>| s.map_or("none".to_string(), |s| format!("{s:.3} s"));
+                write!(
+                    f,
+                    "no controller reading close enough: the nearest before is {}, after {}",
+                    skew(before_s),
+                    skew(after_s)
+                )
+            }
+            Self::MaskUnreadable { reason } => write!(f, "the mask cannot be read: {reason}"),
         }
     }
 }

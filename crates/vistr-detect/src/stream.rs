@@ -158,7 +158,19 @@ impl DetectorStream {
 
     /// Tests one frame.
     pub fn push(&mut self, input: FrameInput<'_>) -> FrameReport {
-        self.push_with(input, |estimator, mask, out| estimator.estimate_into(mask, out).is_ok())
+        self.push_with(input, None, |estimator, mask, out| estimator.estimate_into(mask, out).is_ok())
+    }
+
+    /// Reports a frame that cannot be tested for a reason found before the stream: a live
+    /// feed's mask without a controller reading close enough ([`Degradation::EncoderStale`]),
+    /// or an unreadable image ([`Degradation::MaskUnreadable`], with an empty `mask` in its
+    /// place). The mask still goes through the camera checks and the phase tracker, as any
+    /// degraded frame's does, so the stream's state is the one it would have had; nothing is
+    /// tested and no alarm is raised. An earlier reason the stream finds itself (a timestamp
+    /// going back, a camera fault) is reported instead.
+    pub fn push_degraded(&mut self, mask: &Mask, time_s: f64, reason: Degradation) -> FrameReport {
+        let input = FrameInput { mask, reported: &[], time_s };
+        self.push_with(input, Some(reason), |estimator, mask, out| estimator.estimate_into(mask, out).is_ok())
     }
 
     /// Tests one frame whose vision estimate (radians, `J` values) was
@@ -171,7 +183,7 @@ impl DetectorStream {
     /// With the `shared-estimates` feature.
     #[cfg(feature = "shared-estimates")]
     pub fn push_estimated(&mut self, input: FrameInput<'_>, estimate: &[f64]) -> FrameReport {
-        self.push_with(input, |_, _, out| {
+        self.push_with(input, None, |_, _, out| {
             let fits = estimate.len() == out.len();
             if fits {
                 out.copy_from_slice(estimate);
@@ -183,6 +195,7 @@ impl DetectorStream {
     fn push_with(
         &mut self,
         input: FrameInput<'_>,
+        given: Option<Degradation>,
         estimate_into: impl FnOnce(&Estimator, &Mask, &mut [f64]) -> bool,
     ) -> FrameReport {
         // A handle, so that the state can change while the parts are read.
@@ -193,6 +206,10 @@ impl DetectorStream {
 
         // Validate: the timestamp, the mask's size (once), the camera's view.
         let mut degraded = self.check_time(parts, input.time_s);
+        // A reason from before the stream comes after the stream's own timing verdict.
+        if let Some(reason) = given {
+            degraded.get_or_insert(reason);
+        }
         let expected = (parts.info.height, parts.info.width);
         let got = (input.mask.height(), input.mask.width());
         let fits = got == expected;

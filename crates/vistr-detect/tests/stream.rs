@@ -229,3 +229,38 @@ fn a_model_file_of_an_older_version_is_refused_with_the_version_to_refit_with() 
     assert!(message.contains(&format!("reads version {}", vistr_detect::MODEL_VERSION)), "{message}");
     assert!(message.contains("refit it with this build"), "{message}");
 }
+
+#[test]
+fn a_frame_degraded_before_the_stream_is_not_tested_and_leaves_the_state_as_a_degraded_frame_does() {
+    let detector = detector(ThresholdRule::Calibrated);
+    let (masks, angles) = recording(&[2, 3]);
+    // Frame 30 without a controller reading, against frame 30 with a NaN angle: neither is
+    // tested, and the stream goes on identically after both.
+    let mut given = detector.stream();
+    let mut nan = detector.stream();
+    let stale = vistr_detect::Degradation::EncoderStale { before_s: Some(0.05), after_s: None };
+    for t in 0..masks.len() {
+        let (a, b) = if t == 30 {
+            let reported = [f64::NAN, 0.0, 0.0];
+            let time_s = t as f64 / 30.0;
+            let a = given.push_degraded(&masks[t], time_s, stale.clone());
+            let b = nan.push(FrameInput { mask: &masks[t], reported: &reported, time_s });
+            assert_eq!(a.degraded.as_ref().map(|d| d.tag()), Some("encoder_stale"));
+            assert!(a.statistic.is_none() && !a.alarm);
+            assert!(!a.degraded.as_ref().unwrap().is_camera());
+            assert_eq!((a.cycle, a.phase, &a.estimate), (b.cycle, b.phase, &b.estimate));
+            (a, b)
+        } else {
+            (given.push(input(&masks, &angles, t)), nan.push(input(&masks, &angles, t)))
+        };
+        if t != 30 {
+            assert_eq!(a, b, "frame {t}");
+        }
+    }
+    // An unreadable image: an empty mask in its place, reported with the decoder's reason.
+    let mut stream = detector.stream();
+    let unreadable = vistr_detect::Degradation::MaskUnreadable { reason: "truncated PNG".into() };
+    let report = stream.push_degraded(&Mask::new(48, 64), 0.0, unreadable);
+    assert_eq!(report.degraded.as_ref().map(|d| d.tag()), Some("mask_unreadable"));
+    assert!(report.degraded.unwrap().to_string().contains("truncated PNG"));
+}

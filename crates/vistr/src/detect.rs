@@ -11,6 +11,7 @@ use tempfile::NamedTempFile;
 use vistr_data::{CacheLocation, Dataset, Run, RunKind};
 use vistr_detect::{Detector, FrameInput};
 use vistr_eval::{RunTally, arl0_frames, attack_summaries, false_alarm_rate, metrics};
+use vistr_live::{ReportColumns, RowOrigin};
 
 use crate::fit::{bar, open_dataset};
 
@@ -77,7 +78,7 @@ fn join_parts(detector: &Detector, parts: &[&NamedTempFile], out: impl Write) ->
     let mut out = std::io::BufWriter::new(out);
     {
         let mut header = csv::Writer::from_writer(&mut out);
-        header.write_record(columns(detector))?;
+        header.write_record(ReportColumns::of(detector, false).header())?;
         header.flush()?;
     }
     for part in parts {
@@ -130,35 +131,6 @@ fn select_runs<'a>(detector: &Detector, dataset: &'a Dataset, run_ids: &[String]
         .collect()
 }
 
-/// The CSV's columns.
-fn columns(detector: &Detector) -> Vec<String> {
-    let mut h: Vec<String> = [
-        "run",
-        "frame",
-        "time_s",
-        "cycle",
-        "phase",
-        "statistic",
-        "threshold",
-        "alarm",
-        "degraded",
-        "degraded_reason",
-        "top_joint",
-        "camera_dx",
-        "camera_dy",
-        "vision_lost",
-    ]
-    .map(String::from)
-    .to_vec();
-    if detector.parts().image.is_some() {
-        h.extend(["image_statistic".to_string(), "image_threshold".to_string()]);
-    }
-    for prefix in ["residual_deg", "estimate_deg", "predicted_deg", "predictive_sd_deg"] {
-        h.extend(detector.info().joints.iter().map(|name| format!("{prefix}_{name}")));
-    }
-    h
-}
-
 /// Streams one run, writing its rows (without the header) to a part file in `folder`.
 fn stream_run(
     detector: &Detector,
@@ -172,11 +144,10 @@ fn stream_run(
         .tempfile_in(folder)
         .with_context(|| format!("cannot write in {}", folder.display()))?;
     let written = || part.path().display().to_string();
+    let columns = ReportColumns::of(detector, false);
     let mut rows = csv::Writer::from_writer(std::io::BufWriter::new(part.reopen().with_context(written)?));
     let mut tally = RunTally::of_run(run);
     let mut stream = detector.stream();
-    let names = &detector.info().joints;
-    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.6}"));
     let mut record: Vec<String> = Vec::new();
     for (k, mask) in run.masks().enumerate() {
         let mask = mask?;
@@ -184,32 +155,7 @@ fn stream_run(
         let report = stream.push(FrameInput { mask: &mask, reported: run.reported().frame(k), time_s });
         let deviating = metrics::is_false_data(run, k, deviation_deg);
         tally.add(k as u64, &report, deviating);
-        record.clear();
-        record.extend([
-            run.id().to_string(),
-            k.to_string(),
-            format!("{time_s:.6}"),
-            report.cycle.to_string(),
-            report.phase.to_string(),
-            opt(report.statistic),
-            format!("{:.6}", report.threshold),
-            u8::from(report.alarm).to_string(),
-            u8::from(report.degraded.is_some()).to_string(),
-            report.degraded.as_ref().map_or("", |d| d.tag()).to_string(),
-            report.top_joint().map_or("", |t| names[t].as_str()).to_string(),
-            report.camera_shift.0.to_string(),
-            report.camera_shift.1.to_string(),
-            u8::from(report.vision_lost).to_string(),
-        ]);
-        if let Some(threshold) = report.image_threshold {
-            record.extend([opt(report.image_statistic), format!("{threshold:.6}")]);
-        }
-        for values in [&report.residual, &report.estimate, &report.predictive_mean, &report.predictive_sd] {
-            match values {
-                Some(v) => record.extend(v.iter().map(|x| format!("{:.6}", x.to_degrees()))),
-                None => record.extend(std::iter::repeat_n(String::new(), names.len())),
-            }
-        }
+        columns.record(RowOrigin { cell: None, run: run.id(), frame: k as u64, time_s }, &report, &mut record);
         rows.write_record(&record).with_context(written)?;
         progress.inc(1);
     }

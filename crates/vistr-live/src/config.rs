@@ -1,0 +1,315 @@
+//! What `vistr watch` runs: per cell, its id, model file, feed and checkpoint file, from
+//! command-line flags for one cell or from a TOML or JSON file for many.
+//!
+//! ```toml
+//! out = "reports.csv"          # every cell's rows, with a `cell` column
+//!
+//! [[cell]]
+//! id = "press-3"
+//! model = "models/press-3.vmodel"
+//! feed = "dir:/srv/tracker/press-3/run-0042"
+//! checkpoint = "state/press-3.ckpt"
+//! angle_unit = "deg"           # of the feed's readings: deg (default) or rad
+//! max_skew_s = 0.0333          # default: one frame period of the model
+//! ```
+//!
+//! Relative paths are relative to the file's folder. Unknown keys are refused, so a
+//! misspelt setting is not silently ignored.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use vistr_data::AngleUnit;
+
+/// Where a cell's frames come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FeedSpec {
+    /// `dir:RUN_DIR`: a run folder a tracker writes, frame by frame.
+    Dir(PathBuf),
+}
+
+impl FeedSpec {
+    /// Parses `dir:PATH`; a relative path is taken relative to `base`.
+    ///
+    /// # Errors
+    /// A feed of another kind, or an empty path.
+    pub fn parse(text: &str, base: &Path) -> Result<Self, String> {
+        match text.split_once(':') {
+            Some(("dir", path)) if !path.is_empty() => Ok(Self::Dir(base.join(path))),
+            Some(("dir", _)) => Err("`dir:` needs a folder, as in dir:/srv/tracker/run-0042".into()),
+            _ => Err(format!("`{text}` is not a feed this version reads; feeds are dir:RUN_DIR")),
+        }
+    }
+}
+
+impl std::fmt::Display for FeedSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Dir(path) => write!(f, "dir:{}", path.display()),
+        }
+    }
+}
+
+/// One cell to watch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellConfig {
+    /// The cell's id, the report's `cell` column.
+    pub id: String,
+    /// Its fitted detector.
+    pub model: PathBuf,
+    /// Its frames.
+    pub feed: FeedSpec,
+    /// Where its stream's state is kept, so that a restart resumes it.
+    pub checkpoint: PathBuf,
+    /// The unit of the feed's angles.
+    pub angle_unit: AngleUnit,
+    /// The largest gap between a mask's time and a reading paired with it; `None` for one
+    /// frame period of the model.
+    pub max_skew_s: Option<f64>,
+}
+
+/// Everything `vistr watch` runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WatchConfig {
+    /// The report CSV (`-` for standard output).
+    pub out: PathBuf,
+    /// The cells.
+    pub cells: Vec<CellConfig>,
+}
+
+/// A config file that cannot be used.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("{path}: cannot be read: {message}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
+    /// It is not valid TOML or JSON of the expected shape.
+    #[error("{path}: {message}")]
+    Syntax {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message, with the line.
+        message: String,
+    },
+    /// A field has a value that cannot be used.
+    #[error("{path}: cell {cell}: {field}: {reason}")]
+    Field {
+        /// The file.
+        path: PathBuf,
+        /// The cell's id (or its position, when the id is the problem).
+        cell: String,
+        /// The field.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// There is no cell.
+    #[error("{path}: no [[cell]]: give at least one cell to watch")]
+    NoCell {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    out: PathBuf,
+    #[serde(rename = "cell")]
+    cells: Vec<FileCell>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileCell {
+    id: String,
+    model: PathBuf,
+    feed: String,
+    checkpoint: PathBuf,
+    #[serde(default)]
+    angle_unit: Option<String>,
+    #[serde(default)]
+    max_skew_s: Option<f64>,
+}
+
+/// Parses `deg` or `rad`.
+///
+/// # Errors
+/// Any other spelling.
+pub fn parse_angle_unit(text: &str) -> Result<AngleUnit, String> {
+    match text {
+        "deg" => Ok(AngleUnit::Deg),
+        "rad" => Ok(AngleUnit::Rad),
+        other => Err(format!("`{other}`: the angle unit is deg or rad")),
+    }
+}
+
+/// Checks a skew: finite and positive.
+///
+/// # Errors
+/// Any other value.
+pub fn check_skew(max_skew_s: f64) -> Result<f64, String> {
+    if max_skew_s.is_finite() && max_skew_s > 0.0 {
+        Ok(max_skew_s)
+    } else {
+        Err(format!("{max_skew_s}: must be a positive number of seconds"))
+    }
+}
+
+impl WatchConfig {
+    /// Reads a config file: JSON when its name ends in `.json`, TOML otherwise.
+    ///
+    /// # Errors
+    /// A file that cannot be read or parsed, an unknown key, a bad feed, unit or skew, two
+    /// cells with one id or one checkpoint file, or no cell.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Read { path: path.to_path_buf(), message: e.to_string() })?;
+        let syntax = |message: String| ConfigError::Syntax { path: path.to_path_buf(), message };
+        let file: FileConfig = if path.extension().is_some_and(|e| e == "json") {
+            serde_json::from_str(&text).map_err(|e| syntax(e.to_string()))?
+        } else {
+            toml::from_str(&text).map_err(|e| syntax(e.to_string().trim_end().to_string()))?
+        };
+        let base = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if file.cells.is_empty() {
+            return Err(ConfigError::NoCell { path: path.to_path_buf() });
+        }
+        let mut cells = Vec::with_capacity(file.cells.len());
+        for (k, cell) in file.cells.into_iter().enumerate() {
+            let field = |cell: &str, field, reason| ConfigError::Field {
+                path: path.to_path_buf(),
+                cell: cell.to_string(),
+                field,
+                reason,
+            };
+            if cell.id.is_empty() {
+                return Err(field(&format!("#{}", k + 1), "id", "must not be empty".into()));
+            }
+            let feed = FeedSpec::parse(&cell.feed, base).map_err(|r| field(&cell.id, "feed", r))?;
+            let angle_unit = match &cell.angle_unit {
+                Some(text) => parse_angle_unit(text).map_err(|r| field(&cell.id, "angle_unit", r))?,
+                None => AngleUnit::Deg,
+            };
+            let max_skew_s =
+                cell.max_skew_s.map(check_skew).transpose().map_err(|r| field(&cell.id, "max_skew_s", r))?;
+            cells.push(CellConfig {
+                id: cell.id,
+                model: base.join(cell.model),
+                feed,
+                checkpoint: base.join(cell.checkpoint),
+                angle_unit,
+                max_skew_s,
+            });
+        }
+        let config = Self { out: if file.out == Path::new("-") { file.out } else { base.join(file.out) }, cells };
+        config.check().map_err(|(cell, field, reason)| ConfigError::Field {
+            path: path.to_path_buf(),
+            cell,
+            field,
+            reason,
+        })?;
+        Ok(config)
+    }
+
+    /// Checks what concerns several cells: ids and checkpoint files are each one cell's.
+    ///
+    /// # Errors
+    /// The second cell with a repeated id or checkpoint: (its id, the field, why).
+    pub fn check(&self) -> Result<(), (String, &'static str, String)> {
+        for (k, cell) in self.cells.iter().enumerate() {
+            for earlier in &self.cells[..k] {
+                if earlier.id == cell.id {
+                    return Err((cell.id.clone(), "id", "another cell has this id".into()));
+                }
+                if earlier.checkpoint == cell.checkpoint {
+                    let reason = format!("{} is also cell {}'s checkpoint", cell.checkpoint.display(), earlier.id);
+                    return Err((cell.id.clone(), "checkpoint", reason));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    const TWO_CELLS: &str = r#"
+out = "reports.csv"
+
+[[cell]]
+id = "a"
+model = "models/a.vmodel"
+feed = "dir:runs/a"
+checkpoint = "state/a.ckpt"
+
+[[cell]]
+id = "b"
+model = "/abs/b.vmodel"
+feed = "dir:/srv/b"
+checkpoint = "state/b.ckpt"
+angle_unit = "rad"
+max_skew_s = 0.01
+"#;
+
+    #[test]
+    fn a_toml_file_gives_its_cells_with_paths_relative_to_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = WatchConfig::load(&write(dir.path(), "watch.toml", TWO_CELLS)).unwrap();
+        assert_eq!(config.out, dir.path().join("reports.csv"));
+        let [a, b] = &config.cells[..] else { panic!("two cells") };
+        assert_eq!(a.model, dir.path().join("models/a.vmodel"));
+        assert_eq!(a.feed, FeedSpec::Dir(dir.path().join("runs/a")));
+        assert_eq!((a.angle_unit, a.max_skew_s), (AngleUnit::Deg, None));
+        assert_eq!(b.model, PathBuf::from("/abs/b.vmodel"));
+        assert_eq!((b.angle_unit, b.max_skew_s), (AngleUnit::Rad, Some(0.01)));
+    }
+
+    #[test]
+    fn the_same_config_in_json_reads_the_same() {
+        let dir = tempfile::tempdir().unwrap();
+        let json = r#"{"out": "reports.csv", "cell": [
+            {"id": "a", "model": "models/a.vmodel", "feed": "dir:runs/a", "checkpoint": "state/a.ckpt"},
+            {"id": "b", "model": "/abs/b.vmodel", "feed": "dir:/srv/b", "checkpoint": "state/b.ckpt",
+             "angle_unit": "rad", "max_skew_s": 0.01}]}"#;
+        let from_json = WatchConfig::load(&write(dir.path(), "watch.json", json)).unwrap();
+        assert_eq!(from_json, WatchConfig::load(&write(dir.path(), "watch.toml", TWO_CELLS)).unwrap());
+    }
+
+    #[test]
+    fn bad_files_are_refused_naming_the_file_cell_and_field() {
+        let dir = tempfile::tempdir().unwrap();
+        let refused = |name: &str, text: &str| WatchConfig::load(&write(dir.path(), name, text)).unwrap_err();
+        let message = refused("typo.toml", &TWO_CELLS.replace("max_skew_s", "max_skew")).to_string();
+        assert!(message.contains("typo.toml") && message.contains("max_skew"), "{message}");
+        let feed = refused("feed.toml", &TWO_CELLS.replace("dir:/srv/b", "kafka:b"));
+        assert!(matches!(&feed, ConfigError::Field { cell, field: "feed", .. } if cell == "b"), "{feed}");
+        let unit = refused("unit.toml", &TWO_CELLS.replace("\"rad\"", "\"grad\""));
+        assert!(matches!(&unit, ConfigError::Field { field: "angle_unit", .. }), "{unit}");
+        let skew = refused("skew.toml", &TWO_CELLS.replace("0.01", "-1.0"));
+        assert!(matches!(&skew, ConfigError::Field { field: "max_skew_s", .. }), "{skew}");
+        let twice = refused("twice.toml", &TWO_CELLS.replace("id = \"b\"", "id = \"a\""));
+        assert!(matches!(&twice, ConfigError::Field { field: "id", .. }), "{twice}");
+        let shared = refused("shared.toml", &TWO_CELLS.replace("state/b.ckpt", "state/a.ckpt"));
+        assert!(matches!(&shared, ConfigError::Field { field: "checkpoint", .. }), "{shared}");
+        let none = refused("none.toml", "out = \"r.csv\"\ncell = []\n");
+        assert!(matches!(none, ConfigError::NoCell { .. }), "{none}");
+        let missing = WatchConfig::load(&dir.path().join("absent.toml")).unwrap_err();
+        assert!(matches!(missing, ConfigError::Read { .. }), "{missing}");
+        let syntax = refused("syntax.toml", "out = \n");
+        assert!(matches!(syntax, ConfigError::Syntax { .. }), "{syntax}");
+    }
+}
