@@ -2,4 +2,9 @@
 //!
 //! | concept | module |
 //! | --- | --- |
+//! | pairing each mask with the reported angles at its capture time | [`pairing`] |
 #![forbid(unsafe_code)]
+
+pub mod pairing;
+
+pub use pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome, ReadingRefusal};
