@@ -3,11 +3,14 @@
 //! | concept | module |
 //! | --- | --- |
 //! | what `vistr watch` runs: cells, models, feeds, checkpoints | [`config`] |
+//! | pairing each mask with the reported angles at its capture time | [`pairing`] |
 //! | one report row per frame, as `vistr detect` and `vistr watch` write it | [`report`] |
 #![forbid(unsafe_code)]
 
 pub mod config;
+pub mod pairing;
 pub mod report;
 
 pub use config::{CellConfig, ConfigError, FeedSpec, WatchConfig};
+pub use pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome, ReadingRefusal};
 pub use report::{ReportColumns, ReportWriter, RowOrigin};
