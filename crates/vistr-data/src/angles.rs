@@ -94,43 +94,16 @@ pub fn parse_angle_csv(
             suppressed += 1;
         }
     };
-    let csv_error = |line: u64, column: Option<&str>, message: String| DataError::Csv {
-        path: path.to_path_buf(),
-        line,
-        column: column.map(str::to_string),
-        message,
-    };
 
     let mut reader =
         csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(input);
     let mut records = reader.records();
-    let expected_header: Vec<String> =
-        ["frame", "time_s"].iter().map(|s| s.to_string()).chain(joints.iter().cloned()).collect();
     match records.next() {
-        None => return Err(vec![csv_error(1, None, "empty file: expected the header row".into())]),
-        Some(Err(e)) => return Err(vec![csv_error(1, None, e.to_string())]),
+        None => return Err(vec![csv_error(path, 1, None, "empty file: expected the header row".into())]),
+        Some(Err(e)) => return Err(vec![csv_error(path, 1, None, e.to_string())]),
         Some(Ok(header)) => {
             let found: Vec<&str> = header.iter().collect();
-            if found.len() != expected_header.len() {
-                return Err(vec![csv_error(
-                    1,
-                    None,
-                    format!(
-                        "header has {} joint columns, the manifest lists {} joints ({}); header: {}",
-                        found.len().saturating_sub(2),
-                        joints.len(),
-                        joints.join(","),
-                        found.join(",")
-                    ),
-                )]);
-            }
-            if found != expected_header {
-                return Err(vec![csv_error(
-                    1,
-                    None,
-                    format!("header must be `{}`, found `{}`", expected_header.join(","), found.join(",")),
-                )]);
-            }
+            check_angle_header(path, &found, joints).map_err(|e| vec![e])?;
         }
     }
 
@@ -141,79 +114,185 @@ pub fn parse_angle_csv(
             Ok(record) => record,
             Err(e) => {
                 let line = e.position().map_or(0, |p| p.line());
-                push(&mut errors, csv_error(line, None, e.to_string()));
+                push(&mut errors, csv_error(path, line, None, e.to_string()));
                 continue;
             }
         };
         let line = record.position().map_or(0, |p| p.line());
-        if record.len() != expected_header.len() {
-            push(
-                &mut errors,
-                csv_error(
-                    line,
-                    None,
-                    format!(
-                        "{} fields, expected {} (frame, time_s and {} joints)",
-                        record.len(),
-                        expected_header.len(),
-                        joints.len()
-                    ),
-                ),
-            );
-            continue;
-        }
-        let expected_frame = times.len();
-        match record[0].parse::<u64>() {
-            Ok(frame) if frame == expected_frame as u64 => {}
-            Ok(frame) => {
-                push(
-                    &mut errors,
-                    csv_error(
-                        line,
-                        Some("frame"),
-                        format!(
-                            "frame {frame} where frame {expected_frame} was expected (frames count from 0 without gaps)"
-                        ),
-                    ),
-                );
+        let fields: Vec<&str> = record.iter().collect();
+        match parse_angle_row(path, line, &fields, joints, times.len() as u64, to_radians) {
+            Ok(row) => {
+                times.push(row.time_s);
+                data.extend(row.angles);
+            }
+            Err(AngleRowError::Fields(error)) => push(&mut errors, error),
+            Err(AngleRowError::Frame(error)) => {
+                push(&mut errors, error);
                 // Stop: every later row would repeat the same complaint.
                 break;
             }
-            Err(_) => {
-                push(&mut errors, csv_error(line, Some("frame"), format!("`{}` is not a frame number", &record[0])));
-                break;
-            }
-        }
-        let mut parse_cell = |index: usize, errors: &mut Vec<DataError>| -> f64 {
-            let column = &expected_header[index];
-            match record[index].parse::<f64>() {
-                Ok(x) if x.is_finite() => x,
-                Ok(x) => {
-                    push(errors, csv_error(line, Some(column), format!("{x} is not a finite number")));
-                    f64::NAN
+            Err(AngleRowError::Cells(cell_errors)) => {
+                for error in cell_errors {
+                    push(&mut errors, error);
                 }
-                Err(_) => {
-                    push(errors, csv_error(line, Some(column), format!("`{}` is not a number", &record[index])));
-                    f64::NAN
-                }
+                // The row still counts, so the frames after it are numbered right.
+                times.push(f64::NAN);
+                data.extend(std::iter::repeat_n(f64::NAN, joints.len()));
             }
-        };
-        times.push(parse_cell(1, &mut errors));
-        for index in 2..expected_header.len() {
-            let value = parse_cell(index, &mut errors);
-            data.push(value * to_radians);
         }
     }
     if suppressed > 0 {
-        errors.push(csv_error(0, None, format!("... and {suppressed} more errors in this file")));
+        errors.push(csv_error(path, 0, None, format!("... and {suppressed} more errors in this file")));
     }
     if !errors.is_empty() {
         return Err(errors);
     }
     if times.is_empty() {
-        return Err(vec![csv_error(2, None, "no frames: the file holds only its header".into())]);
+        return Err(vec![csv_error(path, 2, None, "no frames: the file holds only its header".into())]);
     }
     Ok(AngleStream { times, angles: Angles::from_rows(joints.len(), data) })
+}
+
+/// A [`DataError::Csv`] at `line` (and `column`) of `path`.
+fn csv_error(path: &Path, line: u64, column: Option<&str>, message: String) -> DataError {
+    DataError::Csv { path: path.to_path_buf(), line, column: column.map(str::to_string), message }
+}
+
+/// Checks the header row (line 1) of an angle CSV: `frame,time_s,<joints...>`,
+/// the fields already split and trimmed.
+///
+/// # Errors
+/// A [`DataError::Csv`] at line 1 when the joint count or a name differs.
+pub fn check_angle_header(path: &Path, fields: &[&str], joints: &[String]) -> Result<(), DataError> {
+    let expected: Vec<&str> = ["frame", "time_s"].into_iter().chain(joints.iter().map(String::as_str)).collect();
+    if fields.len() != expected.len() {
+        return Err(csv_error(
+            path,
+            1,
+            None,
+            format!(
+                "header has {} joint columns, the manifest lists {} joints ({}); header: {}",
+                fields.len().saturating_sub(2),
+                joints.len(),
+                joints.join(","),
+                fields.join(",")
+            ),
+        ));
+    }
+    if fields != expected {
+        return Err(csv_error(
+            path,
+            1,
+            None,
+            format!("header must be `{}`, found `{}`", expected.join(","), fields.join(",")),
+        ));
+    }
+    Ok(())
+}
+
+/// One data row of an angle CSV, parsed by [`parse_angle_row`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct AngleRow {
+    /// The `frame` column.
+    pub frame: u64,
+    /// The `time_s` column.
+    pub time_s: f64,
+    /// The joint columns, converted to radians.
+    pub angles: Vec<f64>,
+}
+
+/// Why [`parse_angle_row`] refused a row; every error names the file and line.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum AngleRowError {
+    /// The row does not have `2 + J` fields.
+    Fields(DataError),
+    /// The `frame` column is not a number, or not the frame expected.
+    Frame(DataError),
+    /// The frame is the one expected, but these cells are not finite numbers.
+    Cells(Vec<DataError>),
+}
+
+impl AngleRowError {
+    /// The errors, in column order.
+    pub fn into_errors(self) -> Vec<DataError> {
+        match self {
+            Self::Fields(error) | Self::Frame(error) => vec![error],
+            Self::Cells(errors) => errors,
+        }
+    }
+}
+
+/// Parses one data row of an angle CSV (`frame,time_s,<joints...>`, the
+/// fields already split and trimmed) at `line` of `path`, expecting frame
+/// `expected_frame` and converting angles with `to_radians`: the checks of
+/// [`parse_angle_csv`], one row at a time, for readers that follow a file as
+/// it grows.
+///
+/// # Errors
+/// The field count, then the frame number, then every cell that is not a
+/// finite number, as [`AngleRowError`] says.
+pub fn parse_angle_row(
+    path: &Path,
+    line: u64,
+    fields: &[&str],
+    joints: &[String],
+    expected_frame: u64,
+    to_radians: f64,
+) -> Result<AngleRow, AngleRowError> {
+    if fields.len() != joints.len() + 2 {
+        return Err(AngleRowError::Fields(csv_error(
+            path,
+            line,
+            None,
+            format!(
+                "{} fields, expected {} (frame, time_s and {} joints)",
+                fields.len(),
+                joints.len() + 2,
+                joints.len()
+            ),
+        )));
+    }
+    let frame = match fields[0].parse::<u64>() {
+        Ok(frame) if frame == expected_frame => frame,
+        Ok(frame) => {
+            return Err(AngleRowError::Frame(csv_error(
+                path,
+                line,
+                Some("frame"),
+                format!("frame {frame} where frame {expected_frame} was expected (frames count from 0 without gaps)"),
+            )));
+        }
+        Err(_) => {
+            return Err(AngleRowError::Frame(csv_error(
+                path,
+                line,
+                Some("frame"),
+                format!("`{}` is not a frame number", fields[0]),
+            )));
+        }
+    };
+    let mut errors = Vec::new();
+    let mut cell = |index: usize| -> f64 {
+        let column = if index == 1 { "time_s" } else { joints[index - 2].as_str() };
+        match fields[index].parse::<f64>() {
+            Ok(x) if x.is_finite() => x,
+            Ok(x) => {
+                errors.push(csv_error(path, line, Some(column), format!("{x} is not a finite number")));
+                f64::NAN
+            }
+            Err(_) => {
+                errors.push(csv_error(path, line, Some(column), format!("`{}` is not a number", fields[index])));
+                f64::NAN
+            }
+        }
+    };
+    let time_s = cell(1);
+    let angles: Vec<f64> = (2..fields.len()).map(|index| cell(index) * to_radians).collect();
+    if !errors.is_empty() {
+        return Err(AngleRowError::Cells(errors));
+    }
+    Ok(AngleRow { frame, time_s, angles })
 }
 
 /// Formats one CSV row; angles are given in radians and written in `unit`.
@@ -305,6 +384,25 @@ mod tests {
     fn every_error_is_reported_not_only_the_first() {
         let errors = parse("frame,time_s,s,l\n0,0,x,2\n1,0,1,y\n").unwrap_err();
         assert_eq!(errors.len(), 2);
+    }
+
+    #[test]
+    fn one_row_at_a_time_says_which_check_failed() {
+        let path = Path::new("e.csv");
+        let row = |fields: &[&str], expected| parse_angle_row(path, 7, fields, &joints(), expected, 2.0);
+        assert_eq!(
+            row(&["3", "0.1", "1", "-2"], 3).unwrap(),
+            AngleRow { frame: 3, time_s: 0.1, angles: vec![2.0, -4.0] }
+        );
+        assert!(matches!(row(&["3", "0.1", "1"], 3), Err(AngleRowError::Fields(_))));
+        assert!(matches!(row(&["4", "0.1", "1", "2"], 3), Err(AngleRowError::Frame(_))));
+        let Err(AngleRowError::Cells(errors)) = row(&["3", "t", "1", "NaN"], 3) else { panic!() };
+        let messages: Vec<String> = errors.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            messages,
+            ["e.csv:7: column `time_s`: `t` is not a number", "e.csv:7: column `l`: NaN is not a finite number"]
+        );
+        assert!(check_angle_header(path, &["frame", "time_s", "s", "l"], &joints()).is_ok());
     }
 
     #[test]

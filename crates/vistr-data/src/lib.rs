@@ -18,7 +18,9 @@ mod png_io;
 mod stream;
 mod writer;
 
-pub use angles::{AngleStream, Angles, parse_angle_csv, read_angle_csv};
+pub use angles::{
+    AngleRow, AngleRowError, AngleStream, Angles, check_angle_header, parse_angle_csv, parse_angle_row, read_angle_csv,
+};
 pub use cache::{CacheLocation, CacheState};
 pub use cleanup::{EvenMedianWindow, MaskCleaner, MaskCleanup};
 pub use dataset::{Dataset, OpenOptions, Run};
