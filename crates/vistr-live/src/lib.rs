@@ -3,14 +3,17 @@
 //! | concept | module |
 //! | --- | --- |
 //! | what `vistr watch` runs: cells, models, feeds, checkpoints | [`config`] |
+//! | following a run folder as a tracker writes it (`dir:RUN_DIR`) | [`follow`] |
 //! | pairing each mask with the reported angles at its capture time | [`pairing`] |
 //! | one report row per frame, as `vistr detect` and `vistr watch` write it | [`report`] |
 #![forbid(unsafe_code)]
 
 pub mod config;
+pub mod follow;
 pub mod pairing;
 pub mod report;
 
 pub use config::{CellConfig, ConfigError, FeedSpec, WatchConfig};
+pub use follow::{DirCell, DirFeed, END_FILE, Event, FollowError, FollowSettings, MaskProblem, Position, RefusedLine};
 pub use pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome, ReadingRefusal};
 pub use report::{ReportColumns, ReportWriter, RowOrigin};
