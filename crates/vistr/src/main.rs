@@ -14,6 +14,7 @@ mod detect;
 mod fit;
 mod inspect;
 mod simulate;
+mod watch;
 
 #[derive(Parser)]
 #[command(name = "vistr", version, about = "Vision-based cyberattack detection for robot arms (ViSTR-GP)")]
@@ -34,6 +35,40 @@ enum Command {
     Detect(DetectArgs),
     /// Print what a model file holds.
     Inspect(InspectArgs),
+    /// Run fitted detectors on live feeds: one CSV row per frame as it is decided,
+    /// checkpointed, resumed after a restart; SIGINT or SIGTERM stops it gracefully.
+    Watch(WatchArgs),
+}
+
+#[derive(Args)]
+struct WatchArgs {
+    /// Many cells from a config file (TOML, or JSON when it ends in .json; docs/live.md).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew"])]
+    config: Option<PathBuf>,
+    /// One cell's model file (`vistr fit --out`).
+    #[arg(long, value_name = "MODEL", required_unless_present = "config")]
+    model: Option<PathBuf>,
+    /// Its feed: dir:RUN_DIR, a run folder a tracker writes frame by frame.
+    #[arg(long, value_name = "FEED", required_unless_present = "config")]
+    feed: Option<String>,
+    /// The report CSV, appended to (a restart goes on in it), or - for standard output.
+    #[arg(long, value_name = "FILE.csv", required_unless_present = "config")]
+    out: Option<PathBuf>,
+    /// Where the cell's state is kept: resumed from when it exists.
+    #[arg(long, value_name = "FILE", required_unless_present = "config")]
+    checkpoint: Option<PathBuf>,
+    /// The cell's id in the report.
+    #[arg(long, value_name = "ID", default_value = "cell")]
+    cell: String,
+    /// The unit of the feed's angles: deg or rad.
+    #[arg(long, value_name = "UNIT", default_value = "deg")]
+    angle_unit: String,
+    /// The largest gap (seconds) between a mask and a reading paired with it [default: one frame period].
+    #[arg(long, value_name = "SECONDS")]
+    max_skew: Option<f64>,
+    /// How long a mask that does not decode is retried once the next frame is complete.
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
+    grace: f64,
 }
 
 #[derive(Args)]
@@ -241,6 +276,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Watch(args) => watch::run(args),
         Command::Check(args) => check::run(&args.data, args.cache.location()),
         Command::Simulate(args) => {
             let source = match (args.config, args.preset) {
