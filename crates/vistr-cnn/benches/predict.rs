@@ -5,7 +5,7 @@
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use vistr_cnn::CnnSettings;
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 /// A disc of foreground at a position that follows `t`, with two "angles".
 fn frame(t: usize) -> (Mask, Vec<f64>) {
@@ -15,11 +15,11 @@ fn frame(t: usize) -> (Mask, Vec<f64>) {
 }
 
 fn bench_predict(c: &mut Criterion) {
-    let frames: Vec<(Mask, Vec<f64>)> = (0..64).map(frame).collect();
+    let (masks, angles): (Vec<Mask>, Vec<Vec<f64>>) = (0..64).map(frame).unzip();
+    let angles = Angles::from_frames(2, angles.iter().map(Vec::as_slice));
     // Inference costs the same whatever the weights: a short training will do.
     let settings = CnnSettings { max_epochs: 1, frame_stride: 1, ..CnnSettings::for_width(640) };
-    let model = settings.check().unwrap().fit(frames.iter().cloned(), 2, |_| {}).expect("training");
-    let masks: Vec<Mask> = frames.into_iter().map(|(m, _)| m).collect();
+    let model = settings.check().unwrap().fit(masks.iter().cloned(), &angles, |_| {}).expect("training");
     let mut group = c.benchmark_group("cnn_predict");
     group.bench_function(BenchmarkId::new("one_frame", "480x640"), |b| {
         b.iter(|| model.predict(black_box(&masks[0])).expect("predict"))

@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use vistr_cnn::CnnSettings;
-use vistr_data::{CacheLocation, Dataset, Mask, OpenOptions};
+use vistr_data::{Angles, CacheLocation, Dataset, Mask, OpenOptions};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -32,12 +32,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map_err(|errors| format!("{data}: {} problem(s), first: {}", errors.len(), errors[0]))?;
     let joints = dataset.info().joint_count();
     let mut train = Vec::new();
-    let mut test: Vec<(Vec<Mask>, Vec<f64>)> = Vec::new();
+    let mut train_angles = Angles::from_rows(joints, Vec::new());
+    let mut test: Vec<(Vec<Mask>, Angles)> = Vec::new();
     for (k, run) in dataset.fit_runs().enumerate() {
         let masks = run.masks().collect::<Result<Vec<_>, _>>()?;
-        let angles = run.reported().as_slice().to_vec();
+        let angles = run.reported().clone();
         if k % 2 == 0 {
-            train.extend(masks.into_iter().zip(angles.chunks(joints).map(<[f64]>::to_vec)));
+            train.extend(masks);
+            train_angles.append(&angles);
         } else {
             test.push((masks, angles));
         }
@@ -52,12 +54,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let settings = CnnSettings { downsample, frame_stride, max_epochs, ..CnnSettings::default() };
         let started = Instant::now();
         let mut epochs = 0;
-        let model = settings.check()?.fit(train.iter().cloned(), joints, |_| epochs += 1)?;
+        let model = settings.check()?.fit(train.iter().cloned(), &train_angles, |_| epochs += 1)?;
         let trained = started.elapsed().as_secs_f64();
         let (mut sq, mut abs, mut n) = (0.0, 0.0, 0usize);
         let started = Instant::now();
         for (masks, angles) in &test {
-            for (row, truth) in model.predict_batch(masks)?.iter().zip(angles.chunks(joints)) {
+            for (row, truth) in model.predict_batch(masks)?.rows().zip(angles.rows()) {
                 for (e, a) in row.iter().zip(truth) {
                     let d = (e - a).to_degrees();
                     sq += d * d;

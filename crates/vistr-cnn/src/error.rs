@@ -31,7 +31,7 @@ pub enum CnnError {
         /// The first frame's width.
         first_width: usize,
     },
-    /// A training frame whose angles are not `joints` finite values.
+    /// A training frame whose angles are not all finite.
     #[error("invalid training data: frame {frame}: expected {joints} finite angles, got {angles:?}")]
     FrameAngles {
         /// The frame (0-based, before `frame_stride` is applied).
@@ -40,6 +40,14 @@ pub enum CnnError {
         joints: usize,
         /// The angles given.
         angles: Vec<f64>,
+    },
+    /// Another number of training masks than of frames of angles.
+    #[error("invalid training data: {masks} masks but {frames} frames of angles")]
+    FrameCount {
+        /// The number of masks.
+        masks: usize,
+        /// The number of frames of angles.
+        frames: usize,
     },
     /// No training frames at all.
     #[error("invalid training data: no training frames")]

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use crate::error::{CnnError, Result, StoredModelError};
 use crate::input::{downsample, input_size};
@@ -176,17 +176,17 @@ impl CnnModel {
     /// # Errors
     /// A mask of another size than the training masks.
     pub fn predict(&self, mask: &Mask) -> Result<Vec<f64>> {
-        Ok(self.predict_batch(std::slice::from_ref(mask))?.swap_remove(0))
+        Ok(self.predict_batch(std::slice::from_ref(mask))?.into_vec())
     }
 
-    /// The joint angles seen in each mask, run as batches.
+    /// The joint angles seen in each mask (one frame a mask), run as batches.
     ///
     /// # Errors
     /// A mask of another size than the training masks.
-    pub fn predict_batch(&self, masks: &[Mask]) -> Result<Vec<Vec<f64>>> {
+    pub fn predict_batch(&self, masks: &[Mask]) -> Result<Angles> {
         let (height, width) = self.stored.mask_size;
         let (in_h, in_w) = input_size(height, width, self.stored.downsample);
-        let mut out = Vec::with_capacity(masks.len());
+        let mut out = Angles::from_rows(self.stored.joints, Vec::with_capacity(masks.len() * self.stored.joints));
         let mut cell = Vec::new();
         for chunk in masks.chunks(256) {
             let mut input = Vec::with_capacity(chunk.len() * in_h * in_w);
@@ -206,7 +206,7 @@ impl CnnModel {
             for row in self.network.forward(&x)?.to_vec2::<f32>()? {
                 let mut angles: Vec<f64> = row.into_iter().map(f64::from).collect();
                 self.stored.standardizer.invert(&mut angles);
-                out.push(angles);
+                out.push_frame(&angles);
             }
         }
         Ok(out)

@@ -6,7 +6,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use crate::error::{CnnError, Result};
 use crate::input::{downsample, input_size};
@@ -102,36 +102,53 @@ impl CheckedCnnSettings {
         &self.0
     }
 
-    /// Trains on `(mask, angles)` frames (angles in any unit, `joints` each),
-    /// calling `on_epoch` after every epoch. The returned model holds the
+    /// Trains on masks and their angles (one frame of `angles` a mask, any
+    /// unit), calling `on_epoch` after every epoch. The masks are read one at
+    /// a time, so they may stream from disk. The returned model holds the
     /// weights of the epoch with the lowest validation loss.
     ///
     /// # Errors
-    /// Masks of different sizes ([`CnnError::FrameSize`]), angle rows of the
-    /// wrong length or non-finite ([`CnnError::FrameAngles`]), no frames or
-    /// too few for a split ([`CnnError::NoFrames`], [`CnnError::TooFewFrames`]),
-    /// or a diverging loss.
-    pub fn fit<I>(&self, frames: I, joints: usize, mut on_epoch: impl FnMut(&EpochReport)) -> Result<CnnModel>
+    /// Masks of different sizes ([`CnnError::FrameSize`]), non-finite angles
+    /// ([`CnnError::FrameAngles`]), another number of masks than of frames
+    /// ([`CnnError::FrameCount`]), no frames or too few for a split
+    /// ([`CnnError::NoFrames`], [`CnnError::TooFewFrames`]), or a diverging
+    /// loss.
+    pub fn fit<I>(&self, masks: I, angles: &Angles, mut on_epoch: impl FnMut(&EpochReport)) -> Result<CnnModel>
     where
-        I: IntoIterator<Item = (Mask, Vec<f64>)>,
+        I: IntoIterator<Item = Mask>,
     {
         let settings = &self.0;
+        let joints = angles.joints();
         let mut size = None;
         let mut inputs: Vec<f32> = Vec::new();
         let mut targets: Vec<f64> = Vec::new();
         let mut cell = Vec::new();
-        for (index, (mask, angles)) in frames.into_iter().enumerate().step_by(settings.frame_stride) {
+        let mut masks = masks.into_iter();
+        let mut count = 0;
+        for (index, mask) in masks.by_ref().enumerate() {
+            count = index + 1;
+            if index >= angles.frames() {
+                break;
+            }
+            if !index.is_multiple_of(settings.frame_stride) {
+                continue;
+            }
             let (height, width) = (mask.height(), mask.width());
             let (first_height, first_width) = *size.get_or_insert((height, width));
             if (first_height, first_width) != (height, width) {
                 return Err(CnnError::FrameSize { frame: index, height, width, first_height, first_width });
             }
-            if angles.len() != joints || angles.iter().any(|a| !a.is_finite()) {
-                return Err(CnnError::FrameAngles { frame: index, joints, angles });
+            let frame = angles.frame(index);
+            if frame.iter().any(|a| !a.is_finite()) {
+                return Err(CnnError::FrameAngles { frame: index, joints, angles: frame.to_vec() });
             }
             downsample(&mask, settings.downsample, &mut cell);
             inputs.extend_from_slice(&cell);
-            targets.extend_from_slice(&angles);
+            targets.extend_from_slice(frame);
+        }
+        let count = count + masks.count();
+        if count != angles.frames() {
+            return Err(CnnError::FrameCount { masks: count, frames: angles.frames() });
         }
         let Some((height, width)) = size else {
             return Err(CnnError::NoFrames);

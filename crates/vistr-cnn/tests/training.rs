@@ -2,7 +2,7 @@
 //! survives a save and a load.
 
 use vistr_cnn::{CnnError, CnnModel, CnnSettings};
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use std::sync::OnceLock;
 
@@ -25,15 +25,27 @@ fn settings() -> CnnSettings {
     }
 }
 
+/// Masks and their angles.
+fn frames(positions: impl Iterator<Item = usize>) -> (Vec<Mask>, Angles) {
+    let (masks, angles): (Vec<Mask>, Vec<Vec<f64>>) = positions.map(frame).unzip();
+    (masks, Angles::from_frames(2, angles.iter().map(Vec::as_slice)))
+}
+
 /// Even positions train; odd positions are never seen.
-fn training_frames() -> impl Iterator<Item = (Mask, Vec<f64>)> {
-    (0..32).step_by(2).cycle().take(80).map(frame)
+fn training_frames() -> (Vec<Mask>, Angles) {
+    frames((0..32).step_by(2).cycle().take(80))
+}
+
+/// Trains with `settings` on [`training_frames`].
+fn fit(settings: &CnnSettings) -> CnnModel {
+    let (masks, angles) = training_frames();
+    settings.check().unwrap().fit(masks, &angles, |_| {}).unwrap()
 }
 
 /// Candle's CPU convolutions are slow to train: train once per test binary.
 fn train() -> &'static CnnModel {
     static MODEL: OnceLock<CnnModel> = OnceLock::new();
-    MODEL.get_or_init(|| settings().check().unwrap().fit(training_frames(), 2, |_| {}).unwrap())
+    MODEL.get_or_init(|| fit(&settings()))
 }
 
 #[test]
@@ -44,7 +56,7 @@ fn learns_a_learnable_map_and_generalises_to_unseen_positions() {
     let unseen: Vec<usize> = (1..31).step_by(2).collect();
     let masks: Vec<Mask> = unseen.iter().map(|&x| frame(x).0).collect();
     let predictions = model.predict_batch(&masks).unwrap();
-    let rmse = (unseen.iter().zip(&predictions).map(|(&x, p)| (p[0] - x as f64).powi(2)).sum::<f64>()
+    let rmse = (unseen.iter().zip(predictions.rows()).map(|(&x, p)| (p[0] - x as f64).powi(2)).sum::<f64>()
         / unseen.len() as f64)
         .sqrt();
     // The positions span 0..30: a constant guess has an RMSE of about 9.
@@ -54,11 +66,10 @@ fn learns_a_learnable_map_and_generalises_to_unseen_positions() {
 #[test]
 fn same_seed_same_model() {
     let short = CnnSettings { max_epochs: 2, ..settings() };
-    let a = short.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
-    let b = short.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
+    let (a, b) = (fit(&short), fit(&short));
     let mask = frame(7).0;
     assert_eq!(a.predict(&mask).unwrap(), b.predict(&mask).unwrap());
-    let other = CnnSettings { seed: 1, ..short }.check().unwrap().fit(training_frames(), 2, |_| {}).unwrap();
+    let other = fit(&CnnSettings { seed: 1, ..short });
     assert_ne!(a.predict(&mask).unwrap(), other.predict(&mask).unwrap());
 }
 
@@ -97,19 +108,29 @@ fn bad_settings_are_refused_before_any_data_with_their_values() {
 #[test]
 fn bad_input_is_refused_with_a_reason() {
     let checked = settings().check().unwrap();
-    let error = checked.fit((0..8).map(frame), 3, |_| {}).unwrap_err();
-    assert!(matches!(&error, CnnError::FrameAngles { frame: 0, joints: 3, angles } if angles.len() == 2), "{error}");
-    assert!(error.to_string().contains("expected 3 finite angles"), "{error}");
-    let mixed = (0..8).map(|x| if x == 5 { (Mask::new(8, 41), vec![0.0, 0.0]) } else { frame(x) });
-    let error = checked.fit(mixed, 2, |_| {}).unwrap_err();
+    let (masks, angles) = frames(0..8);
+    let mut nan = angles.clone().into_vec();
+    nan[7] = f64::NAN;
+    let error = checked.fit(masks.clone(), &Angles::from_rows(2, nan), |_| {}).unwrap_err();
+    assert!(matches!(&error, CnnError::FrameAngles { frame: 3, joints: 2, angles } if angles[1].is_nan()), "{error}");
+    assert!(error.to_string().contains("expected 2 finite angles"), "{error}");
+    let error = checked.fit(masks[..7].to_vec(), &angles, |_| {}).unwrap_err();
+    assert!(matches!(error, CnnError::FrameCount { masks: 7, frames: 8 }), "{error}");
+    assert_eq!(error.to_string(), "invalid training data: 7 masks but 8 frames of angles");
+    let error = checked.fit(masks.iter().cloned().chain(masks.clone()), &angles, |_| {}).unwrap_err();
+    assert!(matches!(error, CnnError::FrameCount { masks: 16, frames: 8 }), "{error}");
+    let mut mixed = masks.clone();
+    mixed[5] = Mask::new(8, 41);
+    let error = checked.fit(mixed, &angles, |_| {}).unwrap_err();
     assert!(
         matches!(error, CnnError::FrameSize { frame: 5, height: 8, width: 41, first_height: 8, first_width: 40 }),
         "{error}"
     );
-    let error = checked.fit(std::iter::empty(), 2, |_| {}).unwrap_err();
+    let error = checked.fit(std::iter::empty(), &Angles::from_rows(2, Vec::new()), |_| {}).unwrap_err();
     assert!(matches!(error, CnnError::NoFrames), "{error}");
     assert!(error.to_string().contains("no training frames"), "{error}");
-    let error = checked.fit((0..2).map(frame), 2, |_| {}).unwrap_err();
+    let (masks, angles) = frames(0..2);
+    let error = checked.fit(masks, &angles, |_| {}).unwrap_err();
     assert!(matches!(error, CnnError::TooFewFrames { frames: 2, .. }), "{error}");
     let model = train();
     let error = model.predict(&Mask::new(8, 41)).unwrap_err();

@@ -28,9 +28,47 @@ impl Angles {
         Self { joints, data }
     }
 
+    /// A table from frames of `joints` angles each, in order.
+    ///
+    /// # Panics
+    /// If `joints == 0` or a frame does not have `joints` angles.
+    #[track_caller]
+    pub fn from_frames<'a>(joints: usize, frames: impl IntoIterator<Item = &'a [f64]>) -> Self {
+        let mut angles = Self::from_rows(joints, Vec::new());
+        for frame in frames {
+            angles.push_frame(frame);
+        }
+        angles
+    }
+
+    /// Appends one frame.
+    ///
+    /// # Panics
+    /// If `frame.len() != joints()`.
+    #[track_caller]
+    pub fn push_frame(&mut self, frame: &[f64]) {
+        assert_eq!(frame.len(), self.joints, "a frame of {} angles in a table of {} joints", frame.len(), self.joints);
+        self.data.extend_from_slice(frame);
+    }
+
+    /// Appends the frames of `other`, in order.
+    ///
+    /// # Panics
+    /// If `other` has another number of joints.
+    #[track_caller]
+    pub fn append(&mut self, other: &Angles) {
+        assert_eq!(other.joints, self.joints, "a table of {} joints appended to one of {}", other.joints, self.joints);
+        self.data.extend_from_slice(&other.data);
+    }
+
     /// Number of frames.
     pub fn frames(&self) -> usize {
         self.data.len() / self.joints
+    }
+
+    /// Whether the table has no frames.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
     }
 
     /// Number of joints `J`.
@@ -47,9 +85,19 @@ impl Angles {
         &self.data[k * self.joints..(k + 1) * self.joints]
     }
 
+    /// The frames in order, each a slice of `joints()` angles.
+    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.data.chunks_exact(self.joints)
+    }
+
     /// All angles, frame after frame.
     pub fn as_slice(&self) -> &[f64] {
         &self.data
+    }
+
+    /// All angles, frame after frame, as an owned vector.
+    pub fn into_vec(self) -> Vec<f64> {
+        self.data
     }
 
     /// The angle of one joint across all frames.
@@ -245,6 +293,34 @@ mod tests {
 
     fn first_message(text: &str) -> String {
         parse(text).unwrap_err()[0].to_string()
+    }
+
+    #[test]
+    fn frames_build_and_read_back_a_table() {
+        let mut angles = Angles::from_frames(2, [&[1.0, 2.0][..], &[3.0, 4.0]]);
+        assert!(!angles.is_empty());
+        angles.append(&Angles::from_rows(2, vec![5.0, 6.0]));
+        assert_eq!((angles.frames(), angles.joints()), (3, 2));
+        assert_eq!(angles.frame(1), &[3.0, 4.0]);
+        assert_eq!(angles.rows().collect::<Vec<_>>(), vec![&[1.0, 2.0][..], &[3.0, 4.0], &[5.0, 6.0]]);
+        assert_eq!(angles.joint(1).collect::<Vec<_>>(), vec![2.0, 4.0, 6.0]);
+        assert_eq!(angles, Angles::from_rows(2, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+        assert_eq!(angles.into_vec(), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        let empty = Angles::from_frames(3, std::iter::empty());
+        assert!(empty.is_empty());
+        assert_eq!((empty.frames(), empty.rows().count()), (0, 0));
+    }
+
+    #[test]
+    #[should_panic(expected = "a frame of 3 angles in a table of 2 joints")]
+    fn a_frame_of_the_wrong_length_is_refused() {
+        Angles::from_rows(2, vec![0.0; 4]).push_frame(&[0.0; 3]);
+    }
+
+    #[test]
+    #[should_panic(expected = "a table of 3 joints appended to one of 2")]
+    fn a_table_of_other_joints_is_not_appended() {
+        Angles::from_rows(2, vec![0.0; 4]).append(&Angles::from_rows(3, vec![0.0; 3]));
     }
 
     #[test]

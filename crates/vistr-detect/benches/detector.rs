@@ -42,7 +42,7 @@ fn bench_stream(c: &mut Criterion) {
                 let mut stream = detector.stream();
                 let mut alarms = 0usize;
                 for (t, mask) in masks.iter().enumerate() {
-                    let reported = &angles[t * j..(t + 1) * j];
+                    let reported = angles.frame(t);
                     let report = stream.push(FrameInput { mask, reported, time_s: t as f64 / 30.0 });
                     alarms += usize::from(report.alarm);
                 }

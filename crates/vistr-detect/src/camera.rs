@@ -29,7 +29,7 @@ use crate::frame::Degradation;
 
 /// For the phase-indexed model: the runs whose phases were tracked with each frame's
 /// phase, the tracked cycles' frames, and the number of phases.
-pub type PhasedRuns<'a> = (&'a [(&'a TrainingRun, &'a [f64])], &'a [Vec<usize>], usize);
+pub type PhasedRuns<'a> = (&'a [(&'a TrainingRun, &'a vistr_data::Angles)], &'a [Vec<usize>], usize);
 
 /// How the camera's nominal view is fitted, and how far a frame may stray from it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

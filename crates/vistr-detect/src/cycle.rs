@@ -19,6 +19,7 @@
 //! the tracker needs `O((L + δ) J)` memory whatever the stream's length.
 
 use serde::{Deserialize, Serialize};
+use vistr_data::Angles;
 
 use crate::error::{FitDataError, Result};
 
@@ -36,20 +37,21 @@ pub struct CycleModel {
 }
 
 impl CycleModel {
-    /// Fits the template to per-run estimates (each `frames x joints`,
-    /// row-major), one nominal cycle per run.
+    /// Fits the template to per-run estimates, one nominal cycle per run.
     ///
     /// # Errors
-    /// Fewer than two runs, or runs too short for a template.
-    pub fn fit(estimates: &[&[f64]], joints: usize) -> Result<Self> {
-        if joints == 0 {
-            return Err(FitDataError::TooFew { what: "joints of the cycle template", need: 1, got: 0 }.into());
-        }
+    /// Fewer than two runs, runs of different numbers of joints, or runs too
+    /// short for a template.
+    pub fn fit(estimates: &[&Angles]) -> Result<Self> {
         if estimates.len() < 2 {
             let got = estimates.len();
             return Err(FitDataError::TooFew { what: "cycles for the cycle template", need: 2, got }.into());
         }
-        let lengths: Vec<usize> = estimates.iter().map(|e| e.len() / joints).collect();
+        let joints = estimates[0].joints();
+        if estimates.iter().any(|e| e.joints() != joints) {
+            return Err(FitDataError::Ragged { what: "the cycle template" }.into());
+        }
+        let lengths: Vec<usize> = estimates.iter().map(|e| e.frames()).collect();
         let (shortest, longest) = (*lengths.iter().min().unwrap_or(&0), *lengths.iter().max().unwrap_or(&0));
         if shortest < 12 {
             let what = "frames of the shortest fit cycle (to find cycle boundaries)";
@@ -62,14 +64,14 @@ impl CycleModel {
         let search = ((0.02 * nominal_length as f64).round() as usize).max(2).max(longest - shortest).min(shortest / 4);
         let mut template = vec![0.0; template_length * joints];
         for (e, &n) in estimates.iter().zip(&lengths) {
-            let tail = &e[(n - template_length) * joints..n * joints];
+            let tail = &e.as_slice()[(n - template_length) * joints..n * joints];
             for (t, x) in template.iter_mut().zip(tail) {
                 *t += x / estimates.len() as f64;
             }
         }
         let mut variance = vec![0.0; joints];
         for (e, &n) in estimates.iter().zip(&lengths) {
-            let tail = &e[(n - template_length) * joints..n * joints];
+            let tail = &e.as_slice()[(n - template_length) * joints..n * joints];
             for (k, (x, t)) in tail.iter().zip(&template).enumerate() {
                 variance[k % joints] += (x - t).powi(2) / (estimates.len() * template_length) as f64;
             }
@@ -191,21 +193,23 @@ mod tests {
 
     #[test]
     fn the_template_is_the_mean_end_of_the_cycles() {
-        let (a, b) = (cycle(100), cycle(104));
-        let m = CycleModel::fit(&[&a, &b], 1).unwrap();
+        let (a, b) = (Angles::from_rows(1, cycle(100)), Angles::from_rows(1, cycle(104)));
+        let m = CycleModel::fit(&[&a, &b]).unwrap();
         assert_eq!(m.nominal_length, 102);
         assert_eq!(m.template_length(), 20);
         assert!(m.search >= 4);
         assert!((m.template[19] - 0.0).abs() < 1e-12 && (m.template[0] - 19.0 / 20.0).abs() < 1e-12);
-        assert!(CycleModel::fit(&[&a], 1).is_err());
+        assert!(CycleModel::fit(&[&a]).is_err());
+        let two = Angles::from_rows(2, [cycle(100), cycle(100)].concat());
+        assert!(CycleModel::fit(&[&a, &two]).is_err());
     }
 
     #[test]
     fn boundaries_follow_cycles_of_varying_length() {
         let mut lengths = vec![100, 104, 98, 103, 101];
-        let fit: Vec<Vec<f64>> = lengths.iter().map(|&n| cycle(n)).collect();
-        let refs: Vec<&[f64]> = fit.iter().map(|v| v.as_slice()).collect();
-        let mut m = CycleModel::fit(&refs, 1).unwrap();
+        let fit: Vec<Angles> = lengths.iter().map(|&n| Angles::from_rows(1, cycle(n))).collect();
+        let refs: Vec<&Angles> = fit.iter().collect();
+        let mut m = CycleModel::fit(&refs).unwrap();
         m.weights = vec![1.0];
         lengths.extend([97, 105, 100]);
         let stream: Vec<f64> = lengths.iter().flat_map(|&n| cycle(n)).collect();

@@ -10,7 +10,7 @@
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vistr_data::{Mask, MaskCleanup};
+use vistr_data::{Angles, Mask, MaskCleanup};
 use vistr_tr::{AlsSettings, GramAccumulator, MaskBasis, TensorRegression, TrSettings, project_all};
 
 use crate::error::{DetectError, FitDataError, Result, SettingsError};
@@ -131,8 +131,8 @@ pub struct TrainingRun {
     pub id: String,
     /// One mask per frame.
     pub masks: Vec<Mask>,
-    /// Reported angles, frames x `J`, row-major, radians.
-    pub reported: Vec<f64>,
+    /// Reported angles (radians), one frame a mask.
+    pub reported: Angles,
 }
 
 impl TrainingRun {
@@ -147,7 +147,7 @@ impl TrainingRun {
             masks.push(mask?);
             on_frame();
         }
-        Ok(Self { id: run.id().to_string(), masks, reported: run.reported().as_slice().to_vec() })
+        Ok(Self { id: run.id().to_string(), masks, reported: run.reported().clone() })
     }
 
     /// The number of frames.
@@ -215,30 +215,30 @@ pub struct EstimatorFit {
     pub estimator: Estimator,
     /// How the estimates were obtained.
     pub source: ResidualSource,
-    /// Per run, frames x `J` (radians): estimates by a model fitted without
-    /// the run, `None` for the runs the deployed estimator was trained on
-    /// under [`ResidualSource::HoldOut`]. The residual model is fitted on the
-    /// runs that have them.
-    pub out_of_sample: Vec<Option<Vec<f64>>>,
+    /// Per run, its estimates (radians) by a model fitted without the run,
+    /// `None` for the runs the deployed estimator was trained on under
+    /// [`ResidualSource::HoldOut`]. The residual model is fitted on the runs
+    /// that have them.
+    pub out_of_sample: Vec<Option<Angles>>,
     /// Per run: estimates by the deployed estimator on the runs it was
     /// trained on (in sample), `None` for the others.
-    pub in_sample: Vec<Option<Vec<f64>>>,
+    pub in_sample: Vec<Option<Angles>>,
 }
 
 impl EstimatorFit {
     /// The runs with out-of-sample estimates, paired with them.
-    pub fn out_of_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a [f64])> {
+    pub fn out_of_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a Angles)> {
         pair(runs, &self.out_of_sample)
     }
 
     /// The runs with in-sample estimates, paired with them.
-    pub fn in_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a [f64])> {
+    pub fn in_sample_runs<'a>(&'a self, runs: &'a [TrainingRun]) -> Vec<(&'a TrainingRun, &'a Angles)> {
         pair(runs, &self.in_sample)
     }
 }
 
-fn pair<'a>(runs: &'a [TrainingRun], estimates: &'a [Option<Vec<f64>>]) -> Vec<(&'a TrainingRun, &'a [f64])> {
-    runs.iter().zip(estimates).filter_map(|(r, e)| e.as_deref().map(|e| (r, e))).collect()
+fn pair<'a>(runs: &'a [TrainingRun], estimates: &'a [Option<Angles>]) -> Vec<(&'a TrainingRun, &'a Angles)> {
+    runs.iter().zip(estimates).filter_map(|(r, e)| e.as_ref().map(|e| (r, e))).collect()
 }
 
 /// The coefficient ridge `ρ` of a tensor regression with several terms
@@ -360,8 +360,8 @@ impl EstimatorSettings {
         match self {
             Self::TensorRegression(settings) => {
                 let masks: Vec<Mask> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
-                let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
-                Ok(Estimator::TensorRegression(settings.check()?.fit(&masks, &angles, joints)?))
+                let angles = Angles::from_frames(joints, train.iter().flat_map(|&k| runs[k].reported.rows()));
+                Ok(Estimator::TensorRegression(settings.check()?.fit(&masks, &angles)?))
             }
             #[cfg(feature = "cnn")]
             Self::Cnn(settings) => fit_cnn(settings, runs, train, joints).map(Estimator::Cnn),
@@ -393,12 +393,12 @@ impl EstimatorSettings {
     }
 }
 
-/// A cross-fit: the estimator refitted on all runs, and per run (frames x
-/// `J`) the estimates of the fold model that left it out and of the refit.
+/// A cross-fit: the estimator refitted on all runs, and per run the
+/// estimates of the fold model that left it out and of the refit.
 struct CrossFitted {
     estimator: Estimator,
-    out_of_fold: Vec<Vec<f64>>,
-    in_sample: Vec<Vec<f64>>,
+    out_of_fold: Vec<Angles>,
+    in_sample: Vec<Angles>,
 }
 
 fn check_runs(runs: &[TrainingRun], joints: usize) -> Result<()> {
@@ -411,8 +411,8 @@ fn check_runs(runs: &[TrainingRun], joints: usize) -> Result<()> {
         if run.masks.is_empty() {
             return Err(FitDataError::EmptyRun { run: run.id.clone() }.into());
         }
-        if run.reported.len() != run.masks.len() * joints {
-            let (run, masks, values) = (run.id.clone(), run.masks.len(), run.reported.len());
+        if run.reported.joints() != joints || run.reported.frames() != run.masks.len() {
+            let (run, masks, values) = (run.id.clone(), run.masks.len(), run.reported.as_slice().len());
             return Err(FitDataError::AnglesPerMask { run, masks, values, joints }.into());
         }
     }
@@ -444,12 +444,12 @@ fn cross_fit_tr(
         }
         let basis = MaskBasis::from_grams(&gram.finish(), settings.rank_h, settings.rank_w)?;
         let mut frames = Vec::new();
-        let mut angles = Vec::new();
+        let mut angles = Angles::from_rows(joints, Vec::new());
         for &k in train {
             frames.extend(project_all(&basis, &runs[k].masks)?);
-            angles.extend_from_slice(&runs[k].reported);
+            angles.append(&runs[k].reported);
         }
-        let model = checked.fit_projected(basis, frames, &angles, joints)?;
+        let model = checked.fit_projected(basis, frames, &angles)?;
         progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
         Ok(model)
     };
@@ -469,8 +469,8 @@ fn cross_fit_tr(
 fn out_of_fold(
     runs: &[TrainingRun],
     folds: usize,
-    fit_and_predict: impl Fn(&[usize], &[usize]) -> Result<Vec<Vec<f64>>> + Sync,
-) -> Result<Vec<Vec<f64>>> {
+    fit_and_predict: impl Fn(&[usize], &[usize]) -> Result<Vec<Angles>> + Sync,
+) -> Result<Vec<Angles>> {
     let per_fold = (0..folds)
         .into_par_iter()
         .map(|fold| {
@@ -482,19 +482,19 @@ fn out_of_fold(
             Ok(test.into_iter().zip(estimates).collect::<Vec<_>>())
         })
         .collect::<Result<Vec<_>>>()?;
-    let mut estimates = vec![Vec::new(); runs.len()];
+    let mut estimates: Vec<Option<Angles>> = vec![None; runs.len()];
     for (k, e) in per_fold.into_iter().flatten() {
-        estimates[k] = e;
+        estimates[k] = Some(e);
     }
-    Ok(estimates)
+    Ok(estimates.into_iter().map(|e| e.expect("every run is in one fold")).collect())
 }
 
-/// The estimates of `estimator` for every frame of `run`, frames x `J`.
-fn estimate_run(estimator: &Estimator, run: &TrainingRun) -> Result<Vec<f64>> {
+/// The estimates of `estimator` for every frame of `run`.
+fn estimate_run(estimator: &Estimator, run: &TrainingRun) -> Result<Angles> {
     match estimator {
         Estimator::TensorRegression(model) => Ok(model.predict_batch(&run.masks)?),
         #[cfg(feature = "cnn")]
-        Estimator::Cnn(model) => Ok(model.predict_batch(&run.masks)?.concat()),
+        Estimator::Cnn(model) => Ok(model.predict_batch(&run.masks)?),
     }
 }
 
@@ -506,11 +506,9 @@ fn fit_cnn(
     train: &[usize],
     joints: usize,
 ) -> Result<vistr_cnn::CnnModel> {
-    let frames = train.iter().flat_map(|&k| {
-        let run = &runs[k];
-        run.masks.iter().zip(run.reported.chunks(joints)).map(|(m, a)| (m.clone(), a.to_vec()))
-    });
-    Ok(settings.check()?.fit(frames, joints, |_| {})?)
+    let masks = train.iter().flat_map(|&k| runs[k].masks.iter().cloned());
+    let angles = Angles::from_frames(joints, train.iter().flat_map(|&k| runs[k].reported.rows()));
+    Ok(settings.check()?.fit(masks, &angles, |_| {})?)
 }
 
 #[cfg(feature = "cnn")]

@@ -24,6 +24,7 @@ use std::time::Instant;
 
 use faer::Mat;
 use rayon::prelude::*;
+use vistr_data::Angles;
 use vistr_gp::unify_lengths;
 
 use crate::bootstrap::{self, CycleScorer};
@@ -113,9 +114,11 @@ impl CheckedDetectorSettings {
     ) -> Result<Detector> {
         check_data(&info, runs)?;
         let j = info.joints.len();
-        let matches = |e: &[Option<Vec<f64>>]| {
+        let matches = |e: &[Option<Angles>]| {
             e.len() == runs.len()
-                && e.iter().zip(runs).all(|(e, r)| e.as_ref().is_none_or(|e| e.len() == r.reported.len()))
+                && e.iter().zip(runs).all(|(e, r)| {
+                    e.as_ref().is_none_or(|e| (e.frames(), e.joints()) == (r.reported.frames(), r.reported.joints()))
+                })
         };
         if !matches(&fitted.out_of_sample) || !matches(&fitted.in_sample) {
             return Err(FitDataError::EstimatesDoNotMatchRuns.into());
@@ -128,15 +131,17 @@ impl CheckedDetectorSettings {
 
         let residuals: Vec<Mat<f64>> = modelled_runs
             .iter()
-            .map(|(run, estimate)| Mat::from_fn(run.frames(), j, |t, c| run.reported[t * j + c] - estimate[t * j + c]))
+            .map(|(run, estimate)| {
+                Mat::from_fn(run.frames(), j, |t, c| run.reported.frame(t)[c] - estimate.frame(t)[c])
+            })
             .collect();
         let unified = unify_lengths(&residuals, &self.unify).map_err(FitDataError::Lengths)?;
-        let estimates: Vec<&[f64]> = modelled_runs.iter().map(|&(_, e)| e).collect();
-        let cycle = CycleModel::fit(&estimates, j)?;
+        let estimates: Vec<&Angles> = modelled_runs.iter().map(|&(_, e)| e).collect();
+        let cycle = CycleModel::fit(&estimates)?;
         // The phase-indexed model is indexed by the phase tracked from vision
         // (the fit runs streamed back to back, as live); the others by frame.
         let phased = match self.residuals {
-            ResidualSettings::Phase { .. } => Some(aligned_by_phase(&estimates, &residuals, j)?),
+            ResidualSettings::Phase { .. } => Some(aligned_by_phase(&estimates, &residuals)?),
             _ => None,
         };
         let cycles = phased.as_ref().map_or(&residuals, |aligned| &aligned.cycles);
@@ -155,7 +160,7 @@ impl CheckedDetectorSettings {
         // Per left-out run, the phase template refitted without it and every
         // run tracked along it back to back.
         let folds = match &phased {
-            Some(_) => Some(leave_one_out_phases(&estimates, j)?),
+            Some(_) => Some(leave_one_out_phases(&estimates)?),
             None => None,
         };
         let calibration =
@@ -237,8 +242,8 @@ impl CheckedDetectorSettings {
             (most as f64 * self.plausible_pixels.1).ceil() as u64,
         );
 
-        let (out_rmse, out_mae) = estimate_errors_deg(&modelled_runs, j);
-        let (in_rmse, in_mae) = estimate_errors_deg(&fitted.in_sample_runs(runs), j);
+        let (out_rmse, out_mae) = estimate_errors_deg(&modelled_runs);
+        let (in_rmse, in_mae) = estimate_errors_deg(&fitted.in_sample_runs(runs));
         let sigma = model.sigma();
         let summary = FitSummary {
             fit_runs: runs.iter().map(|r| r.id.clone()).collect(),
@@ -342,6 +347,11 @@ fn check_data(info: &ModelInfo, runs: &[TrainingRun]) -> Result<()> {
             return Err(FitDataError::MaskSize { run, frame, got, cell }.into());
         }
     }
+    let joints = info.joints.len();
+    if let Some(run) = runs.iter().find(|r| r.reported.joints() != joints || r.reported.frames() != r.masks.len()) {
+        let (run, masks, values) = (run.id.clone(), run.masks.len(), run.reported.as_slice().len());
+        return Err(FitDataError::AnglesPerMask { run, masks, values, joints }.into());
+    }
     Ok(())
 }
 
@@ -416,14 +426,14 @@ struct FoldPhases {
 
 /// Per left-out run, the template fitted on the others' estimates and
 /// every run tracked along it, back to back.
-fn leave_one_out_phases(estimates: &[&[f64]], joints: usize) -> Result<Vec<FoldPhases>> {
+fn leave_one_out_phases(estimates: &[&Angles]) -> Result<Vec<FoldPhases>> {
     (0..estimates.len())
         .into_par_iter()
         .map(|left_out| {
-            let kept: Vec<&[f64]> =
+            let kept: Vec<&Angles> =
                 estimates.iter().enumerate().filter(|&(k, _)| k != left_out).map(|(_, e)| *e).collect();
-            let template = PhaseTemplate::fit(&kept, joints)?;
-            Ok(FoldPhases { phases: track_back_to_back(&template, estimates, joints), count: template.phases() })
+            let template = PhaseTemplate::fit(&kept)?;
+            Ok(FoldPhases { phases: track_back_to_back(&template, estimates), count: template.phases() })
         })
         .collect()
 }
@@ -440,9 +450,9 @@ struct Aligned {
 
 /// The phase template of `estimates` (one nominal cycle per run) and each
 /// run's residuals by phase.
-fn aligned_by_phase(estimates: &[&[f64]], residuals: &[Mat<f64>], joints: usize) -> Result<Aligned> {
-    let template = PhaseTemplate::fit(estimates, joints)?;
-    let phases = track_back_to_back(&template, estimates, joints);
+fn aligned_by_phase(estimates: &[&Angles], residuals: &[Mat<f64>]) -> Result<Aligned> {
+    let template = PhaseTemplate::fit(estimates)?;
+    let phases = track_back_to_back(&template, estimates);
     let cycles = residuals.iter().zip(&phases).map(|(r, p)| by_phase(r, p, template.phases())).collect();
     Ok(Aligned { template, phases, cycles })
 }
@@ -450,9 +460,9 @@ fn aligned_by_phase(estimates: &[&[f64]], residuals: &[Mat<f64>], joints: usize)
 /// Per run, each frame's phase, tracking the runs back to back as one
 /// stream (so the wrap from one cycle's end to the next's start is tracked
 /// as it is live).
-fn track_back_to_back(template: &PhaseTemplate, estimates: &[&[f64]], joints: usize) -> Vec<Vec<usize>> {
+fn track_back_to_back(template: &PhaseTemplate, estimates: &[&Angles]) -> Vec<Vec<usize>> {
     let mut tracker = template.tracker();
-    estimates.iter().map(|e| e.chunks_exact(joints).map(|x| tracker.observe(template, Some(x)).1).collect()).collect()
+    estimates.iter().map(|e| e.rows().map(|x| tracker.observe(template, Some(x)).1).collect()).collect()
 }
 
 /// A run's residuals by phase (`phases x J`): each phase the first frame

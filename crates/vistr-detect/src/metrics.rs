@@ -492,12 +492,13 @@ pub fn attack_summaries(runs: &[&vistr_data::Run], tallies: &[&RunTally]) -> Vec
         .collect()
 }
 
-/// Per-joint RMSE and MAE in degrees of estimates (per run, frames x `j`,
-/// radians, paired with the run) against the runs' reported angles.
-pub fn estimate_errors_deg(runs: &[(&crate::TrainingRun, &[f64])], j: usize) -> (Vec<f64>, Vec<f64>) {
+/// Per-joint RMSE and MAE in degrees of estimates (per run, radians, paired
+/// with the run) against the runs' reported angles; empty for no runs.
+pub fn estimate_errors_deg(runs: &[(&crate::TrainingRun, &vistr_data::Angles)]) -> (Vec<f64>, Vec<f64>) {
+    let j = runs.first().map_or(0, |(run, _)| run.reported.joints());
     let (mut sq, mut abs, mut count) = (vec![0.0; j], vec![0.0; j], 0usize);
     for (run, estimate) in runs {
-        for (k, (a, e)) in run.reported.iter().zip(estimate.iter()).enumerate() {
+        for (k, (a, e)) in run.reported.as_slice().iter().zip(estimate.as_slice()).enumerate() {
             let d = (a - e).to_degrees();
             sq[k % j] += d * d;
             abs[k % j] += d.abs();

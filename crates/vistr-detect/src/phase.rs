@@ -28,6 +28,7 @@
 //! length. At the start and after a long gap every template frame is kept.
 
 use serde::{Deserialize, Serialize};
+use vistr_data::Angles;
 
 use crate::error::{FitDataError, Inconsistency, Result};
 
@@ -44,20 +45,22 @@ pub struct PhaseTemplate {
 }
 
 impl PhaseTemplate {
-    /// The template of per-run estimates (each `frames x joints`, row-major,
-    /// one nominal cycle per run, starting at its first frame): their mean at
-    /// each frame up to the shortest run.
+    /// The template of per-run estimates (one nominal cycle per run,
+    /// starting at its first frame): their mean at each frame up to the
+    /// shortest run.
     ///
     /// # Errors
-    /// Fewer than two runs or a run shorter than 12 frames.
-    pub fn fit(estimates: &[&[f64]], joints: usize) -> Result<Self> {
-        let shortest = estimates.iter().map(|e| e.len() / joints.max(1)).min().unwrap_or(0);
-        if joints == 0 {
-            return Err(FitDataError::TooFew { what: "joints of the phase template", need: 1, got: 0 }.into());
-        }
+    /// Fewer than two runs, runs of different numbers of joints, or a run
+    /// shorter than 12 frames.
+    pub fn fit(estimates: &[&Angles]) -> Result<Self> {
+        let shortest = estimates.iter().map(|e| e.frames()).min().unwrap_or(0);
         if estimates.len() < 2 {
             let got = estimates.len();
             return Err(FitDataError::TooFew { what: "cycles for the phase template", need: 2, got }.into());
+        }
+        let joints = estimates[0].joints();
+        if estimates.iter().any(|e| e.joints() != joints) {
+            return Err(FitDataError::Ragged { what: "the phase template" }.into());
         }
         if shortest < 12 {
             let what = "frames of the shortest cycle for the phase template";
@@ -66,13 +69,13 @@ impl PhaseTemplate {
         let n = estimates.len() as f64;
         let mut template = vec![0.0; shortest * joints];
         for e in estimates {
-            for (t, x) in template.iter_mut().zip(e.iter()) {
+            for (t, x) in template.iter_mut().zip(e.as_slice()) {
                 *t += x / n;
             }
         }
         let mut variance = vec![0.0; joints];
         for e in estimates {
-            for (k, (x, t)) in e.iter().zip(&template).enumerate() {
+            for (k, (x, t)) in e.as_slice().iter().zip(&template).enumerate() {
                 variance[k % joints] += (x - t).powi(2) / (n * shortest as f64);
             }
         }
@@ -249,9 +252,9 @@ mod tests {
     }
 
     fn template() -> PhaseTemplate {
-        let runs = [cycle(10), cycle(11), cycle(9)];
-        let refs: Vec<&[f64]> = runs.iter().map(|r| r.as_slice()).collect();
-        let mut t = PhaseTemplate::fit(&refs, 1).unwrap();
+        let runs = [cycle(10), cycle(11), cycle(9)].map(|r| Angles::from_rows(1, r));
+        let refs: Vec<&Angles> = runs.iter().collect();
+        let mut t = PhaseTemplate::fit(&refs).unwrap();
         t.weights = vec![1e4];
         t
     }
@@ -297,9 +300,12 @@ mod tests {
 
     #[test]
     fn too_short_or_too_few_cycles_are_refused() {
-        let a = cycle(10);
-        assert!(PhaseTemplate::fit(&[&a], 1).is_err());
-        assert!(PhaseTemplate::fit(&[&a[..5], &a[..5]], 1).is_err());
+        let a = Angles::from_rows(1, cycle(10));
+        assert!(PhaseTemplate::fit(&[&a]).is_err());
+        let short = Angles::from_rows(1, cycle(10)[..5].to_vec());
+        assert!(PhaseTemplate::fit(&[&short, &short]).is_err());
+        let two = Angles::from_rows(2, [cycle(10), cycle(10)].concat());
+        assert!(PhaseTemplate::fit(&[&a, &two]).is_err());
         let mut bad = template();
         bad.step_penalty = f64::NAN;
         assert!(bad.check().is_err());

@@ -47,7 +47,7 @@
 use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use crate::accumulate::Accumulator;
 use crate::detector::Detector;
@@ -92,10 +92,10 @@ pub struct Recording {
     detector: Detector,
     joints: usize,
     times: Vec<f64>,
-    /// Frames x `J`, radians.
-    reported: Vec<f64>,
-    /// Frames x `J`, radians (`truth.csv`).
-    truth: Option<Vec<f64>>,
+    /// Radians.
+    reported: Angles,
+    /// Radians (`truth.csv`).
+    truth: Option<Angles>,
     /// Per frame; empty where the estimator refused the mask.
     estimates: Vec<Vec<f64>>,
     masks: Vec<Mask>,
@@ -137,7 +137,7 @@ impl Recording {
     /// clean-up), streams the clean recording through a fresh stream, and
     /// checks that the search's stand-ins reproduce it.
     ///
-    /// `reported` and `truth` are frames x `J`, radians.
+    /// `reported` and `truth` are in radians, one frame a timestamp.
     ///
     /// # Errors
     /// A mask that cannot be read, or inputs of the wrong lengths.
@@ -145,16 +145,18 @@ impl Recording {
         detector: &Detector,
         id: impl Into<String>,
         times: Vec<f64>,
-        reported: Vec<f64>,
-        truth: Option<Vec<f64>>,
+        reported: Angles,
+        truth: Option<Angles>,
         masks: impl IntoIterator<Item = vistr_data::Result<Mask>>,
     ) -> Result<Self> {
         let id = id.into();
         let j = detector.joints();
         let frames = times.len();
         let invalid = |problem: AttackProblem| DetectError::Attack { run: id.clone(), problem };
-        if reported.len() != frames * j || truth.as_ref().is_some_and(|t| t.len() != frames * j) {
-            let (reported, truth) = (reported.len(), truth.as_ref().map_or(0, Vec::len));
+        let fits = |a: &Angles| a.joints() == j && a.frames() == frames;
+        if !fits(&reported) || truth.as_ref().is_some_and(|t| !fits(t)) {
+            let values = |a: &Angles| a.as_slice().len();
+            let (reported, truth) = (values(&reported), truth.as_ref().map_or(0, values));
             return Err(invalid(AttackProblem::Lengths { frames, reported, truth, joints: j }));
         }
         let parts = detector.parts();
@@ -174,7 +176,7 @@ impl Recording {
             let mut e = vec![0.0; j];
             let ok = parts.estimator.estimate_into(cleaned.as_ref().unwrap_or(&mask), &mut e).is_ok();
             estimates.push(if ok { e } else { Vec::new() });
-            let input = FrameInput { mask: &mask, reported: &reported[t * j..(t + 1) * j], time_s: times[t] };
+            let input = FrameInput { mask: &mask, reported: reported.frame(t), time_s: times[t] };
             let report = stream.push_estimated(input, &estimates[t]);
             let image_alarm = match (&image, report.image_statistic) {
                 (Some(threshold), Some(g)) => threshold.alarm(g),
@@ -292,7 +294,7 @@ impl Recording {
     }
 
     fn reported(&self, t: usize) -> &[f64] {
-        &self.reported[t * self.joints..(t + 1) * self.joints]
+        self.reported.frame(t)
     }
 
     /// Pushes frame `t` with `reported` angles.
@@ -347,8 +349,8 @@ impl Recording {
     }
 
     /// Streams the recording from its first frame to the stretch's end through
-    /// a fresh stream of the search's detector, with `delta_deg` (stretch
-    /// frames x `J`) added on the stretch, and accumulates the stream's own
+    /// a fresh stream of the search's detector, with `delta_deg` (degrees, one
+    /// frame a stretch frame) added on the stretch, and accumulates the stream's own
     /// innovations as the detector does: the alarms it adds under `rule`
     /// (frames, or episodes; up to the first, with `first_only`).
     ///
@@ -357,7 +359,7 @@ impl Recording {
     pub fn stream_check(
         &self,
         stretch: &Stretch,
-        delta_deg: &[f64],
+        delta_deg: &Angles,
         rule: Silence,
         first_only: bool,
     ) -> Result<StreamCheck> {
@@ -368,18 +370,15 @@ impl Recording {
     fn stream_innovations(
         &self,
         stretch: &Stretch,
-        delta_deg: &[f64],
+        delta_deg: &Angles,
         rule: Silence,
         first_only: bool,
         mut seen: impl FnMut(usize, &[f64]),
     ) -> Result<StreamCheck> {
         let j = self.joints;
-        if delta_deg.len() != stretch.len() * j || stretch.end > self.len() {
-            let problem = AttackProblem::FalseDataLength {
-                frames: delta_deg.len() / j.max(1),
-                joints: j,
-                stretch: stretch.len(),
-            };
+        if delta_deg.joints() != j || delta_deg.frames() != stretch.len() || stretch.end > self.len() {
+            let problem =
+                AttackProblem::FalseDataLength { frames: delta_deg.frames(), joints: j, stretch: stretch.len() };
             return Err(DetectError::Attack { run: self.id.clone(), problem });
         }
         let mut stream = self.detector.stream();
@@ -395,7 +394,7 @@ impl Recording {
                 continue;
             }
             let i = t - stretch.start;
-            let delta: Vec<f64> = delta_deg[i * j..(i + 1) * j].iter().map(|d| d.to_radians()).collect();
+            let delta: Vec<f64> = delta_deg.frame(i).iter().map(|d| d.to_radians()).collect();
             let attacked = baseline_of(&self.push(&mut stream, t, &self.attacked(t, &delta)), false);
             if attacked.scored != b.scored {
                 let problem = AttackProblem::TestedDiffers { frame: t };
@@ -646,11 +645,11 @@ impl Shape {
         matches!(self, Self::Bias { .. } | Self::Constant { .. })
     }
 
-    /// The unit pattern on the stretch's frames, degrees, frames x `J`.
+    /// The unit pattern on the stretch's frames, degrees.
     ///
     /// # Errors
     /// A direction of the wrong length.
-    pub fn unit(&self, recording: &Recording, stretch: &Stretch) -> Result<Vec<f64>> {
+    pub fn unit(&self, recording: &Recording, stretch: &Stretch) -> Result<Angles> {
         let j = recording.joints;
         let n = stretch.len();
         let direction = match self {
@@ -698,7 +697,7 @@ impl Shape {
                 }
             }
         }
-        Ok(out)
+        Ok(Angles::from_rows(j, out))
     }
 }
 
@@ -942,9 +941,9 @@ impl Verified {
 }
 
 impl Silent {
-    /// The false data at scale `scale_deg` (signed), degrees, frames x `J`.
-    pub fn delta_deg(unit: &[f64], scale_deg: f64) -> Vec<f64> {
-        unit.iter().map(|u| scale_deg * u).collect()
+    /// The false data at scale `scale_deg` (signed), degrees.
+    pub fn delta_deg(unit: &Angles, scale_deg: f64) -> Angles {
+        Angles::from_rows(unit.joints(), unit.as_slice().iter().map(|u| scale_deg * u).collect())
     }
 }
 
@@ -966,12 +965,12 @@ struct Replay<'a> {
     rule: Silence,
     /// The evidence after the clean frames before the stretch.
     start: Evidence<'a>,
-    unit: Vec<f64>,
+    unit: Angles,
     response: Response,
 }
 
 impl<'a> Replay<'a> {
-    fn new(recording: &'a Recording, stretch: Stretch, rule: Silence, unit: Vec<f64>) -> Result<Self> {
+    fn new(recording: &'a Recording, stretch: Stretch, rule: Silence, unit: Angles) -> Result<Self> {
         let detector = &recording.detector;
         let j = recording.joints;
         let mut start = Evidence::new(recording);
@@ -990,7 +989,7 @@ impl<'a> Replay<'a> {
                         continue;
                     }
                     let i = t - stretch.start;
-                    let delta: Vec<f64> = unit[i * j..(i + 1) * j].iter().map(|d| d.to_radians()).collect();
+                    let delta: Vec<f64> = unit.frame(i).iter().map(|d| d.to_radians()).collect();
                     let report = recording.push(&mut stream, t, &recording.attacked(t, &delta));
                     let base = &recording.baseline[t];
                     let attacked = baseline_of(&report, false);
@@ -1021,7 +1020,7 @@ impl<'a> Replay<'a> {
                 let estimate = &self.recording.estimates[t];
                 for c in 0..j {
                     // The stream's arithmetic: reported + δ, minus the estimate, standardized.
-                    let a = reported[c] + (scale * self.unit[i * j + c]).to_radians();
+                    let a = reported[c] + (scale * self.unit.frame(i)[c]).to_radians();
                     out[c] = ((a - estimate[c]) - b.mean[c]) / b.sd[c];
                 }
             }
@@ -1180,7 +1179,7 @@ pub fn search(
     let mut peak = vec![0.0_f64; j];
     let mut peak_norm = 0.0_f64;
     for i in 0..n {
-        let row = &delta[i * j..(i + 1) * j];
+        let row = delta.frame(i);
         for (p, d) in peak.iter_mut().zip(row) {
             *p = p.max(d.abs());
         }
@@ -1191,9 +1190,8 @@ pub fn search(
             let (mut largest, mut sum) = (0.0_f64, 0.0);
             for i in 0..n {
                 let t = stretch.start + i;
-                let a = &truth[t * j..(t + 1) * j];
-                let moved: Vec<f64> =
-                    a.iter().zip(&delta[i * j..(i + 1) * j]).map(|(x, d)| x + d.to_radians()).collect();
+                let a = truth.frame(t);
+                let moved: Vec<f64> = a.iter().zip(delta.frame(i)).map(|(x, d)| x + d.to_radians()).collect();
                 let (p, q) = (k.tool_position(a), k.tool_position(&moved));
                 let d = 100.0 * ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
                 largest = largest.max(d);
@@ -1213,7 +1211,7 @@ pub fn search(
         caught_deg: caught,
         peak_deg: peak,
         peak_norm_deg: peak_norm,
-        offsets_deg: shape.is_constant().then(|| delta[..j].to_vec()),
+        offsets_deg: shape.is_constant().then(|| delta.frame(0).to_vec()),
         tool_cm,
         nominal_alarms: recording.nominal_alarms(stretch.start..stretch.end),
         verified,

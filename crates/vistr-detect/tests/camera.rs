@@ -10,7 +10,7 @@
 // The faults are placed at frame indices, which the loops name.
 #![allow(clippy::needless_range_loop)]
 
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_detect::{
     Degradation, DetectError, Detector, DetectorParts, DetectorSettings, DetectorStream, FrameInput, FrameReport,
     ModelInfo, TrainingRun,
@@ -81,7 +81,7 @@ fn detector() -> Detector {
     let runs: Vec<TrainingRun> = (0..8u64)
         .map(|k| {
             let (masks, reported) = recording(k, &[3 + (k as usize % 4)]);
-            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+            TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(J, reported) }
         })
         .collect();
     let settings = DetectorSettings { alpha: 0.02, ..DetectorSettings::default() };

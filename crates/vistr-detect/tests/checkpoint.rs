@@ -4,7 +4,7 @@
 
 mod common;
 
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_detect::{
     Degradation, DetectError, Detector, DetectorSettings, DetectorStream, FrameInput, FrameReport, ThresholdRule,
     TrainingRun,
@@ -30,7 +30,7 @@ fn fitted(settings: DetectorSettings) -> Detector {
         .enumerate()
         .map(|(k, &hold)| {
             let (masks, reported) = common::held_cycle(&arm(), k, hold);
-            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+            TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(JOINTS, reported) }
         })
         .collect();
     let settings = DetectorSettings { alpha: 0.02, threshold: ThresholdRule::Calibrated, ..settings };

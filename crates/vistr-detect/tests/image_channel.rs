@@ -132,7 +132,7 @@ fn the_clean_up_is_stored_and_applied_before_the_estimator() {
     assert!(!masks[10].get(1, 1));
     let estimate = |mask: &Mask| {
         let mut stream = detector.stream();
-        stream.push(FrameInput { mask, reported: &angles[10 * JOINTS..11 * JOINTS], time_s: 0.0 }).estimate.unwrap()
+        stream.push(FrameInput { mask, reported: angles.frame(10), time_s: 0.0 }).estimate.unwrap()
     };
     assert_eq!(estimate(&speckled), estimate(&masks[10].opened().closed()));
     let dir = tempfile::tempdir().unwrap();

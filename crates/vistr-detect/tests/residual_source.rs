@@ -3,6 +3,7 @@
 
 mod common;
 
+use vistr_data::Angles;
 use vistr_detect::{
     DetectError, DetectorSettings, EstimatorSettings, ResidualSource, SettingsError, StateEstimator, TrainingRun,
 };
@@ -20,12 +21,12 @@ fn runs(count: usize) -> Vec<TrainingRun> {
         .collect()
 }
 
-fn estimates(estimator: &impl StateEstimator, run: &TrainingRun) -> Vec<f64> {
+fn estimates(estimator: &impl StateEstimator, run: &TrainingRun) -> Angles {
     let mut out = vec![0.0; run.frames() * JOINTS];
     for (mask, row) in run.masks.iter().zip(out.chunks_mut(JOINTS)) {
         estimator.estimate_into(mask, row).unwrap();
     }
-    out
+    Angles::from_rows(JOINTS, out)
 }
 
 #[test]
@@ -44,11 +45,11 @@ fn a_hold_out_split_models_the_deployed_estimators_own_errors_on_runs_it_did_not
     // The deployed estimator is the one fitted on the other runs alone.
     let train: Vec<usize> = vec![0, 2, 4, 6];
     let masks: Vec<_> = train.iter().flat_map(|&k| runs[k].masks.iter().cloned()).collect();
-    let angles: Vec<f64> = train.iter().flat_map(|&k| runs[k].reported.iter().copied()).collect();
-    let alone = TrSettings::default().check().unwrap().fit(&masks, &angles, JOINTS).unwrap();
+    let angles = Angles::from_frames(JOINTS, train.iter().flat_map(|&k| runs[k].reported.rows()));
+    let alone = TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap();
     let by_hand = alone.predict_batch(&runs[1].masks).unwrap();
     let deployed = fitted.out_of_sample[1].as_ref().unwrap();
-    let gap = by_hand.iter().zip(deployed).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let gap = by_hand.as_slice().iter().zip(deployed.as_slice()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(gap < 1e-9, "deployed estimator differs from a fit on the training runs by {gap}");
 }
 

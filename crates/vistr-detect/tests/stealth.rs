@@ -10,7 +10,7 @@ mod common;
 
 use std::path::Path;
 
-use vistr_data::{Dataset, Mask, Run};
+use vistr_data::{Angles, Dataset, Mask, Run};
 use vistr_detect::stealth::{
     self, Recording, SearchSettings, Shape, Silence, Stretch, offset_cost, quadratic_form, worst_direction,
 };
@@ -37,12 +37,12 @@ fn detector(residuals: ResidualSettings, accumulation: Accumulation) -> Detector
 
 /// New cycles of the arm (runs 20..24), back to back, with the masks of
 /// `dropouts` empty (the tracker lost the arm): masks, reported angles.
-fn inputs(dropouts: &[usize]) -> (Vec<Mask>, Vec<f64>) {
-    let (mut masks, mut reported) = (Vec::new(), Vec::new());
+fn inputs(dropouts: &[usize]) -> (Vec<Mask>, Angles) {
+    let (mut masks, mut reported) = (Vec::new(), Angles::from_rows(JOINTS, Vec::new()));
     for run in 20..20 + CYCLES {
         let (m, a) = arm().run(run);
         masks.extend(m);
-        reported.extend(a);
+        reported.append(&a);
     }
     for &t in dropouts {
         masks[t] = Mask::new(48, 64);
@@ -191,18 +191,18 @@ const DROPOUTS: [usize; 4] = [120, 121, 200, 290];
 
 /// The added alarms of `delta_deg` (stretch frames x `J`) on `stretch` of the
 /// synthetic recording with [`DROPOUTS`], through a real stream on the real masks.
-fn added_alarms(detector: &Detector, s: &Stretch, delta_deg: &[f64]) -> usize {
+fn added_alarms(detector: &Detector, s: &Stretch, delta_deg: &Angles) -> usize {
     let (masks, angles) = inputs(&DROPOUTS);
     let (mut clean, mut attacked) = (detector.stream(), detector.stream());
     let mut added = 0;
     for (t, mask) in masks.iter().enumerate().take(s.end) {
-        let reported = &angles[t * JOINTS..(t + 1) * JOINTS];
+        let reported = angles.frame(t);
         let time_s = t as f64 / 30.0;
         let nominal = clean.push(FrameInput { mask, reported, time_s }).alarm;
         let mut false_data = reported.to_vec();
         if t >= s.start {
             let k = t - s.start;
-            for (a, d) in false_data.iter_mut().zip(&delta_deg[k * JOINTS..(k + 1) * JOINTS]) {
+            for (a, d) in false_data.iter_mut().zip(delta_deg.frame(k)) {
                 *a += d.to_radians();
             }
         }
@@ -280,13 +280,12 @@ fn the_crafted_offset_simulated_is_silent_at_the_scale_found_and_caught_a_fifth_
         .expect("the default detector fits the small preset");
 
     let holdout = dataset.run("holdout-0").unwrap();
-    let flat = |a: &vistr_data::Angles| (0..holdout.len()).flat_map(|k| a.frame(k).to_vec()).collect::<Vec<f64>>();
     let rec = Recording::new(
         &d,
         holdout.id(),
         holdout.times().to_vec(),
-        flat(holdout.reported()),
-        holdout.truth().map(flat),
+        holdout.reported().clone(),
+        holdout.truth().cloned(),
         holdout.masks(),
     )
     .unwrap();

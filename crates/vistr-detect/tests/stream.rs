@@ -3,7 +3,7 @@
 
 mod common;
 
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_detect::{
     DetectError, Detector, DetectorSettings, DetectorStream, FrameInput, FrameReport, ModelInfo, PhaseSource,
     ResidualSettings, ThresholdRule, TrainingRun,
@@ -32,7 +32,7 @@ fn detector_with(threshold: ThresholdRule, residuals: ResidualSettings) -> Detec
         .enumerate()
         .map(|(k, &hold)| {
             let (masks, reported) = cycle(k, hold);
-            TrainingRun { id: format!("nominal-{k}"), masks, reported }
+            TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(JOINTS, reported) }
         })
         .collect();
     let settings = DetectorSettings { alpha: 0.02, threshold, residuals, ..DetectorSettings::paper() };

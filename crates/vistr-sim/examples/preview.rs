@@ -13,7 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Where the arm goes in the image over one noise-free cycle.
     let trace = sim.trace(0, 0)?;
     let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
-    for (q, g) in trace.truth.iter().zip(&trace.grip) {
+    for (q, g) in trace.truth.rows().zip(&trace.grip) {
         for (r, c) in sim.render_clean(q, *g).iter_ones() {
             (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(c), c1.max(c));
         }

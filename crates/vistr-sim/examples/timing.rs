@@ -15,7 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n = trace.len();
     let t_trace = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let clean: Vec<_> = (0..n).map(|k| sim.render_clean(&trace.truth[k], trace.grip[k])).collect();
+    let clean: Vec<_> = (0..n).map(|k| sim.render_clean(trace.truth.frame(k), trace.grip[k])).collect();
     let t_render = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let noisy: Vec<_> = (0..n).map(|k| sim.frame_mask(&trace, 0, k, 1)).collect::<Result<_, _>>()?;
@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t_png = t3.elapsed().as_secs_f64();
     let t4 = Instant::now();
     for k in (0..n).step_by(32) {
-        let shapes = sim.body().shapes(&trace.truth[k], trace.grip[k], &nalgebra::Isometry3::identity());
+        let shapes = sim.body().shapes(trace.truth.frame(k), trace.grip[k], &nalgebra::Isometry3::identity());
         std::hint::black_box(vistr_sim::render_brute_force(&shapes, sim.camera()));
     }
     println!("brute force {:.3} ms/frame", 1e3 * t4.elapsed().as_secs_f64() / n.div_ceil(32) as f64);

@@ -104,9 +104,15 @@ impl ArmBody {
         &self.gripper
     }
 
-    /// All solids in the world frame for joints `q` and a gripper opening `open` in [0, 1]
-    /// (0 closed on the part, 1 fully open); `world_from_base` places the robot in the cell.
-    pub fn shapes(&self, q: &Joints, open: f64, world_from_base: &Isometry3<f64>) -> Vec<Shape> {
+    /// All solids in the world frame for joints `q` (one frame's angles) and a gripper
+    /// opening `open` in [0, 1] (0 closed on the part, 1 fully open); `world_from_base`
+    /// places the robot in the cell.
+    ///
+    /// # Panics
+    /// If `q` does not hold [`JOINTS`](crate::JOINTS) angles.
+    #[track_caller]
+    pub fn shapes(&self, q: &[f64], open: f64, world_from_base: &Isometry3<f64>) -> Vec<Shape> {
+        let q: &Joints = q.try_into().expect("one angle per joint of the robot");
         let frames: LinkFrames = self.robot.link_frames(q);
         let mut out: Vec<Shape> =
             self.link_shapes.iter().map(|(link, s)| s.transformed(&(world_from_base * frames.links[*link]))).collect();

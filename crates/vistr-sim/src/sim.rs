@@ -2,7 +2,7 @@
 //! reported) and their camera masks.
 
 use nalgebra::Isometry3;
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use crate::attack::AttackSpec;
 use crate::body::ArmBody;
@@ -12,7 +12,7 @@ use crate::error::{Result, SimError};
 use crate::fault::{FaultFrames, FaultSpec, LossMode, garbage_mask};
 use crate::job::{CyclePlan, KeyPoses};
 use crate::render::render;
-use crate::robot::Joints;
+use crate::robot::{JOINTS, Joints};
 use crate::seed::{Stream, rng_for};
 use crate::tracker;
 
@@ -33,10 +33,10 @@ pub struct RunTrace {
     pub id: String,
     /// Frame timestamps (s from the run start).
     pub times_s: Vec<f64>,
-    /// Angles the controller reports (rad), one per frame.
-    pub reported: Vec<Joints>,
-    /// Angles the arm executed at the camera's exposure (rad).
-    pub truth: Vec<Joints>,
+    /// Angles the controller reports (rad), one frame per camera frame.
+    pub reported: Angles,
+    /// Angles the arm executed at the camera's exposure (rad), one frame per camera frame.
+    pub truth: Angles,
     /// Gripper opening (0 closed, 1 open) per frame.
     pub grip: Vec<f64>,
     /// First frame of every cycle.
@@ -216,11 +216,12 @@ impl Simulator {
         if let Some(FaultFrames { dropped, .. }) = &fault {
             recorded.retain(|&k| !dropped.iter().any(|&(first, n)| (first..first + n).contains(&k)));
         }
+        let table = |frames: &[Joints]| Angles::from_frames(JOINTS, frames.iter().map(|q| &q[..]));
         Ok(RunTrace {
             id: self.config.runs[run].id.clone(),
             times_s,
-            reported,
-            truth,
+            reported: table(&reported),
+            truth: table(&truth),
             grip,
             cycle_start_frames,
             onset_frame,
@@ -230,8 +231,13 @@ impl Simulator {
         })
     }
 
-    /// The exact silhouette of the arm at joints `q` with gripper opening `grip`.
-    pub fn render_clean(&self, q: &Joints, grip: f64) -> Mask {
+    /// The exact silhouette of the arm at joints `q` (one frame's angles) with gripper
+    /// opening `grip`.
+    ///
+    /// # Panics
+    /// If `q` does not hold [`JOINTS`] angles.
+    #[track_caller]
+    pub fn render_clean(&self, q: &[f64], grip: f64) -> Mask {
         render(&self.body.shapes(q, grip, &self.world_from_base), &self.camera)
     }
 
@@ -256,7 +262,7 @@ impl Simulator {
         let fault = self.fault_at(trace, run, frame);
         let bumped = fault.and_then(FaultSpec::bump).map(|(shift, rotation)| self.camera.bumped(shift, rotation));
         let camera = bumped.as_ref().unwrap_or(&self.camera);
-        let shapes = self.body.shapes(&trace.truth[frame], trace.grip[frame], &self.world_from_base);
+        let shapes = self.body.shapes(trace.truth.frame(frame), trace.grip[frame], &self.world_from_base);
         let mut mask = render(&shapes, camera);
         // Only the robot must stay in view: an occluder or garbage may well touch the border.
         if touches_border(&mask) {

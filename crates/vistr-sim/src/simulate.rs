@@ -138,8 +138,8 @@ pub fn simulate(
                 .map(|&k| {
                     Ok(Frame {
                         time_s: trace.times_s[k],
-                        reported: trace.reported[k].to_vec(),
-                        truth: Some(trace.truth[k].to_vec()),
+                        reported: trace.reported.frame(k).to_vec(),
+                        truth: Some(trace.truth.frame(k).to_vec()),
                         mask: sim.frame_mask(trace, r, k, seed)?,
                     })
                 })

@@ -123,7 +123,7 @@ fn an_occlusion_changes_the_frames_where_the_occluder_meets_the_robot() {
         assert_eq!(occluder.is_some(), fault.contains(k), "frame {k}: the occluder is in view exactly in the span");
         let Some(occluder) = occluder else { continue };
         assert!(occluder.count_ones() > 0, "frame {k}: the occluder is in the image");
-        let robot = sim.render_clean(&trace.truth[k], trace.grip[k]);
+        let robot = sim.render_clean(trace.truth.frame(k), trace.grip[k]);
         // Before noise the mask changes exactly where the occluder covers the robot or its
         // leak band reaches it; the frame's noise then differs too.
         let near_robot = grown(&robot, d);
@@ -301,7 +301,7 @@ fn a_crafted_offset_is_added_to_the_report_and_the_arm_moves_nominally() {
                 (true, InjectionProfile::Ramp) => (k - onset + 1) as f64 / (n - onset) as f64,
             };
             for (j, offset) in offsets.iter().enumerate() {
-                let added = (trace.reported[k][j] - clean.reported[k][j]).to_degrees();
+                let added = (trace.reported.frame(k)[j] - clean.reported.frame(k)[j]).to_degrees();
                 assert!((added - scale * offset).abs() < 1e-9, "{profile:?} frame {k} joint {j}: {added}");
             }
         }

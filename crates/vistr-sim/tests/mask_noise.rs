@@ -92,7 +92,7 @@ fn home_hold(mask: MaskNoiseConfig, seed: u64) -> (Mask, Vec<Mask>) {
     cfg.noise = vistr_sim::NoiseConfig { mask, ..vistr_sim::NoiseConfig::none() };
     let sim = vistr_sim::Simulator::new(cfg).unwrap();
     let trace = sim.trace(0, seed).unwrap();
-    let clean = sim.render_clean(&trace.truth[0], trace.grip[0]);
+    let clean = sim.render_clean(trace.truth.frame(0), trace.grip[0]);
     let noisy = (0..14).map(|k| sim.frame_mask(&trace, 0, k, seed).unwrap()).collect();
     (clean, noisy)
 }

@@ -135,7 +135,7 @@ fn span_renderer_equals_brute_force_along_a_cycle() {
     let sim = Simulator::new(cfg).unwrap();
     let trace = sim.trace(0, 3).unwrap();
     for k in (0..trace.len()).step_by(7) {
-        let shapes = sim.body().shapes(&trace.truth[k], trace.grip[k], &Isometry3::identity());
+        let shapes = sim.body().shapes(trace.truth.frame(k), trace.grip[k], &Isometry3::identity());
         let fast = render(&shapes, sim.camera());
         assert_eq!(fast.count_differing(&render_brute_force(&shapes, sim.camera())), 0, "frame {k}");
     }

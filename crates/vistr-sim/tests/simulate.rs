@@ -98,7 +98,8 @@ fn replay_reports_the_clean_cycle_while_the_arm_goes_lower() {
             Some(src) => {
                 assert!(k >= onset && src < onset, "frame {k} replays {src}");
                 // Bit-for-bit the same numbers: the attacker replays recorded samples.
-                assert_eq!(trace.reported[k].map(f64::to_bits), trace.reported[src].map(f64::to_bits));
+                let bits = |t: usize| trace.reported.frame(t).iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(k), bits(src));
             }
             None => assert!(k < onset),
         }
@@ -107,9 +108,9 @@ fn replay_reports_the_clean_cycle_while_the_arm_goes_lower() {
     // and a timestamp offset of 1 ms (sd) times the joint's speed.
     for k in 1..onset {
         for j in 0..6 {
-            let speed = (trace.truth[k + 1][j] - trace.truth[k - 1][j]).abs() * cfg.fps / 2.0;
+            let speed = (trace.truth.frame(k + 1)[j] - trace.truth.frame(k - 1)[j]).abs() * cfg.fps / 2.0;
             let bound = 5e-3 * speed + 5.0 * 0.002f64.to_radians();
-            assert!((trace.reported[k][j] - trace.truth[k][j]).abs() < bound, "frame {k} joint {j}");
+            assert!((trace.reported.frame(k)[j] - trace.truth.frame(k)[j]).abs() < bound, "frame {k} joint {j}");
         }
     }
     // At the attacked picks the arm sits at the lowered pose while the report shows the taught one.
@@ -120,15 +121,15 @@ fn replay_reports_the_clean_cycle_while_the_arm_goes_lower() {
     for c in 1..3 {
         let (first, last) =
             (trace.cycle_start_frames[c], trace.cycle_start_frames.get(c + 1).copied().unwrap_or(trace.len()));
-        let dist = |k: usize| (0..6).map(|j| (trace.truth[k][j] - lowered.pick.1[j]).powi(2)).sum::<f64>();
+        let dist = |k: usize| (0..6).map(|j| (trace.truth.frame(k)[j] - lowered.pick.1[j]).powi(2)).sum::<f64>();
         let k = (first..last).min_by(|&a, &b| dist(a).total_cmp(&dist(b))).unwrap();
         for (j, want) in expected.iter().enumerate() {
-            let got = trace.truth[k][j] - trace.reported[k][j];
+            let got = trace.truth.frame(k)[j] - trace.reported.frame(k)[j];
             assert!((got - want).abs() < 3e-4, "cycle {c} frame {k} joint {j}: {got} vs {want}");
         }
         // And the camera sees it.
-        let seen = sim.render_clean(&trace.truth[k], trace.grip[k]);
-        let claimed = sim.render_clean(&trace.reported[k], trace.grip[k]);
+        let seen = sim.render_clean(trace.truth.frame(k), trace.grip[k]);
+        let claimed = sim.render_clean(trace.reported.frame(k), trace.grip[k]);
         assert!(seen.count_differing(&claimed) > 30);
     }
 }
@@ -140,7 +141,7 @@ fn injection_adds_the_signal_to_the_report_only() {
     let onset = trace.onset_frame.unwrap();
     let mean_diff = |j: usize, range: std::ops::Range<usize>| {
         let n = range.len() as f64;
-        range.map(|k| trace.reported[k][j] - trace.truth[k][j]).sum::<f64>() / n
+        range.map(|k| trace.reported.frame(k)[j] - trace.truth.frame(k)[j]).sum::<f64>() / n
     };
     assert!(mean_diff(1, 0..onset).abs() < 1e-4);
     assert!((mean_diff(1, onset..trace.len()) - 0.5f64.to_radians()).abs() < 1e-4);
@@ -150,7 +151,7 @@ fn injection_adds_the_signal_to_the_report_only() {
     // The physical motion is nominal: it matches the nominal run's key poses at the pick.
     let pick = sim.key_poses().pick.1;
     let closest = (onset..trace.len())
-        .map(|k| (0..6).map(|j| (trace.truth[k][j] - pick[j]).powi(2)).sum::<f64>().sqrt())
+        .map(|k| (0..6).map(|j| (trace.truth.frame(k)[j] - pick[j]).powi(2)).sum::<f64>().sqrt())
         .fold(f64::INFINITY, f64::min);
     assert!(closest < 1e-4, "{closest}");
 }
@@ -169,7 +170,9 @@ fn stealthy_ramp_grows_over_the_attacked_cycles() {
     let depth = |c: usize| {
         let (first, last) =
             (trace.cycle_start_frames[c], trace.cycle_start_frames.get(c + 1).copied().unwrap_or(trace.len()));
-        (first..last).map(|k| robot.tcp(&trace.truth[k]).translation.z).fold(f64::INFINITY, f64::min)
+        (first..last)
+            .map(|k| robot.tcp(trace.truth.frame(k).try_into().unwrap()).translation.z)
+            .fold(f64::INFINITY, f64::min)
     };
     let pick_z = cfg.job.pick_m[2];
     assert!((depth(0) - pick_z).abs() < 1e-4);

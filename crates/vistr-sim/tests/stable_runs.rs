@@ -32,8 +32,8 @@ fn run_hash(sim: &Simulator, id: &str, seed: u64, mask_step: usize) -> u64 {
     let mut h = Fnv::new();
     h.f64s(&trace.times_s);
     for k in 0..trace.len() {
-        h.f64s(&trace.reported[k]);
-        h.f64s(&trace.truth[k]);
+        h.f64s(trace.reported.frame(k));
+        h.f64s(trace.truth.frame(k));
     }
     h.f64s(&trace.grip);
     for k in (0..trace.len()).step_by(mask_step) {

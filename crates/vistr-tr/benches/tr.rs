@@ -7,19 +7,19 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_tr::{GramAccumulator, MaskBasis, ModeRank, SyntheticArm, TrSettings, project_all};
 
 const RUNS: usize = 10;
 
-fn paper_data() -> (Vec<Mask>, Vec<f64>) {
+fn paper_data() -> (Vec<Mask>, Angles) {
     let arm = SyntheticArm::paper_scale();
     let mut masks = Vec::new();
-    let mut angles = Vec::new();
+    let mut angles = Angles::from_rows(arm.joints, Vec::new());
     for run in 0..RUNS {
         let (m, a) = arm.run(run);
         masks.extend(m);
-        angles.extend(a);
+        angles.append(&a);
     }
     (masks, angles)
 }
@@ -43,19 +43,19 @@ fn fit(c: &mut Criterion) {
     group.bench_function(BenchmarkId::new("als", &id), |b| {
         b.iter_batched(
             || (basis.clone(), frames.clone()),
-            |(basis, frames)| settings.fit_projected(basis, frames, &angles, 6).unwrap(),
+            |(basis, frames)| settings.fit_projected(basis, frames, &angles).unwrap(),
             BatchSize::LargeInput,
         )
     });
     group.bench_function(BenchmarkId::new("full", &id), |b| {
-        b.iter(|| settings.fit(black_box(&masks), &angles, 6).unwrap())
+        b.iter(|| settings.fit(black_box(&masks), &angles).unwrap())
     });
     group.finish();
 }
 
 fn predict(c: &mut Criterion) {
     let (masks, angles) = SyntheticArm::paper_scale().run(0);
-    let model = TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap();
+    let model = TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap();
     let mut group = c.benchmark_group("predict");
     group.throughput(Throughput::Elements(masks.len() as u64));
     let mut out = vec![0.0; 6];

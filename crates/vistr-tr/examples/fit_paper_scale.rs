@@ -12,21 +12,22 @@
 
 use std::time::Instant;
 
+use vistr_data::Angles;
 use vistr_tr::{SyntheticArm, TrSettings};
 
 fn main() -> Result<(), vistr_tr::TrError> {
     let arm = SyntheticArm::paper_scale();
     let start = Instant::now();
     let mut masks = Vec::new();
-    let mut angles = Vec::new();
+    let mut angles = Angles::from_rows(arm.joints, Vec::new());
     for run in 0..10 {
         let (m, a) = arm.run(run);
         masks.extend(m);
-        angles.extend(a);
+        angles.append(&a);
     }
     let generated = start.elapsed();
     let start = Instant::now();
-    let model = TrSettings::default().check()?.fit(&masks, &angles, arm.joints)?;
+    let model = TrSettings::default().check()?.fit(&masks, &angles)?;
     let fitted = start.elapsed();
     let report = model.report();
     println!(

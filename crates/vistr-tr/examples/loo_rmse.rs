@@ -14,14 +14,14 @@
 
 use std::process::ExitCode;
 
-use vistr_data::{Dataset, Mask};
+use vistr_data::{Angles, Dataset, Mask};
 use vistr_tr::{GramAccumulator, Intercept, MaskBasis, ModeRank, SyntheticArm, TrSettings, project_all};
 
 struct RunData {
     id: String,
     masks: Vec<Mask>,
     /// Frames x J, radians.
-    angles: Vec<f64>,
+    angles: Angles,
 }
 
 fn main() -> ExitCode {
@@ -145,22 +145,22 @@ fn fit_and_score(
     }
     let basis = MaskBasis::from_grams(&total.finish(), settings.rank_h, settings.rank_w).map_err(|e| e.to_string())?;
     let mut frames = Vec::new();
-    let mut angles = Vec::new();
+    let mut angles = Angles::from_rows(joints, Vec::new());
     for &k in train {
         frames.extend(project_all(&basis, &runs[k].masks).map_err(|e| e.to_string())?);
-        angles.extend_from_slice(&runs[k].angles);
+        angles.append(&runs[k].angles);
     }
     let (p, q) = (basis.rank_h(), basis.rank_w());
     let model = settings
         .check()
-        .and_then(|checked| checked.fit_projected(basis, frames, &angles, joints))
+        .and_then(|checked| checked.fit_projected(basis, frames, &angles))
         .map_err(|e| e.to_string())?;
     let mut sq = vec![0.0; joints];
     let mut abs = vec![0.0; joints];
     let mut count = 0usize;
     for &k in test {
         let predicted = model.predict_batch(&runs[k].masks).map_err(|e| e.to_string())?;
-        for (pred, truth) in predicted.chunks(joints).zip(runs[k].angles.chunks(joints)) {
+        for (pred, truth) in predicted.rows().zip(runs[k].angles.rows()) {
             for j in 0..joints {
                 let e = (pred[j] - truth[j]).to_degrees();
                 sq[j] += e * e;
@@ -196,7 +196,7 @@ fn load(root: &str) -> Result<(Vec<String>, Vec<RunData>), String> {
     let mut runs = Vec::new();
     for run in dataset.fit_runs() {
         let masks = run.load_masks().map_err(|e| e.to_string())?;
-        let angles = run.reported().as_slice().to_vec();
+        let angles = run.reported().clone();
         runs.push(RunData { id: run.id().to_string(), masks, angles });
     }
     Ok((dataset.info().joints.clone(), runs))

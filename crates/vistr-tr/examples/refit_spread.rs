@@ -30,14 +30,14 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use vistr_data::{Dataset, Mask};
+use vistr_data::{Angles, Dataset, Mask};
 use vistr_tr::{AlsStart, GramAccumulator, Intercept, MaskBasis, ModeRank, TensorRegression, TrSettings, project_all};
 
 struct RunData {
     id: String,
     masks: Vec<Mask>,
     /// Frames x J, radians.
-    angles: Vec<f64>,
+    angles: Angles,
 }
 
 struct Options {
@@ -143,12 +143,12 @@ fn run() -> Result<(), String> {
     let estimates: Vec<Vec<f64>> = models
         .iter()
         .map(|(m, _)| {
-            let per_run: Result<Vec<Vec<f64>>, String> =
+            let per_run: Result<Vec<Angles>, String> =
                 all_runs.iter().map(|r| m.predict_batch(&r.masks).map_err(|e| e.to_string())).collect();
-            per_run.map(|v| v.concat().into_iter().map(f64::to_degrees).collect())
+            per_run.map(|v| v.iter().flat_map(Angles::as_slice).map(|a| a.to_degrees()).collect())
         })
         .collect::<Result<_, _>>()?;
-    let reported: Vec<f64> = all_runs.iter().flat_map(|r| r.angles.iter().map(|a| a.to_degrees())).collect();
+    let reported: Vec<f64> = all_runs.iter().flat_map(|r| r.angles.as_slice().iter().map(|a| a.to_degrees())).collect();
     let fit_frames: usize = fit.iter().map(|r| r.masks.len()).sum();
     let rows = reported.len() / joints;
 
@@ -234,15 +234,12 @@ fn fit_on(
     joints: usize,
 ) -> Result<TensorRegression, String> {
     let mut frames = Vec::new();
-    let mut angles = Vec::new();
+    let mut angles = Angles::from_rows(joints, Vec::new());
     for &k in train {
         frames.extend(project_all(&basis, &runs[k].masks).map_err(|e| e.to_string())?);
-        angles.extend_from_slice(&runs[k].angles);
+        angles.append(&runs[k].angles);
     }
-    settings
-        .check()
-        .and_then(|checked| checked.fit_projected(basis, frames, &angles, joints))
-        .map_err(|e| e.to_string())
+    settings.check().and_then(|checked| checked.fit_projected(basis, frames, &angles)).map_err(|e| e.to_string())
 }
 
 fn rmse_per_joint(estimates: &[f64], reported: &[f64], rows: std::ops::Range<usize>, joints: usize) -> Vec<f64> {
@@ -297,7 +294,7 @@ fn load(root: &str) -> Result<Loaded, String> {
     let dataset = Dataset::open(root).map_err(|e| e.to_string())?;
     let read = |run: &vistr_data::Run| -> Result<RunData, String> {
         let masks = run.load_masks().map_err(|e| e.to_string())?;
-        Ok(RunData { id: run.id().to_string(), masks, angles: run.reported().as_slice().to_vec() })
+        Ok(RunData { id: run.id().to_string(), masks, angles: run.reported().clone() })
     };
     let fit = dataset.fit_runs().map(read).collect::<Result<Vec<_>, _>>()?;
     let holdout =

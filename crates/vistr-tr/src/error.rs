@@ -20,15 +20,13 @@ pub enum TrError {
         /// The mask's width.
         got_width: usize,
     },
-    /// The number of angle vectors does not match the number of masks.
-    #[error("{masks} masks but {angles} values of angles for {joints} joints (need {masks} x {joints})")]
+    /// The number of frames of angles does not match the number of masks.
+    #[error("{masks} masks but {frames} frames of angles")]
     AngleCount {
         /// The number of masks.
         masks: usize,
-        /// The number of angle values given.
-        angles: usize,
-        /// The number of joints.
-        joints: usize,
+        /// The number of frames of angles given.
+        frames: usize,
     },
     /// Too few frames to identify the model.
     #[error("{got} frames are too few to fit {parameters} parameters; need at least {needed}")]
@@ -50,9 +48,6 @@ pub enum TrError {
         /// The joint.
         joint: usize,
     },
-    /// The number of joints is zero.
-    #[error("the number of joints must be at least 1")]
-    NoJoints,
     /// Every mask is empty, so there is nothing to regress on.
     #[error("all {frames} masks are empty")]
     EmptyMasks {

@@ -2,7 +2,7 @@
 
 use faer::{Mat, MatRef};
 use rayon::prelude::*;
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 use crate::TrError;
 use crate::basis::MaskBasis;
@@ -283,11 +283,11 @@ impl TensorRegression {
         Ok(out)
     }
 
-    /// Predictions for many masks in parallel (rayon): frames x J row-major.
+    /// Predictions for many masks in parallel (rayon), one frame a mask.
     ///
     /// # Errors
     /// [`TrError::MaskShape`] naming the first mask of the wrong size.
-    pub fn predict_batch(&self, masks: &[Mask]) -> Result<Vec<f64>, TrError> {
+    pub fn predict_batch(&self, masks: &[Mask]) -> Result<Angles, TrError> {
         let mut out = vec![0.0; masks.len() * self.joints];
         out.par_chunks_mut(self.joints.max(1)).zip(masks.par_iter()).enumerate().try_for_each(
             |(index, (o, mask))| {
@@ -295,6 +295,6 @@ impl TensorRegression {
                 self.predict_into(mask, o)
             },
         )?;
-        Ok(out)
+        Ok(Angles::from_rows(self.joints, out))
     }
 }

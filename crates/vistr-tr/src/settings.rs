@@ -1,7 +1,7 @@
 //! Fit settings and the fitting pipeline (Tucker compression, then ALS).
 
 use rayon::prelude::*;
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_tensor::ModeRank;
 
 use crate::TrError;
@@ -85,8 +85,8 @@ impl CheckedTrSettings {
         &self.0
     }
 
-    /// Fits the model to masks and their joint angles (`angles`: frames x
-    /// `joints`, row-major, any unit; predictions come out in the same unit).
+    /// Fits the model to masks and their joint angles (one frame of `angles`
+    /// a mask, any unit; predictions come out in the same unit).
     ///
     /// Two passes over the masks: the Gram matrices, then the projections.
     ///
@@ -94,8 +94,8 @@ impl CheckedTrSettings {
     /// Mismatched mask sizes or angle counts, non-finite angles, too few frames,
     /// all-empty masks, a rank the masks do not have, `terms` above
     /// `min(Q, J P)` ([`TrError::TooManyTerms`]), or a singular ALS system.
-    pub fn fit(&self, masks: &[Mask], angles: &[f64], joints: usize) -> Result<TensorRegression, TrError> {
-        check_targets(masks.len(), angles, joints)?;
+    pub fn fit(&self, masks: &[Mask], angles: &Angles) -> Result<TensorRegression, TrError> {
+        check_targets(masks.len(), angles)?;
         if masks.len() < 2 {
             return Err(TrError::TooFewFrames { got: masks.len(), parameters: 0, needed: 2 });
         }
@@ -103,7 +103,7 @@ impl CheckedTrSettings {
         let grams = GramAccumulator::from_masks(height, width, masks)?.finish();
         let basis = MaskBasis::from_grams(&grams, self.0.rank_h, self.0.rank_w)?;
         let frames = project_all(&basis, masks)?;
-        self.fit_projected(basis, frames, angles, joints)
+        self.fit_projected(basis, frames, angles)
     }
 
     /// Fits on frames already projected on `basis` (`frames`: n x P x Q
@@ -116,13 +116,13 @@ impl CheckedTrSettings {
         &self,
         basis: MaskBasis,
         mut frames: Vec<f64>,
-        angles: &[f64],
-        joints: usize,
+        angles: &Angles,
     ) -> Result<TensorRegression, TrError> {
         let settings = &self.0;
         let (p, q, terms) = (basis.rank_h(), basis.rank_w(), settings.terms);
         let n = frames.len() / (p * q);
-        check_targets(n, angles, joints)?;
+        check_targets(n, angles)?;
+        let joints = angles.joints();
         check_terms(terms, p, q, joints)?;
         let extra = usize::from(settings.intercept == Intercept::Fitted);
         // The J x P x Q coefficient tensor of R terms is a (J P) x Q matrix of
@@ -132,7 +132,7 @@ impl CheckedTrSettings {
         if n < needed || n * joints < parameters {
             return Err(TrError::TooFewFrames { got: n, parameters, needed: needed.max(parameters.div_ceil(joints)) });
         }
-        let mut targets = angles.to_vec();
+        let mut targets = angles.as_slice().to_vec();
         let (mean_v, mean_a) = match settings.intercept {
             Intercept::Fitted => (center(&mut frames, p * q), center(&mut targets, joints)),
             Intercept::None => (vec![0.0; p * q], vec![0.0; joints]),
@@ -176,14 +176,12 @@ pub fn project_all(basis: &MaskBasis, masks: &[Mask]) -> Result<Vec<f64>, TrErro
 }
 
 /// Checks the angle count and values.
-fn check_targets(frames: usize, angles: &[f64], joints: usize) -> Result<(), TrError> {
-    if joints == 0 {
-        return Err(TrError::NoJoints);
+fn check_targets(frames: usize, angles: &Angles) -> Result<(), TrError> {
+    let joints = angles.joints();
+    if angles.frames() != frames {
+        return Err(TrError::AngleCount { masks: frames, frames: angles.frames() });
     }
-    if angles.len() != frames * joints {
-        return Err(TrError::AngleCount { masks: frames, angles: angles.len(), joints });
-    }
-    if let Some(i) = angles.iter().position(|a| !a.is_finite()) {
+    if let Some(i) = angles.as_slice().iter().position(|a| !a.is_finite()) {
         return Err(TrError::NonFinite { what: "the joint angles", frame: i / joints, joint: i % joints });
     }
     Ok(())

@@ -5,7 +5,7 @@
 //! (a few smooth blobs moving over a cycle, repeated with small run-to-run
 //! variation) and the joint angles that drew them.
 
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 
 /// A planar chain of `joints` capsule links; joint `k` turns link `k` relative to
 /// link `k - 1`, the base sits at the image centre.
@@ -68,8 +68,8 @@ impl SyntheticArm {
         mask
     }
 
-    /// One cycle of run `run`: its masks and angles (frames x joints, radians).
-    pub fn run(&self, run: usize) -> (Vec<Mask>, Vec<f64>) {
+    /// One cycle of run `run`: its masks and their angles (radians).
+    pub fn run(&self, run: usize) -> (Vec<Mask>, Angles) {
         let mut masks = Vec::with_capacity(self.cycle_length);
         let mut angles = Vec::with_capacity(self.cycle_length * self.joints);
         for t in 0..self.cycle_length {
@@ -77,7 +77,7 @@ impl SyntheticArm {
             masks.push(self.render(&a));
             angles.extend(a);
         }
-        (masks, angles)
+        (masks, Angles::from_rows(self.joints, angles))
     }
 }
 

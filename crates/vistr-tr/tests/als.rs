@@ -110,7 +110,7 @@ fn objective_never_increases() {
                 intercept,
                 terms: 1,
             };
-            let model = settings.check().unwrap().fit(&masks, &angles, 3).unwrap();
+            let model = settings.check().unwrap().fit(&masks, &angles).unwrap();
             common::assert_never_increases(&model.report().objective, &format!("ridge {ridge}"));
         }
     }

@@ -148,7 +148,7 @@ fn the_objective_with_a_coefficient_ridge_never_increases() {
             intercept: Intercept::Fitted,
             terms,
         };
-        let model = settings.check().unwrap().fit(&masks, &angles, 3).unwrap();
+        let model = settings.check().unwrap().fit(&masks, &angles).unwrap();
         let label = format!("coefficient ridge {coefficient_ridge}, engine {moments_limit}, R = {terms}");
         common::assert_never_increases(&model.report().objective, &label);
     }

@@ -7,7 +7,7 @@ mod common;
 
 use common::{Rng, random_masks};
 use faer::{Mat, MatRef};
-use vistr_data::Mask;
+use vistr_data::{Angles, Mask};
 use vistr_tensor::{ModeRank, Tensor, Tucker, principal_angles};
 use vistr_tr::{
     AlsSettings, AlsStart, CheckedTrSettings, GramAccumulator, Intercept, MaskBasis, TensorRegression, TrError,
@@ -61,8 +61,9 @@ fn a_known_bilinear_model_is_recovered_from_masks() {
     for (intercept, b, limit) in
         [(Intercept::None, [0.0; 3], 1024), (Intercept::Fitted, offset, 1024), (Intercept::Fitted, offset, 0)]
     {
-        let angles: Vec<f64> = masks.iter().flat_map(|m| dense_prediction(b_h.as_ref(), &b_w, &b, m)).collect();
-        let model = exact_settings_with(intercept, limit).check().unwrap().fit(&masks, &angles, j).unwrap();
+        let angles =
+            Angles::from_rows(j, masks.iter().flat_map(|m| dense_prediction(b_h.as_ref(), &b_w, &b, m)).collect());
+        let model = exact_settings_with(intercept, limit).check().unwrap().fit(&masks, &angles).unwrap();
         assert!(model.report().converged, "{intercept:?}");
         assert_eq!((model.report().rank_h, model.report().rank_w), (h, w));
         // Unit-norm B_w with its largest entry positive: compare after fixing the sign.
@@ -114,16 +115,16 @@ fn mask_basis_equals_the_dense_hosvd_factors_and_core() {
 fn prediction_matches_the_dense_product_and_batches_agree() {
     let mut rng = Rng::new(9);
     let masks = random_masks(&mut rng, 200, 9, 130);
-    let angles: Vec<f64> = (0..200 * 2).map(|_| rng.normal()).collect();
+    let angles = Angles::from_rows(2, (0..200 * 2).map(|_| rng.normal()).collect());
     let settings = TrSettings { rank_h: ModeRank::Fixed(5), rank_w: ModeRank::Fixed(8), ..TrSettings::default() };
-    let model = settings.check().unwrap().fit(&masks, &angles, 2).unwrap();
+    let model = settings.check().unwrap().fit(&masks, &angles).unwrap();
     let batch = model.predict_batch(&masks).unwrap();
     for (i, mask) in masks.iter().enumerate() {
         let one = model.predict(mask).unwrap();
         let dense = dense_prediction(model.b_h().as_ref(), model.b_w(), model.intercept(), mask);
         for k in 0..2 {
             assert!((one[k] - dense[k]).abs() < 1e-10);
-            assert!((one[k] - batch[i * 2 + k]).abs() < 1e-12);
+            assert!((one[k] - batch.frame(i)[k]).abs() < 1e-12);
         }
     }
     let wrong = model.predict(&Mask::new(9, 129)).unwrap_err();
@@ -134,32 +135,29 @@ fn prediction_matches_the_dense_product_and_batches_agree() {
 fn bad_inputs_get_clear_errors() {
     let mut rng = Rng::new(1);
     let masks = random_masks(&mut rng, 20, 6, 8);
-    let angles = vec![0.1; 20 * 2];
+    let angles = Angles::from_rows(2, vec![0.1; 20 * 2]);
+    let first = |frames: usize| Angles::from_rows(2, angles.as_slice()[..2 * frames].to_vec());
     let settings = TrSettings::default().check().unwrap();
     let err = |r: Result<TensorRegression, TrError>| r.unwrap_err().to_string();
 
-    assert_eq!(
-        err(settings.fit(&masks, &angles[..39], 2)),
-        "20 masks but 39 values of angles for 2 joints (need 20 x 2)"
-    );
-    let mut nan = angles.clone();
+    assert_eq!(err(settings.fit(&masks, &first(19))), "20 masks but 19 frames of angles");
+    let mut nan = angles.clone().into_vec();
     nan[13] = f64::NAN;
-    assert_eq!(err(settings.fit(&masks, &nan, 2)), "the joint angles has a non-finite value at frame 6, joint 1");
+    assert_eq!(
+        err(settings.fit(&masks, &Angles::from_rows(2, nan))),
+        "the joint angles has a non-finite value at frame 6, joint 1"
+    );
     let mut mixed = masks.clone();
     mixed[4] = Mask::new(6, 9);
-    assert_eq!(err(settings.fit(&mixed, &angles, 2)), "mask 4 is 6 x 9, expected 6 x 8");
-    assert_eq!(
-        err(settings.fit(&masks[..1], &angles[..2], 2)),
-        "1 frames are too few to fit 0 parameters; need at least 2"
-    );
+    assert_eq!(err(settings.fit(&mixed, &angles)), "mask 4 is 6 x 9, expected 6 x 8");
+    assert_eq!(err(settings.fit(&masks[..1], &first(1))), "1 frames are too few to fit 0 parameters; need at least 2");
     let full = exact_settings(Intercept::Fitted);
     assert_eq!(
-        err(full.check().unwrap().fit(&masks[..5], &angles[..10], 2)),
+        err(full.check().unwrap().fit(&masks[..5], &first(5))),
         "5 frames are too few to fit 21 parameters; need at least 11"
     );
     let empty = vec![Mask::new(6, 8); 20];
-    assert_eq!(err(settings.fit(&empty, &angles, 2)), "all 20 masks are empty");
-    assert_eq!(err(settings.fit(&masks, &[], 0)), "the number of joints must be at least 1");
+    assert_eq!(err(settings.fit(&empty, &angles)), "all 20 masks are empty");
     let bad = TrSettings { als: AlsSettings { ridge: -1.0, ..AlsSettings::default() }, ..TrSettings::default() };
     let refused = bad.check().unwrap_err();
     assert!(matches!(refused, TrError::Setting { name: "ridge", value: -1.0, .. }), "{refused}");

@@ -44,7 +44,7 @@ fn with_one_term_the_leading_start_is_the_papers_and_changes_nothing() {
             intercept: Intercept::Fitted,
             terms: 1,
         };
-        settings.check().unwrap().fit(&masks, &angles, 3).unwrap()
+        settings.check().unwrap().fit(&masks, &angles).unwrap()
     };
     let (auto, leading) = (fit(AlsStart::Auto), fit(AlsStart::Leading));
     assert_eq!(auto.report().objective, leading.report().objective);
@@ -68,7 +68,7 @@ fn with_three_terms_the_two_starts_begin_apart() {
             intercept: Intercept::Fitted,
             terms: 3,
         };
-        settings.check().unwrap().fit(&masks, &angles, 3).unwrap()
+        settings.check().unwrap().fit(&masks, &angles).unwrap()
     };
     let (auto, leading) = (fit(AlsStart::Auto), fit(AlsStart::Leading));
     let (a, l) = (&auto.report().objective, &leading.report().objective);

@@ -7,7 +7,7 @@ use vistr_tr::{FitReport, Intercept, MODEL_KIND, MODEL_VERSION, SyntheticArm, Te
 fn a_saved_model_loads_back_and_predicts_the_same() {
     let arm = SyntheticArm { height: 30, width: 70, joints: 2, cycle_length: 80, seed: 3 };
     let (masks, angles) = arm.run(0);
-    let model = TrSettings::default().check().unwrap().fit(&masks, &angles, 2).unwrap();
+    let model = TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tr.model");
     model.save(&path).unwrap();
@@ -43,7 +43,7 @@ struct Payload {
 fn a_two_term_model_loads_back_and_a_wrong_term_count_is_refused() {
     let arm = SyntheticArm { height: 30, width: 70, joints: 2, cycle_length: 80, seed: 3 };
     let (masks, angles) = arm.run(0);
-    let model = TrSettings { terms: 2, ..TrSettings::default() }.check().unwrap().fit(&masks, &angles, 2).unwrap();
+    let model = TrSettings { terms: 2, ..TrSettings::default() }.check().unwrap().fit(&masks, &angles).unwrap();
     assert_eq!(model.terms(), 2);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("tr2.model");
@@ -82,15 +82,15 @@ fn a_version_1_file_loads_as_one_term_and_matches_todays_fit() {
     assert_eq!((old.terms(), old.report().terms), (1, 1));
     let arm = SyntheticArm { height: 30, width: 70, joints: 2, cycle_length: 80, seed: 3 };
     let (masks, angles) = arm.run(0);
-    let new = TrSettings::default().check().unwrap().fit(&masks, &angles, 2).unwrap();
+    let new = TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap();
     assert_eq!(new.report().iterations, old.report().iterations);
     assert_eq!((new.report().rank_h, new.report().rank_w), (old.report().rank_h, old.report().rank_w));
     for (a, b) in new.b_w().iter().zip(old.b_w()) {
         assert!((a - b).abs() < 1e-9, "B_w {a} vs {b}");
     }
     let (a, b) = (new.predict_batch(&masks).unwrap(), old.predict_batch(&masks).unwrap());
-    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    for (x, y) in a.iter().zip(&b) {
+    let scale = b.as_slice().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (x, y) in a.as_slice().iter().zip(b.as_slice()) {
         assert!((x - y).abs() < 1e-9 * scale, "prediction {x} vs {y}");
     }
 }

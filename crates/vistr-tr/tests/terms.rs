@@ -9,6 +9,7 @@ mod common;
 use common::{Rng, random_masks, relative_error};
 use faer::linalg::solvers::SolveLstsq;
 use faer::{Mat, MatRef};
+use vistr_data::Angles;
 use vistr_tr::{
     AlsSettings, AlsStart, BilinearProblem, GramAccumulator, Intercept, MaskBasis, ModeRank, SyntheticArm, TrError,
     TrSettings, project_all,
@@ -67,13 +68,13 @@ fn with_as_many_terms_as_q_the_fit_is_ordinary_least_squares() {
     let (n, h, w, joints, p, q) = (200, 10, 12, 2, 3, 4);
     let mut rng = Rng::new(8);
     let masks = random_masks(&mut rng, n, h, w);
-    let angles: Vec<f64> = (0..n * joints).map(|_| rng.normal()).collect();
+    let angles = Angles::from_rows(joints, (0..n * joints).map(|_| rng.normal()).collect());
     // The reference: the same Tucker basis, then OLS on the projected frames.
     let grams = GramAccumulator::from_masks(h, w, &masks).unwrap().finish();
     let basis = MaskBasis::from_grams(&grams, ModeRank::Fixed(p), ModeRank::Fixed(q)).unwrap();
     let frames = project_all(&basis, &masks).unwrap();
     for (intercept, moments_limit) in [(Intercept::Fitted, 1024), (Intercept::Fitted, 0), (Intercept::None, 1024)] {
-        let reference = ols_fitted(&frames, &angles, n, p * q, joints, intercept == Intercept::Fitted);
+        let reference = ols_fitted(&frames, angles.as_slice(), n, p * q, joints, intercept == Intercept::Fitted);
         let settings = TrSettings {
             rank_h: ModeRank::Fixed(p),
             rank_w: ModeRank::Fixed(q),
@@ -88,24 +89,27 @@ fn with_as_many_terms_as_q_the_fit_is_ordinary_least_squares() {
             intercept,
             terms: q,
         };
-        let model = settings.check().unwrap().fit(&masks, &angles, joints).unwrap();
+        let model = settings.check().unwrap().fit(&masks, &angles).unwrap();
         assert!(model.report().converged, "{intercept:?}");
         assert_eq!((model.terms(), model.report().terms), (q, q));
         // Predictions from the masks (prefix sums of the R columns of B_w).
         let predicted = model.predict_batch(&masks).unwrap();
-        let predicted = MatRef::from_row_major_slice(&predicted, n, joints);
+        let predicted = MatRef::from_row_major_slice(predicted.as_slice(), n, joints);
         let error = relative_error(predicted, reference.as_ref());
         assert!(error < 1e-9, "{intercept:?}, moments_limit {moments_limit}: {error}");
         // A restricted model (R = 1) fits worse in sample.
-        let one = TrSettings { terms: 1, ..settings.clone() }.check().unwrap().fit(&masks, &angles, joints).unwrap();
+        let one = TrSettings { terms: 1, ..settings.clone() }.check().unwrap().fit(&masks, &angles).unwrap();
         let sse = |m: MatRef<'_, f64>| {
             (0..n)
                 .flat_map(|t| (0..joints).map(move |k| (t, k)))
-                .map(|(t, k)| (m[(t, k)] - angles[t * joints + k]).powi(2))
+                .map(|(t, k)| (m[(t, k)] - angles.frame(t)[k]).powi(2))
                 .sum::<f64>()
         };
         let one_predicted = one.predict_batch(&masks).unwrap();
-        assert!(sse(MatRef::from_row_major_slice(&one_predicted, n, joints)) > sse(reference.as_ref()) * (1.0 + 1e-3));
+        assert!(
+            sse(MatRef::from_row_major_slice(one_predicted.as_slice(), n, joints))
+                > sse(reference.as_ref()) * (1.0 + 1e-3)
+        );
     }
 }
 
@@ -124,8 +128,8 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
     let arm = SyntheticArm { height: 40, width: 56, joints: 3, cycle_length: 150, seed: 5 };
     let (masks, angles) = arm.run(0);
     for ridge in [0.0, 1e-2] {
-        let moments = arm_settings(ridge, 1024, 200, 3).check().unwrap().fit(&masks, &angles, 3).unwrap();
-        let frames = arm_settings(ridge, 0, 200, 3).check().unwrap().fit(&masks, &angles, 3).unwrap();
+        let moments = arm_settings(ridge, 1024, 200, 3).check().unwrap().fit(&masks, &angles).unwrap();
+        let frames = arm_settings(ridge, 0, 200, 3).check().unwrap().fit(&masks, &angles).unwrap();
         for model in [&moments, &frames] {
             common::assert_never_increases(&model.report().objective, &format!("ridge {ridge}"));
         }
@@ -134,12 +138,12 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
             assert!((a - b).abs() <= 1e-9 * b.abs(), "ridge {ridge}: objective {a} vs {b}");
         }
         let (pm, pf) = (moments.predict_batch(&masks).unwrap(), frames.predict_batch(&masks).unwrap());
-        let pm = MatRef::from_row_major_slice(&pm, masks.len(), 3);
-        let pf = MatRef::from_row_major_slice(&pf, masks.len(), 3);
+        let pm = MatRef::from_row_major_slice(pm.as_slice(), masks.len(), 3);
+        let pf = MatRef::from_row_major_slice(pf.as_slice(), masks.len(), 3);
         let error = relative_error(pm, pf);
         assert!(error < 1e-7, "ridge {ridge}: predictions differ by {error}");
         // Three terms fit at least as well as one.
-        let one = arm_settings(ridge, 1024, 200, 1).check().unwrap().fit(&masks, &angles, 3).unwrap();
+        let one = arm_settings(ridge, 1024, 200, 1).check().unwrap().fit(&masks, &angles).unwrap();
         assert!(moments.report().objective.last() < one.report().objective.last(), "ridge {ridge}");
     }
 }
@@ -148,7 +152,7 @@ fn three_terms_never_increase_the_objective_and_both_engines_agree() {
 fn terms_outside_one_to_q_are_refused() {
     let mut rng = Rng::new(1);
     let masks = random_masks(&mut rng, 40, 6, 8);
-    let angles: Vec<f64> = (0..40 * 2).map(|_| rng.normal()).collect();
+    let angles = Angles::from_rows(2, (0..40 * 2).map(|_| rng.normal()).collect());
     let err = |r: Result<vistr_tr::TensorRegression, TrError>| r.unwrap_err().to_string();
     let base = TrSettings { rank_h: ModeRank::Fixed(2), rank_w: ModeRank::Fixed(3), ..TrSettings::default() };
 
@@ -159,14 +163,17 @@ fn terms_outside_one_to_q_are_refused() {
     assert!(matches!(four.check(), Err(TrError::TermsAboveRankW { terms: 4, rank_w: 3 })));
     let five = TrSettings { rank_w: ModeRank::Full, terms: 5, ..base.clone() };
     assert_eq!(
-        err(five.check().unwrap().fit(&masks, &angles, 2)),
+        err(five.check().unwrap().fit(&masks, &angles)),
         "setting terms = 5 is invalid: must be at most min(Q, J x P) = 4 (Q = 8, J = 2, P = 2); \
          lower terms or raise rank_w"
     );
     // J P can be the tighter bound: one joint, P = 2.
     let three = TrSettings { terms: 3, ..base.clone() }.check().unwrap();
-    assert!(matches!(three.fit(&masks, &angles[..40], 1), Err(TrError::TooManyTerms { terms: 3, limit: 2, .. })));
-    assert_eq!(TrSettings { terms: 3, ..base }.check().unwrap().fit(&masks, &angles, 2).unwrap().terms(), 3);
+    assert!(matches!(
+        three.fit(&masks, &Angles::from_rows(1, angles.as_slice()[..40].to_vec())),
+        Err(TrError::TooManyTerms { terms: 3, limit: 2, .. })
+    ));
+    assert_eq!(TrSettings { terms: 3, ..base }.check().unwrap().fit(&masks, &angles).unwrap().terms(), 3);
 
     // The ALS on its own refuses them too.
     let frames = vec![1.0; 4 * 2 * 3];
@@ -182,7 +189,7 @@ fn terms_outside_one_to_q_are_refused() {
     // The frame count accounts for R: R (J P + Q - R) + J = 2 (12 + 8 - 2) + 2 = 38 parameters.
     let full = TrSettings { rank_h: ModeRank::Full, rank_w: ModeRank::Full, terms: 2, ..TrSettings::default() };
     assert_eq!(
-        err(full.check().unwrap().fit(&masks[..5], &angles[..10], 2)),
+        err(full.check().unwrap().fit(&masks[..5], &Angles::from_rows(2, angles.as_slice()[..10].to_vec()))),
         "5 frames are too few to fit 38 parameters; need at least 19"
     );
 }

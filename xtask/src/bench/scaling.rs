@@ -8,6 +8,7 @@ use std::time::Instant;
 use faer::Mat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use vistr_data::Angles;
 use vistr_detect::{DetectorSettings, FrameInput, ModelInfo, TrainingRun};
 use vistr_gp::{
     Hyperparameters, KernelFamily, Mvgp, MvgpParameters, MvgpSettings, OneStepConfig, OneStepPredictor as _, Window,
@@ -89,11 +90,11 @@ pub fn run() -> Result<(), String> {
         let arm = arm(h, w, 200);
         let data = runs(&arm, 4);
         let masks: Vec<_> = data.iter().flat_map(|r| r.masks.iter().cloned()).collect();
-        let angles: Vec<f64> = data.iter().flat_map(|r| r.reported.iter().copied()).collect();
+        let angles = Angles::from_frames(6, data.iter().flat_map(|r| r.reported.rows()));
         let mut model = None;
         fit_hw.push((
             (h * w) as f64,
-            time(3, || model = Some(TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap())),
+            time(3, || model = Some(TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap())),
         ));
         let model = model.unwrap();
         let mut out = vec![0.0; 6];
@@ -126,11 +127,8 @@ pub fn run() -> Result<(), String> {
     let mut fit_n = Vec::new();
     for n in [4, 8, 16] {
         let masks: Vec<_> = all[..n].iter().flat_map(|r| r.masks.iter().cloned()).collect();
-        let angles: Vec<f64> = all[..n].iter().flat_map(|r| r.reported.iter().copied()).collect();
-        fit_n.push((
-            n as f64,
-            time(3, || drop(TrSettings::default().check().unwrap().fit(&masks, &angles, 6).unwrap())),
-        ));
+        let angles = Angles::from_frames(6, all[..n].iter().flat_map(|r| r.reported.rows()));
+        fit_n.push((n as f64, time(3, || drop(TrSettings::default().check().unwrap().fit(&masks, &angles).unwrap()))));
     }
     rows.push(Row {
         what: "TR fit (480 x 640, 634 frames a run)",
@@ -207,7 +205,7 @@ pub fn run() -> Result<(), String> {
         let t = time(3, || {
             let mut stream = detector.stream();
             for (k, mask) in masks.iter().enumerate() {
-                let input = FrameInput { mask, reported: &angles[k * 6..(k + 1) * 6], time_s: k as f64 / 30.0 };
+                let input = FrameInput { mask, reported: angles.frame(k), time_s: k as f64 / 30.0 };
                 stream.push(input);
             }
         });

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, ensure};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
-use vistr_data::Run;
+use vistr_data::{Angles, Run};
 use vistr_detect::{EstimatorFit, TrainingRun};
 
 use super::Method;
@@ -82,8 +82,8 @@ pub fn angles(out: &Path, runs: &[TrainingRun], fitted: [&EstimatorFit; 2], name
     let j = names.len();
     let frames = runs.iter().map(TrainingRun::frames).min().unwrap_or(0);
     let measured: Vec<&[f64]> = runs.iter().map(|r| r.reported.as_slice()).collect();
-    let tr: Vec<&[f64]> = fitted[0].out_of_sample.iter().flatten().map(Vec::as_slice).collect();
-    let cnn: Vec<&[f64]> = fitted[1].out_of_sample.iter().flatten().map(Vec::as_slice).collect();
+    let tr: Vec<&[f64]> = fitted[0].out_of_sample.iter().flatten().map(Angles::as_slice).collect();
+    let cnn: Vec<&[f64]> = fitted[1].out_of_sample.iter().flatten().map(Angles::as_slice).collect();
     draw(out, "angles.png", (1800, 1000), |root| {
         let (title, body) = root.split_vertically(40);
         title.titled("Joint angles over a cycle: measured (reported, black), TR (blue) and CNN (red) out of sample; mean and 2.5-97.5% band over the fit runs", ("sans-serif", 22))?;

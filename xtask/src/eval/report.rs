@@ -53,8 +53,8 @@ impl Report {
             let fit_runs = e.runs(fit_runs);
             let out_of_sample = fitted.out_of_sample_runs(fit_runs);
             let in_sample = fitted.in_sample_runs(fit_runs);
-            let (rmse, mae) = estimate_errors_deg(&out_of_sample, j);
-            let (in_rmse, in_mae) = estimate_errors_deg(&in_sample, j);
+            let (rmse, mae) = estimate_errors_deg(&out_of_sample);
+            let (in_rmse, in_mae) = estimate_errors_deg(&in_sample);
             estimator_values.insert(
                 name.to_string(),
                 json!({

@@ -160,7 +160,7 @@ fn estimate_batch(estimator: &Estimator, masks: &[Mask], j: usize) -> Vec<Vec<f6
         if masks.iter().all(|m| (m.height(), m.width()) == (h, w))
             && let Ok(rows) = model.predict_batch(masks)
         {
-            return rows;
+            return rows.rows().map(<[f64]>::to_vec).collect();
         }
     }
     masks

@@ -273,7 +273,6 @@ pub fn evaluate_with(
 ) -> Result<StealthReport> {
     let started = Instant::now();
     let j = detector.joints();
-    let flat = |run: &Run, a: &vistr_data::Angles| (0..run.len()).flat_map(|k| a.frame(k).to_vec()).collect::<Vec<_>>();
     // Each run's masks are decoded and estimated once, here.
     let recordings = windows
         .runs
@@ -284,8 +283,8 @@ pub fn evaluate_with(
                 detector,
                 run.id(),
                 run.times().to_vec(),
-                flat(run, run.reported()),
-                run.truth().map(|t| flat(run, t)),
+                run.reported().clone(),
+                run.truth().cloned(),
                 run.masks(),
             )
             .with_context(|| name.to_string())

@@ -25,12 +25,11 @@ pub fn nominal_runs(arm: &SyntheticArm, n: usize) -> Vec<TrainingRun> {
 /// angles carry a deterministic encoder noise.
 #[allow(dead_code)] // not every test binary uses it
 pub fn held_cycle(arm: &SyntheticArm, run: usize, hold: usize) -> (Vec<Mask>, Vec<f64>) {
-    let j = arm.joints;
     let (moving, angles) = arm.run(run);
     let mut masks = vec![moving[0].clone(); hold];
-    let mut reported: Vec<f64> = (0..hold).flat_map(|_| angles[..j].to_vec()).collect();
+    let mut reported: Vec<f64> = (0..hold).flat_map(|_| angles.frame(0).to_vec()).collect();
     masks.extend(moving);
-    reported.extend(angles);
+    reported.extend_from_slice(angles.as_slice());
     let mut state = 0x2545_F491_4F6C_DD1Du64 ^ run as u64;
     for a in &mut reported {
         state ^= state << 13;
@@ -46,12 +45,11 @@ pub fn held_cycle(arm: &SyntheticArm, run: usize, hold: usize) -> (Vec<Mask>, Ve
 #[allow(dead_code)] // not every test binary uses it
 pub fn alarm_frequency(detector: &Detector, arm: &SyntheticArm, shift: f64) -> f64 {
     let mut stream = detector.stream();
-    let j = arm.joints;
     let (mut alarms, mut tested) = (0usize, 0usize);
     for (c, run) in (20..26).enumerate() {
         let (masks, angles) = arm.run(run);
         for (t, mask) in masks.iter().enumerate() {
-            let mut reported = angles[t * j..(t + 1) * j].to_vec();
+            let mut reported = angles.frame(t).to_vec();
             reported[0] += shift;
             let time_s = (c * masks.len() + t) as f64 / 30.0;
             let report = stream.push(FrameInput { mask, reported: &reported, time_s });
