@@ -63,9 +63,9 @@ pub enum CellError {
         cell: String,
         /// The model file.
         path: PathBuf,
-        /// Why.
+        /// Why (boxed: a detector's error is large).
         #[source]
-        source: vistr_detect::DetectError,
+        source: Box<vistr_detect::DetectError>,
     },
     /// The checkpoint file cannot be used.
     #[error("cell {cell}: checkpoint {path}: {reason}")]
@@ -84,9 +84,9 @@ pub enum CellError {
         cell: String,
         /// The feed.
         feed: String,
-        /// Why.
+        /// Why (boxed: it can be large).
         #[source]
-        source: crate::follow::FollowError,
+        source: Box<crate::follow::FollowError>,
     },
     /// The report cannot be written.
     #[error("cell {cell}: writing its report")]
@@ -125,7 +125,7 @@ impl Cell {
         let detector = Detector::load(&config.model).map_err(|source| CellError::Model {
             cell: cell.clone(),
             path: config.model.clone(),
-            source,
+            source: Box::new(source),
         })?;
         let info = detector.info().clone();
         let checkpoint_error =
@@ -157,7 +157,8 @@ impl Cell {
             fps: info.fps,
             angle_unit: config.angle_unit,
         };
-        let feed_error = |source| CellError::Feed { cell: cell.clone(), feed: feed_name.clone(), source };
+        let feed_error =
+            |source| CellError::Feed { cell: cell.clone(), feed: feed_name.clone(), source: Box::new(source) };
         let (stream, feed, counts) = match saved {
             Some((stream, position, counts)) => {
                 (stream, DirFeed::resume(run_dir, dir_cell, follow, &position).map_err(feed_error)?, counts)
@@ -217,7 +218,7 @@ impl Cell {
             let event = self.feed.next_event(Duration::from_millis(50)).map_err(|source| CellError::Feed {
                 cell: self.config.id.clone(),
                 feed: self.config.feed.to_string(),
-                source,
+                source: Box::new(source),
             })?;
             match event {
                 None | Some(Event::Reading { .. }) => {}

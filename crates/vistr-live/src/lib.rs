@@ -1,4 +1,6 @@
-//! Live detection beside running robot cells.
+#![doc = include_str!("../README.md")]
+//!
+//! # Modules
 //!
 //! | concept | module |
 //! | --- | --- |
