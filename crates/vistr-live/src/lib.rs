@@ -9,7 +9,7 @@
 //! | following a run folder as a tracker writes it (`dir:RUN_DIR`) | [`follow`] |
 //! | pairing each mask with the reported angles at its capture time | [`pairing`] |
 //! | one report row per frame, as `vistr detect` and `vistr watch` write it | [`report`] |
-//! | every cell side by side into one report | [`watch`] |
+//! | every cell side by side into one report | [`mod@watch`] |
 #![forbid(unsafe_code)]
 
 pub mod cell;
