@@ -46,6 +46,11 @@ impl AngleUnit {
         }
     }
 
+    /// The unit spelt as the manifest spells it (`deg` or `rad`), `None` for anything else.
+    pub fn parse(text: &str) -> Option<Self> {
+        [Self::Deg, Self::Rad].into_iter().find(|unit| unit.as_str() == text)
+    }
+
     /// The manifest's spelling.
     pub fn as_str(self) -> &'static str {
         match self {

@@ -139,11 +139,12 @@ pub fn parse_manifest(path: &Path, text: &str) -> Result<Manifest, Vec<DataError
         None => None,
     };
     let angle_unit = match reader.string(root, "", "angle_unit").as_deref() {
-        Some("deg") => Some(AngleUnit::Deg),
-        Some("rad") => Some(AngleUnit::Rad),
-        Some(other) => {
-            reader.fail("angle_unit", format!("expected \"deg\" or \"rad\", found \"{other}\""));
-            None
+        Some(text) => {
+            let unit = AngleUnit::parse(text);
+            if unit.is_none() {
+                reader.fail("angle_unit", format!("expected \"deg\" or \"rad\", found \"{text}\""));
+            }
+            unit
         }
         None => None,
     };

@@ -110,7 +110,6 @@ pub struct Cell {
     /// Frames between checkpoints: one second of frames at the model's rate.
     every: u64,
     since_checkpoint: u64,
-    mask_size: (usize, usize),
 }
 
 impl Cell {
@@ -180,7 +179,6 @@ impl Cell {
             counts,
             every: info.fps.round().max(1.0) as u64,
             since_checkpoint: 0,
-            mask_size: (info.height, info.width),
         })
     }
 
@@ -263,7 +261,8 @@ impl Cell {
                 self.stream.push_degraded(mask, time_s, Degradation::EncoderStale { before_s: None, after_s: None })
             }
             (Err(problem), _) => {
-                let (height, width) = self.mask_size;
+                let info = self.stream.detector().info();
+                let (height, width) = (info.height, info.width);
                 let reason = Degradation::MaskUnreadable { reason: problem.to_string() };
                 self.stream.push_degraded(&Mask::new(height, width), time_s, reason)
             }

@@ -21,6 +21,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use vistr_data::AngleUnit;
 
+use crate::pairing::PairingSettings;
+
 /// Where a cell's frames come from.
 #[derive(Clone, Debug, PartialEq)]
 pub enum FeedSpec {
@@ -142,23 +144,15 @@ struct FileCell {
 /// # Errors
 /// Any other spelling.
 pub fn parse_angle_unit(text: &str) -> Result<AngleUnit, String> {
-    match text {
-        "deg" => Ok(AngleUnit::Deg),
-        "rad" => Ok(AngleUnit::Rad),
-        other => Err(format!("`{other}`: the angle unit is deg or rad")),
-    }
+    AngleUnit::parse(text).ok_or_else(|| format!("`{text}`: the angle unit is deg or rad"))
 }
 
-/// Checks a skew: finite and positive.
+/// Checks a skew as the pairing does ([`PairingSettings::check`]).
 ///
 /// # Errors
-/// Any other value.
+/// A skew the pairing refuses.
 pub fn check_skew(max_skew_s: f64) -> Result<f64, String> {
-    if max_skew_s.is_finite() && max_skew_s > 0.0 {
-        Ok(max_skew_s)
-    } else {
-        Err(format!("{max_skew_s}: must be a positive number of seconds"))
-    }
+    PairingSettings { max_skew_s, offset_s: 0.0 }.check().map(|()| max_skew_s).map_err(|e| e.to_string())
 }
 
 impl WatchConfig {

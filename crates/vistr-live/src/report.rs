@@ -146,12 +146,4 @@ impl<W: Write> ReportWriter<W> {
         written?;
         self.out.flush()
     }
-
-    /// The underlying writer (after a flush).
-    ///
-    /// # Errors
-    /// The flush.
-    pub fn into_inner(self) -> std::io::Result<W> {
-        self.out.into_inner().map_err(|e| e.into_error())
-    }
 }
