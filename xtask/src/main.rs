@@ -12,6 +12,7 @@ mod bench;
 mod eval;
 mod far;
 mod progress;
+mod test;
 
 #[derive(Parser)]
 #[command(name = "cargo xtask", about = "vistr project automation")]
@@ -22,6 +23,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Task {
+    /// The README's test command: installs what the tests need when it is absent (mosquitto,
+    /// Python's paho-mqtt), then runs `cargo test --workspace` with the arguments given.
+    Test {
+        /// Passed on to `cargo test --workspace` (e.g. `-- --test-threads 1`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        cargo_args: Vec<String>,
+    },
     /// The evaluation end to end: data, the paper's four methods and vistr's, report.json, report.md.
     Eval {
         /// A dataset to evaluate (default: simulate the paper preset, or the small one with --quick).
@@ -106,7 +114,7 @@ enum ThresholdArg {
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(true) => ExitCode::SUCCESS,
-        // A regression of `bench --compare`, already reported.
+        // A regression of `bench --compare` or failed tests, already reported.
         Ok(false) => ExitCode::FAILURE,
         Err(error) => {
             eprintln!("error: {}", chain(&error));
@@ -146,6 +154,7 @@ fn run(cli: Cli) -> Result<bool> {
             };
             return bench::run(&options, &root);
         }
+        Task::Test { cargo_args } => return test::run(&cargo_args),
         Task::Far { presets, seeds, methods, out } => far::run(&far_options(&presets, &seeds, methods, out, &root)?)?,
         Task::BenchProbeFit { data } => bench::fit_probe(&data)?,
         Task::Scaling => bench::scaling().map_err(anyhow::Error::msg)?,

@@ -3,6 +3,7 @@
 //!
 //! ```toml
 //! out = "reports.csv"          # every cell's rows, with a `cell` column
+//! client_id = "vistr-watch"    # MQTT: the persistent session's id (one watch per id)
 //!
 //! [[cell]]
 //! id = "press-3"
@@ -11,6 +12,12 @@
 //! checkpoint = "state/press-3.ckpt"
 //! angle_unit = "deg"           # of the feed's readings: deg (default) or rad
 //! max_skew_s = 0.0333          # default: one frame period of the model
+//!
+//! [[cell]]
+//! id = "weld-1"
+//! model = "models/weld-1.vmodel"
+//! feed = "mqtt://127.0.0.1:1883"   # topics vistr/weld-1/...; mqtt://HOST:PORT/PREFIX for another prefix
+//! checkpoint = "state/weld-1.ckpt" # its journal is the folder state/weld-1.ckpt.journal
 //! ```
 //!
 //! Relative paths are relative to the file's folder. Unknown keys are refused, so a
@@ -28,18 +35,68 @@ use crate::pairing::PairingSettings;
 pub enum FeedSpec {
     /// `dir:RUN_DIR`: a run folder a tracker writes, frame by frame.
     Dir(PathBuf),
+    /// `mqtt://HOST:PORT[/PREFIX]`: the cell's topics on a broker ([`crate::protocol`]).
+    Mqtt(BrokerSpec),
+}
+
+/// A broker and the prefix of vistr's topics on it.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct BrokerSpec {
+    /// Its host name or address.
+    pub host: String,
+    /// Its port (1883 when not given).
+    pub port: u16,
+    /// The topics' first levels (`vistr` when not given).
+    pub prefix: String,
+}
+
+impl BrokerSpec {
+    /// Parses what follows `mqtt://`: `HOST[:PORT][/PREFIX]`.
+    ///
+    /// # Errors
+    /// An empty host, a port that is not a number, or a prefix with wildcards.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (address, prefix) = match text.split_once('/') {
+            Some((address, prefix)) => (address, prefix.trim_end_matches('/')),
+            None => (text, crate::protocol::DEFAULT_PREFIX),
+        };
+        let (host, port) = match address.rsplit_once(':') {
+            Some((host, port)) => (
+                host,
+                port.parse::<u16>().map_err(|_| format!("mqtt://{text}: the port `{port}` is not a port number"))?,
+            ),
+            None => (address, 1883),
+        };
+        if host.is_empty() {
+            return Err(format!("mqtt://{text}: no host, as in mqtt://127.0.0.1:1883"));
+        }
+        if prefix.is_empty() || prefix.contains(['+', '#']) {
+            return Err(format!("mqtt://{text}: the topic prefix `{prefix}` must be non-empty, without + or #"));
+        }
+        Ok(Self { host: host.to_string(), port, prefix: prefix.to_string() })
+    }
+}
+
+impl std::fmt::Display for BrokerSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "mqtt://{}:{}/{}", self.host, self.port, self.prefix)
+    }
 }
 
 impl FeedSpec {
-    /// Parses `dir:PATH`; a relative path is taken relative to `base`.
+    /// Parses `dir:PATH` (a relative path is taken relative to `base`) or
+    /// `mqtt://HOST[:PORT][/PREFIX]`.
     ///
     /// # Errors
-    /// A feed of another kind, or an empty path.
+    /// A feed of another kind, an empty path, or a bad broker address.
     pub fn parse(text: &str, base: &Path) -> Result<Self, String> {
+        if let Some(broker) = text.strip_prefix("mqtt://") {
+            return BrokerSpec::parse(broker).map(Self::Mqtt);
+        }
         match text.split_once(':') {
             Some(("dir", path)) if !path.is_empty() => Ok(Self::Dir(base.join(path))),
             Some(("dir", _)) => Err("`dir:` needs a folder, as in dir:/srv/tracker/run-0042".into()),
-            _ => Err(format!("`{text}` is not a feed this version reads; feeds are dir:RUN_DIR")),
+            _ => Err(format!("`{text}` is not a feed this version reads; feeds are dir:RUN_DIR and mqtt://HOST:PORT")),
         }
     }
 }
@@ -48,6 +105,7 @@ impl std::fmt::Display for FeedSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Dir(path) => write!(f, "dir:{}", path.display()),
+            Self::Mqtt(broker) => broker.fmt(f),
         }
     }
 }
@@ -70,11 +128,17 @@ pub struct CellConfig {
     pub max_skew_s: Option<f64>,
 }
 
+/// The MQTT client id of a watch when none is configured.
+pub const DEFAULT_CLIENT_ID: &str = "vistr-watch";
+
 /// Everything `vistr watch` runs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WatchConfig {
     /// The report CSV (`-` for standard output).
     pub out: PathBuf,
+    /// The MQTT client id of the watch's subscriptions: the broker keeps its session (and
+    /// queues its messages) under this id while the watch is down. One watch per id.
+    pub client_id: String,
     /// The cells.
     pub cells: Vec<CellConfig>,
 }
@@ -122,6 +186,8 @@ pub enum ConfigError {
 #[serde(deny_unknown_fields)]
 struct FileConfig {
     out: PathBuf,
+    #[serde(default)]
+    client_id: Option<String>,
     #[serde(rename = "cell")]
     cells: Vec<FileCell>,
 }
@@ -182,8 +248,8 @@ impl WatchConfig {
                 field,
                 reason,
             };
-            if cell.id.is_empty() {
-                return Err(field(&format!("#{}", k + 1), "id", "must not be empty".into()));
+            if let Err(reason) = crate::protocol::check_cell_id(&cell.id) {
+                return Err(field(&format!("#{}", k + 1), "id", reason));
             }
             let feed = FeedSpec::parse(&cell.feed, base).map_err(|r| field(&cell.id, "feed", r))?;
             let angle_unit = match &cell.angle_unit {
@@ -201,7 +267,11 @@ impl WatchConfig {
                 max_skew_s,
             });
         }
-        let config = Self { out: if file.out == Path::new("-") { file.out } else { base.join(file.out) }, cells };
+        let config = Self {
+            out: if file.out == Path::new("-") { file.out } else { base.join(file.out) },
+            client_id: file.client_id.unwrap_or_else(|| DEFAULT_CLIENT_ID.to_string()),
+            cells,
+        };
         config.check().map_err(|(cell, field, reason)| ConfigError::Field {
             path: path.to_path_buf(),
             cell,
@@ -211,12 +281,25 @@ impl WatchConfig {
         Ok(config)
     }
 
-    /// Checks what concerns several cells: ids and checkpoint files are each one cell's.
+    /// Checks what concerns several cells: ids and checkpoint files are each one cell's,
+    /// and the MQTT cells share one broker.
     ///
     /// # Errors
-    /// The second cell with a repeated id or checkpoint: (its id, the field, why).
+    /// The second cell with a repeated id or checkpoint, or another broker: (its id, the
+    /// field, why).
     pub fn check(&self) -> Result<(), (String, &'static str, String)> {
+        let mut broker: Option<(&str, &BrokerSpec)> = None;
         for (k, cell) in self.cells.iter().enumerate() {
+            if let FeedSpec::Mqtt(spec) = &cell.feed {
+                match broker {
+                    Some((first, b)) if b != spec => {
+                        let reason = format!("{spec} is not cell {first}'s broker, {b}: one broker per watch");
+                        return Err((cell.id.clone(), "feed", reason));
+                    }
+                    Some(_) => {}
+                    None => broker = Some((&cell.id, spec)),
+                }
+            }
             for earlier in &self.cells[..k] {
                 if earlier.id == cell.id {
                     return Err((cell.id.clone(), "id", "another cell has this id".into()));
@@ -273,6 +356,21 @@ max_skew_s = 0.01
     }
 
     #[test]
+    fn broker_feeds_name_host_port_and_prefix() {
+        let parse = |t: &str| FeedSpec::parse(t, Path::new("/base"));
+        let spec = |host: &str, port, prefix: &str| {
+            Ok(FeedSpec::Mqtt(BrokerSpec { host: host.into(), port, prefix: prefix.into() }))
+        };
+        assert_eq!(parse("mqtt://127.0.0.1:1884"), spec("127.0.0.1", 1884, "vistr"));
+        assert_eq!(parse("mqtt://broker"), spec("broker", 1883, "vistr"));
+        assert_eq!(parse("mqtt://broker:1883/plant/vistr/"), spec("broker", 1883, "plant/vistr"));
+        assert_eq!(parse("mqtt://broker:1883/plant/vistr").unwrap().to_string(), "mqtt://broker:1883/plant/vistr");
+        for bad in ["mqtt://", "mqtt://:1883", "mqtt://h:x", "mqtt://h:1883/a/+"] {
+            assert!(parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
     fn the_same_config_in_json_reads_the_same() {
         let dir = tempfile::tempdir().unwrap();
         let json = r#"{"out": "reports.csv", "cell": [
@@ -297,6 +395,9 @@ max_skew_s = 0.01
         assert!(matches!(&skew, ConfigError::Field { field: "max_skew_s", .. }), "{skew}");
         let twice = refused("twice.toml", &TWO_CELLS.replace("id = \"b\"", "id = \"a\""));
         assert!(matches!(&twice, ConfigError::Field { field: "id", .. }), "{twice}");
+        let brokers =
+            refused("brokers.toml", &TWO_CELLS.replace("dir:runs/a", "mqtt://h:1").replace("dir:/srv/b", "mqtt://h:2"));
+        assert!(matches!(&brokers, ConfigError::Field { cell, field: "feed", .. } if cell == "b"), "{brokers}");
         let shared = refused("shared.toml", &TWO_CELLS.replace("state/b.ckpt", "state/a.ckpt"));
         assert!(matches!(&shared, ConfigError::Field { field: "checkpoint", .. }), "{shared}");
         let none = refused("none.toml", "out = \"r.csv\"\ncell = []\n");

@@ -17,10 +17,13 @@
 //! - otherwise the frame is degraded, `encoder_stale` ([`Paired::Stale`], with both skews
 //!   where the readings exist): it is not tested.
 //!
-//! Readings must come with strictly increasing times; an exact duplicate (same time, same
-//! angles: an MQTT QoS 1 redelivery) is ignored and said so ([`ReadingOutcome::Duplicate`]);
-//! anything else out of order, a wrong joint count, or a non-finite time or angle is refused
-//! with its reason ([`ReadingRefusal`]). Mask times must not go backwards.
+//! Readings may arrive out of order: one older than the latest is put in its place, unless a
+//! mask at or after its time was already paired (its pairing would have changed: the reading
+//! is refused, [`ReadingRefusal::OutOfOrder`]). An exact duplicate of a held reading (same
+//! time, same angles: an MQTT QoS 1 redelivery) is ignored and said so
+//! ([`ReadingOutcome::Duplicate`]); a wrong joint count, a non-finite time or angle, or a held
+//! reading's time with other angles is refused with its reason ([`ReadingRefusal`]). Mask
+//! times must not go backwards.
 //!
 //! Online, [`Pairer::pair`] answers `None` while no reading at or after `t` has arrived
 //! (the caller waits for more readings); [`Pairer::pair_now`] decides with what has arrived
@@ -117,8 +120,8 @@ pub enum PairingError {
 #[derive(Clone, Debug, PartialEq, Error)]
 #[non_exhaustive]
 pub enum ReadingRefusal {
-    /// A reading older than one already received.
-    #[error("reading at {time_s} s is older than one already received at {previous_s} s")]
+    /// A reading older than one already received, at or before a mask already paired.
+    #[error("reading at {time_s} s comes after one at {previous_s} s and a mask already paired after its time")]
     OutOfOrder {
         /// The latest reading's time (controller clock, as received).
         previous_s: f64,
@@ -238,6 +241,9 @@ impl TryFrom<PairerState> for Pairer {
 
     fn try_from(state: PairerState) -> Result<Self, PairingError> {
         let mut pairer = Self::new(state.joints, state.settings)?;
+        if state.readings.windows(2).any(|w| w[0].time_s >= w[1].time_s) {
+            return Err(PairingError::Checkpoint("readings held out of order".into()));
+        }
         for reading in &state.readings {
             match pairer.push_reading(reading.time_s, &reading.angles) {
                 Ok(ReadingOutcome::Accepted) => {}
@@ -311,8 +317,9 @@ impl Pairer {
     /// Receives a reading: its time on the controller clock and its angles in joint order.
     ///
     /// # Errors
-    /// A wrong joint count, a non-finite time or angle, or a time not after the latest
-    /// reading's (unless it repeats a held reading exactly: then [`ReadingOutcome::Duplicate`]).
+    /// A wrong joint count, a non-finite time or angle, a held reading's time with other
+    /// angles, or a time older than the latest reading's and not after the last mask's (an
+    /// exact repeat of a held reading is [`ReadingOutcome::Duplicate`] instead).
     pub fn push_reading(&mut self, time_s: f64, angles: &[f64]) -> Result<ReadingOutcome, ReadingRefusal> {
         if angles.len() != self.joints {
             return Err(ReadingRefusal::JointCount { got: angles.len(), expected: self.joints });
@@ -327,16 +334,22 @@ impl Pairer {
             && time_s <= latest.time_s
         {
             let held = self.readings.partition_point(|r| r.time_s < time_s);
-            return match self.readings.get(held) {
-                Some(r) if r.time_s.to_bits() == time_s.to_bits() => {
-                    if same_bits(&r.angles, angles) {
-                        Ok(ReadingOutcome::Duplicate)
-                    } else {
-                        Err(ReadingRefusal::Conflict { time_s })
-                    }
-                }
-                _ => Err(ReadingRefusal::OutOfOrder { previous_s: latest.time_s, time_s }),
-            };
+            if let Some(r) = self.readings.get(held)
+                && r.time_s.to_bits() == time_s.to_bits()
+            {
+                return if same_bits(&r.angles, angles) {
+                    Ok(ReadingOutcome::Duplicate)
+                } else {
+                    Err(ReadingRefusal::Conflict { time_s })
+                };
+            }
+            // Delivered late, it is still used if no mask was paired after its time: the
+            // pairing of no decided mask would have changed.
+            if self.last_mask_s.is_some_and(|mask_s| time_s + self.settings.offset_s <= mask_s) {
+                return Err(ReadingRefusal::OutOfOrder { previous_s: latest.time_s, time_s });
+            }
+            self.readings.insert(held, Reading { time_s, angles: angles.to_vec() });
+            return Ok(ReadingOutcome::Accepted);
         }
         self.readings.push_back(Reading { time_s, angles: angles.to_vec() });
         Ok(ReadingOutcome::Accepted)
@@ -570,6 +583,8 @@ mod tests {
         let mut p = pairer(2);
         assert_eq!(p.push_reading(1.0, &[0.5, 0.25]), Ok(ReadingOutcome::Accepted));
         assert_eq!(p.push_reading(2.0, &[0.75, 0.5]), Ok(ReadingOutcome::Accepted));
+        // A mask between the two is decided (stale: both readings are far from it).
+        assert!(matches!(p.pair(1.75), Ok(Some(Paired::Stale { .. }))));
         let before = p.clone();
         let refusals = [
             (p.push_reading(1.5, &[0.0, 0.0]), "reading_out_of_order"),
@@ -596,6 +611,22 @@ mod tests {
         assert_eq!(p.pair(2.0), Ok(Some(Paired::Angles(vec![0.75, 0.5]))));
         assert_eq!(p.push_reading(1.0, &[0.5, 0.25]), Err(ReadingRefusal::OutOfOrder { previous_s: 2.0, time_s: 1.0 }));
         assert_eq!(p.push_reading(2.0, &[0.75, 0.5]), Ok(ReadingOutcome::Duplicate));
+    }
+
+    #[test]
+    fn a_late_reading_takes_its_place_while_no_mask_after_it_is_paired() {
+        let mut p = pairer(1);
+        assert_eq!(p.push_reading(0.0, &[0.0]), Ok(ReadingOutcome::Accepted));
+        assert_eq!(p.push_reading(0.02, &[2.0]), Ok(ReadingOutcome::Accepted));
+        // 0.01 arrives after 0.02: no mask was paired after 0.0, so it goes between them.
+        assert_eq!(p.push_reading(0.01, &[1.0]), Ok(ReadingOutcome::Accepted));
+        assert_eq!(p.push_reading(0.01, &[1.0]), Ok(ReadingOutcome::Duplicate));
+        assert_eq!(p.pair(0.015), Ok(Some(Paired::Angles(vec![1.5]))));
+        // Now a reading at or before 0.015 would change a decided pairing: refused.
+        assert_eq!(p.push_reading(0.012, &[1.0]), Err(ReadingRefusal::OutOfOrder { previous_s: 0.02, time_s: 0.012 }));
+        assert_eq!(p.push_reading(0.018, &[1.8]), Ok(ReadingOutcome::Accepted));
+        let Ok(Some(Paired::Angles(angles))) = p.pair(0.019) else { panic!("paired") };
+        assert!((angles[0] - 1.9).abs() < 1e-12, "{angles:?}");
     }
 
     #[test]
@@ -691,7 +722,7 @@ mod tests {
         let swapped = json.replace("\"time_s\":0.5", "\"time_s\":-0.5");
         assert_ne!(swapped, json);
         let error = serde_json::from_str::<Pairer>(&swapped).unwrap_err().to_string();
-        assert!(error.contains("older than one already received"), "{error}");
+        assert!(error.contains("readings held out of order"), "{error}");
         let bad_skew = json.replace("\"max_skew_s\":", "\"max_skew_s\":-");
         let error = serde_json::from_str::<Pairer>(&bad_skew).unwrap_err().to_string();
         assert!(error.contains("pairing.max_skew_s"), "{error}");

@@ -7,14 +7,15 @@
 //! reported again); the header is written only to an empty file, and a file whose header
 //! is another report's is refused.
 
+use std::collections::HashMap;
 use std::fs::OpenOptions;
 use std::io::{BufRead, Seek, Write};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
-use crate::cell::{Cell, CellCounts, CellError};
-use crate::config::WatchConfig;
+use crate::cell::{BrokerAttachment, Cell, CellCounts, CellError};
+use crate::config::{FeedSpec, WatchConfig};
 use crate::follow::FollowSettings;
 use crate::report::{ReportColumns, ReportWriter};
 
@@ -24,6 +25,16 @@ pub enum WatchError {
     /// A cell cannot start or failed.
     #[error(transparent)]
     Cell(#[from] CellError),
+    /// The broker cannot be used.
+    #[cfg(feature = "mqtt")]
+    #[error(transparent)]
+    Link(#[from] crate::mqtt::LinkError),
+    /// A broker feed, in a build without the `mqtt` feature.
+    #[error("cell {cell}: this build of vistr-live has no MQTT (its `mqtt` feature is off)")]
+    NoMqtt {
+        /// The first broker cell.
+        cell: String,
+    },
     /// The cells' reports do not have the same columns (their models differ in joints or
     /// in the image channel), so they cannot share one CSV.
     #[error("cell {cell}'s report columns differ from cell {first}'s; give them separate watches or --out files")]
@@ -54,20 +65,32 @@ pub struct CellOutcome {
     pub ended: bool,
 }
 
-/// Starts every cell of `config`, then runs them until their feeds end or `stop` is set.
-/// `refused(cell, what)` hears of each refused feed line.
+/// What the watch has to say as it runs: a feed line or message refused, the broker going
+/// away and coming back.
+pub type WatchLog = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// Starts every cell of `config` (connecting to the broker first when cells use one), then
+/// runs them until their feeds end or `stop` is set. `log` hears of each refused feed line
+/// or message and of the broker's troubles.
 ///
 /// # Errors
-/// A cell that cannot start (nothing runs then), cells whose report columns differ, an
-/// unusable report file, or a cell failing while it runs (the others are stopped and
-/// checkpointed first).
+/// A cell that cannot start or a broker that does not answer (nothing runs then), cells
+/// whose report columns differ, an unusable report file, or a cell failing while it runs
+/// (the others are stopped and checkpointed first).
 pub fn watch(
     config: &WatchConfig,
     follow: FollowSettings,
     stop: &AtomicBool,
-    refused: &(dyn Fn(&str, &str) + Sync),
+    log: WatchLog,
 ) -> Result<Vec<CellOutcome>, WatchError> {
-    let mut cells = config.cells.iter().map(|c| Cell::start(c, follow)).collect::<Result<Vec<_>, _>>()?;
+    let (link, mut attachments) = connect(config, &log)?;
+    let mut cells = config
+        .cells
+        .iter()
+        .map(|c| Cell::start(c, follow, attachments.remove(&c.id)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let refused = |cell: &str, what: &str| log(&format!("cell {cell}: refused {what}"));
+    let refused = &refused;
     let columns = cells[0].columns().clone();
     if let Some(other) = cells.iter().find(|c| c.columns() != &columns) {
         return Err(WatchError::Columns { first: cells[0].id().to_string(), cell: other.id().to_string() });
@@ -92,11 +115,68 @@ pub fn watch(
             .collect();
         handles.into_iter().map(|h| h.join().expect("a cell's thread panicked")).collect()
     });
+    if let Some(link) = link {
+        link.stop();
+    }
     let mut outcomes = Vec::with_capacity(cells.len());
     for (cell, result) in cells.iter().zip(results) {
         outcomes.push(CellOutcome { cell: cell.id().to_string(), counts: cell.counts(), ended: result? });
     }
     Ok(outcomes)
+}
+
+#[cfg(feature = "mqtt")]
+type Link = crate::mqtt::Link;
+#[cfg(not(feature = "mqtt"))]
+type Link = NoLink;
+
+/// Stands for the link in a build without MQTT.
+#[cfg(not(feature = "mqtt"))]
+pub struct NoLink;
+
+#[cfg(not(feature = "mqtt"))]
+impl NoLink {
+    fn stop(self) {}
+}
+
+/// Connects to the broker of the config's broker cells, if it has any: the link and each
+/// broker cell's attachment.
+fn connect(
+    config: &WatchConfig,
+    log: &WatchLog,
+) -> Result<(Option<Link>, HashMap<String, BrokerAttachment>), WatchError> {
+    let broker_cells: Vec<_> = config.cells.iter().filter(|c| matches!(c.feed, FeedSpec::Mqtt(_))).collect();
+    let Some(first) = broker_cells.first() else {
+        return Ok((None, HashMap::new()));
+    };
+    #[cfg(feature = "mqtt")]
+    {
+        let FeedSpec::Mqtt(broker) = &first.feed else { unreachable!("a broker cell") };
+        let cells: Vec<crate::mqtt::LinkCell> = broker_cells
+            .iter()
+            .map(|c| crate::mqtt::LinkCell { id: c.id.clone(), journal: crate::cell::journal_dir(&c.checkpoint) })
+            .collect();
+        let (link, links) = crate::mqtt::Link::start(broker, &config.client_id, &cells, Arc::clone(log))?;
+        let publisher = link.publisher();
+        let attachments = links
+            .into_iter()
+            .map(|(id, link)| {
+                let dropped = Arc::clone(&publisher);
+                let attachment = BrokerAttachment {
+                    link,
+                    publisher: Arc::clone(&publisher) as Arc<dyn crate::outputs::Publish>,
+                    dropped: Arc::new(move || dropped.dropped()),
+                };
+                (id, attachment)
+            })
+            .collect();
+        Ok((Some(link), attachments))
+    }
+    #[cfg(not(feature = "mqtt"))]
+    {
+        let _ = log;
+        Err(WatchError::NoMqtt { cell: first.id.clone() })
+    }
 }
 
 /// The report's writer: standard output for `-`, else the file opened for appending, a

@@ -43,12 +43,13 @@ enum Command {
 #[derive(Args)]
 struct WatchArgs {
     /// Many cells from a config file (TOML, or JSON when it ends in .json; docs/live.md).
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew"])]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew", "client_id"])]
     config: Option<PathBuf>,
     /// One cell's model file (`vistr fit --out`).
     #[arg(long, value_name = "MODEL", required_unless_present = "config")]
     model: Option<PathBuf>,
-    /// Its feed: dir:RUN_DIR, a run folder a tracker writes frame by frame.
+    /// Its feed: dir:RUN_DIR, a run folder a tracker writes frame by frame, or
+    /// mqtt://HOST:PORT[/PREFIX], the cell's topics on a broker (docs/live.md).
     #[arg(long, value_name = "FEED", required_unless_present = "config")]
     feed: Option<String>,
     /// The report CSV, appended to (a restart goes on in it), or - for standard output.
@@ -66,6 +67,9 @@ struct WatchArgs {
     /// The largest gap (seconds) between a mask and a reading paired with it [default: one frame period].
     #[arg(long, value_name = "SECONDS")]
     max_skew: Option<f64>,
+    /// The MQTT client id of the watch's persistent session (one watch per id).
+    #[arg(long, value_name = "ID", default_value = vistr_live::config::DEFAULT_CLIENT_ID)]
+    client_id: String,
     /// How long a mask that does not decode is retried once the next frame is complete.
     #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
     grace: f64,

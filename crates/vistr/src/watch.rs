@@ -27,19 +27,20 @@ pub fn run(args: WatchArgs) -> Result<()> {
         let stop = Arc::clone(&stop);
         ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("cannot handle SIGINT and SIGTERM")?;
     }
-    let refused = |cell: &str, what: &str| eprintln!("cell {cell}: refused {what}");
+    let log: vistr_live::WatchLog = Arc::new(|line: &str| eprintln!("{line}"));
     let names: Vec<&str> = config.cells.iter().map(|c| c.id.as_str()).collect();
     eprintln!("watching {} cell(s): {}", names.len(), names.join(", "));
-    let outcomes = vistr_live::watch(&config, follow, &stop, &refused)?;
+    let outcomes = vistr_live::watch(&config, follow, &stop, log)?;
     for o in &outcomes {
         let c = o.counts;
         eprintln!(
-            "cell {}: {} frames reported ({} degraded, {} alarms, {} feed lines refused), {}",
+            "cell {}: {} frames reported ({} degraded, {} alarms, {} feed lines or messages refused, {} duplicates), {}",
             o.cell,
             c.frames,
             c.degraded,
             c.alarms,
             c.refused,
+            c.duplicates,
             if o.ended { "its feed ended" } else { "stopped, checkpointed" }
         );
     }
@@ -64,5 +65,6 @@ fn one_cell(args: &WatchArgs) -> Result<WatchConfig> {
         angle_unit,
         max_skew_s,
     };
-    Ok(WatchConfig { out: out.clone(), cells: vec![cell] })
+    vistr_live::protocol::check_cell_id(&cell.id).map_err(anyhow::Error::msg).context("--cell")?;
+    Ok(WatchConfig { out: out.clone(), client_id: args.client_id.clone(), cells: vec![cell] })
 }

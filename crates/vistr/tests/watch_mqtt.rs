@@ -1,0 +1,543 @@
+//! `vistr watch` on an MQTT feed, against a real broker (Debian's mosquitto, started here on a
+//! loopback port; `cargo xtask test` installs it when absent). A run published as a camera
+//! and a controller would gives the rows of `vistr detect`; so it does when `vistr watch` is
+//! killed mid-run, when the broker is restarted mid-run, and when every message is
+//! delivered twice and masks out of order. Bad messages on one cell are refused, with their
+//! reasons, while the cell beside it reports every frame.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::{RUN, fixture, frame_of, vistr};
+use rumqttc::{Client, Connection, Event, MqttOptions, Packet, QoS};
+use vistr_live::protocol::{encode_mask, encode_reading};
+
+/// A mosquitto of the test's own, persistent, on a free loopback port.
+struct Broker {
+    folder: tempfile::TempDir,
+    port: u16,
+    child: Option<Child>,
+}
+
+/// The broker's binary: on PATH, or where Debian puts it.
+fn mosquitto() -> PathBuf {
+    for candidate in ["/usr/sbin/mosquitto", "/usr/bin/mosquitto", "/usr/local/sbin/mosquitto"] {
+        if Path::new(candidate).exists() {
+            return PathBuf::from(candidate);
+        }
+    }
+    let found = Command::new("sh").args(["-c", "command -v mosquitto"]).output().expect("sh runs");
+    let path = String::from_utf8(found.stdout).unwrap().trim().to_string();
+    assert!(
+        !path.is_empty(),
+        "mosquitto is not installed: `cargo xtask test` installs it (apt-get install -y mosquitto)"
+    );
+    PathBuf::from(path)
+}
+
+impl Broker {
+    fn start() -> Self {
+        let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let mut broker = Self { folder: tempfile::tempdir().unwrap(), port, child: None };
+        broker.restart();
+        broker
+    }
+
+    /// (Re)starts it on its port, from its persistence file.
+    fn restart(&mut self) {
+        let conf = self.folder.path().join("mosquitto.conf");
+        let text = format!(
+            "listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\npersistence_location {dir}/\n\
+             max_queued_messages 0\nmax_inflight_messages 0\nuser root\n",
+            port = self.port,
+            dir = self.folder.path().display()
+        );
+        std::fs::write(&conf, text).unwrap();
+        let child = Command::new(mosquitto())
+            .arg("-c")
+            .arg(&conf)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("mosquitto starts");
+        self.child = Some(child);
+        let started = Instant::now();
+        while std::net::TcpStream::connect(("127.0.0.1", self.port)).is_err() {
+            assert!(started.elapsed() < Duration::from_secs(10), "mosquitto did not listen on {}", self.port);
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Stops it gracefully (SIGTERM: it saves its sessions and queued messages).
+    fn stop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            term(&child);
+            child.wait().unwrap();
+        }
+    }
+
+    fn feed(&self) -> String {
+        format!("mqtt://127.0.0.1:{}", self.port)
+    }
+}
+
+impl Drop for Broker {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+fn term(child: &Child) {
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+}
+
+/// One message of a run: a reading or a mask, on its cell's topic.
+#[derive(Clone)]
+struct Message {
+    topic: String,
+    payload: Vec<u8>,
+}
+
+/// RUN's messages on `cell`'s topics, as a controller and a camera publish them: each
+/// frame's reading, then its mask.
+fn run_messages(cell: &str) -> Vec<Message> {
+    let source = fixture().data.join("runs").join(RUN);
+    let encoder = std::fs::read_to_string(source.join("encoder.csv")).unwrap();
+    let mut messages = Vec::new();
+    for row in encoder.lines().skip(1) {
+        let fields: Vec<&str> = row.split(',').collect();
+        let frame: u64 = fields[0].parse().unwrap();
+        let time_s: f64 = fields[1].parse().unwrap();
+        let angles: Vec<f64> = fields[2..].iter().map(|f| f.parse().unwrap()).collect();
+        let png = std::fs::read(source.join("masks").join(format!("{frame:06}.png"))).unwrap();
+        messages.push(Message { topic: format!("vistr/{cell}/encoder"), payload: encode_reading(time_s, &angles) });
+        messages.push(Message { topic: format!("vistr/{cell}/mask"), payload: encode_mask(frame, time_s, &png) });
+    }
+    messages
+}
+
+/// A publisher that waits for each message's acknowledgement, publishing it again after a
+/// reconnection (a broker restart) until it is acknowledged.
+struct Publisher {
+    client: Client,
+    connection: Connection,
+}
+
+impl Publisher {
+    fn new(broker: &Broker, id: &str) -> Self {
+        let mut options = MqttOptions::new(id, "127.0.0.1", broker.port);
+        options.set_max_packet_size(1 << 24, 1 << 24).set_keep_alive(Duration::from_secs(5));
+        let (client, connection) = Client::new(options, 100);
+        Self { client, connection }
+    }
+
+    fn send(&mut self, message: &Message) {
+        let started = Instant::now();
+        'again: loop {
+            assert!(started.elapsed() < Duration::from_secs(60), "{} never acknowledged", message.topic);
+            if self.client.try_publish(&message.topic, QoS::AtLeastOnce, false, message.payload.clone()).is_err() {
+                std::thread::sleep(Duration::from_millis(50));
+                continue;
+            }
+            let deadline = Instant::now() + Duration::from_secs(2);
+            while Instant::now() < deadline {
+                match self.connection.recv_timeout(Duration::from_millis(100)) {
+                    Ok(Ok(Event::Incoming(Packet::PubAck(_)))) => return,
+                    Ok(Ok(_)) | Err(_) => {}
+                    Ok(Err(_)) => {
+                        std::thread::sleep(Duration::from_millis(100));
+                        continue 'again;
+                    }
+                }
+            }
+        }
+    }
+
+    fn send_all(&mut self, messages: &[Message]) {
+        for m in messages {
+            self.send(m);
+        }
+    }
+}
+
+/// Messages heard: (topic, payload).
+type Heard = Arc<Mutex<Vec<(String, Vec<u8>)>>>;
+
+/// Collects what vistr publishes on `filter`.
+fn listen(broker: &Broker, filter: &str) -> (Heard, std::thread::JoinHandle<()>) {
+    let heard = Arc::new(Mutex::new(Vec::new()));
+    let mut options = MqttOptions::new(format!("listener-{}", std::process::id()), "127.0.0.1", broker.port);
+    options.set_max_packet_size(1 << 24, 1 << 24);
+    let (client, mut connection) = Client::new(options, 100);
+    client.subscribe(filter, QoS::AtLeastOnce).unwrap();
+    let sink = Arc::clone(&heard);
+    let thread = std::thread::spawn(move || {
+        let _client = client;
+        let started = Instant::now();
+        while started.elapsed() < Duration::from_secs(300) {
+            match connection.recv_timeout(Duration::from_millis(200)) {
+                Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
+                    sink.lock().unwrap().push((p.topic.clone(), p.payload.to_vec()));
+                }
+                Ok(Ok(_)) | Err(_) => {}
+                Ok(Err(_)) => return,
+            }
+        }
+    });
+    // Subscribed before anything is published.
+    std::thread::sleep(Duration::from_millis(300));
+    (heard, thread)
+}
+
+/// A running `vistr watch`, its standard error collected as it goes.
+struct Watch {
+    child: Child,
+    stderr: Arc<Mutex<String>>,
+    reader: std::thread::JoinHandle<()>,
+}
+
+impl Watch {
+    fn spawn(command: &mut Command) -> Self {
+        let mut child = command.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("vistr watch starts");
+        let stderr = Arc::new(Mutex::new(String::new()));
+        let pipe = child.stderr.take().unwrap();
+        let sink = Arc::clone(&stderr);
+        let reader = std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
+                let mut text = sink.lock().unwrap();
+                text.push_str(&line);
+                text.push('\n');
+            }
+        });
+        let watch = Self { child, stderr, reader };
+        // Messages published before the subscription would not be queued for it.
+        watch.wait_for("subscribed to");
+        watch
+    }
+
+    fn wait_for(&self, text: &str) {
+        let started = Instant::now();
+        while !self.stderr.lock().unwrap().contains(text) {
+            assert!(started.elapsed() < Duration::from_secs(60), "no `{text}` in: {}", self.stderr.lock().unwrap());
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Waits until the report has `n` frames of `cell`.
+    fn wait_for_frames(&self, out: &Path, cell: &str, n: usize) {
+        let started = Instant::now();
+        loop {
+            let got = rows_by_frame(out, cell).0.len();
+            if got >= n {
+                return;
+            }
+            let stderr = self.stderr.lock().unwrap().clone();
+            assert!(started.elapsed() < Duration::from_secs(120), "{got} frames of {cell}, not {n}: {stderr}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// SIGKILL: no chance to checkpoint.
+    fn kill(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+        self.reader.join().unwrap();
+    }
+
+    /// Stops it gracefully (SIGTERM); its standard error.
+    fn stop(mut self) -> String {
+        term(&self.child);
+        let status = self.child.wait().unwrap();
+        self.reader.join().unwrap();
+        let stderr = self.stderr.lock().unwrap().clone();
+        assert!(status.success(), "{stderr}");
+        stderr
+    }
+}
+
+fn watch(broker: &Broker, out: &Path, checkpoint: &Path, client_id: &str) -> Watch {
+    Watch::spawn(
+        Command::new(env!("CARGO_BIN_EXE_vistr"))
+            .args(["watch", "--model", fixture().model.to_str().unwrap(), "--cell", RUN, "--client-id", client_id])
+            .arg("--feed")
+            .arg(broker.feed())
+            .arg("--out")
+            .arg(out)
+            .arg("--checkpoint")
+            .arg(checkpoint),
+    )
+}
+
+/// The report's rows by frame, the `cell` column removed; a frame reported again must be
+/// identical. Returns them and the number of re-reports.
+fn rows_by_frame(out: &Path, cell: &str) -> (BTreeMap<u64, String>, usize) {
+    let text = std::fs::read_to_string(out).unwrap_or_default();
+    let mut lines = text.lines();
+    if let Some(header) = lines.next() {
+        assert_eq!(header, format!("cell,{}", fixture().header));
+    }
+    let mut rows = BTreeMap::new();
+    let mut repeats = 0;
+    for line in lines {
+        let Some(row) = line.strip_prefix(&format!("{cell},")) else { continue };
+        let frame = frame_of(row, 1);
+        if let Some(earlier) = rows.insert(frame, row.to_string()) {
+            assert_eq!(earlier, row, "frame {frame} re-reported differently");
+            repeats += 1;
+        }
+    }
+    (rows, repeats)
+}
+
+struct Setup {
+    folder: tempfile::TempDir,
+    broker: Broker,
+}
+
+impl Setup {
+    fn new() -> Self {
+        Self { folder: tempfile::tempdir().unwrap(), broker: Broker::start() }
+    }
+
+    fn out(&self) -> PathBuf {
+        self.folder.path().join("live.csv")
+    }
+
+    fn checkpoint(&self) -> PathBuf {
+        self.folder.path().join("state").join("cell.ckpt")
+    }
+}
+
+#[test]
+fn a_run_published_to_the_broker_gives_the_rows_of_vistr_detect_and_its_alarms() {
+    let f = fixture();
+    let setup = Setup::new();
+    let (heard, _listener) = listen(&setup.broker, &format!("vistr/{RUN}/+"));
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-offline");
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    publisher.send_all(&run_messages(RUN));
+    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    std::thread::sleep(Duration::from_millis(2500)); // a status message
+    let stderr = child.stop();
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline);
+    assert_eq!(repeats, 0);
+    assert!(stderr.contains("stopped, checkpointed"), "{stderr}");
+
+    let heard = heard.lock().unwrap();
+    let on = |level: &str| -> Vec<serde_json::Value> {
+        heard
+            .iter()
+            .filter(|(t, _)| t == &format!("vistr/{RUN}/{level}"))
+            .map(|(_, p)| serde_json::from_slice(p).unwrap())
+            .collect()
+    };
+    let reports = on("report");
+    assert_eq!(reports.len(), f.offline.len(), "one report message per frame");
+    let offline_alarms = f.offline.values().filter(|r| r.split(',').nth(7) == Some("1")).count();
+    assert!(offline_alarms > 0, "the run alarms");
+    let alarm_frames = reports.iter().filter(|r| r["alarm"] == 1.0).count();
+    assert_eq!(alarm_frames, offline_alarms);
+    let alarms = on("alarm");
+    assert!(!alarms.is_empty() && alarms[0]["event"] == "start", "{alarms:?}");
+    let first_alarm = reports.iter().find(|r| r["alarm"] == 1.0).unwrap();
+    assert_eq!(alarms[0]["frame"], first_alarm["frame"]);
+    let status = on("status");
+    assert!(!status.is_empty(), "a status every few seconds");
+    assert_eq!(status.last().unwrap()["refused"], 0);
+}
+
+#[test]
+fn killed_mid_run_and_restarted_it_loses_no_frame_and_re_reports_identically() {
+    let f = fixture();
+    let setup = Setup::new();
+    let messages = run_messages(RUN);
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-crash");
+    let half = messages.len() / 2;
+    publisher.send_all(&messages[..half]);
+    child.wait_for_frames(&setup.out(), RUN, 100);
+    child.kill();
+    // Published while the watch is down: the broker keeps them for its session.
+    publisher.send_all(&messages[half..]);
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-crash");
+    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    child.stop();
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline, "every frame, as vistr detect reports it");
+    assert!(repeats <= 60, "{repeats} frames re-reported");
+}
+
+#[test]
+fn the_broker_restarted_mid_run_loses_nothing() {
+    let f = fixture();
+    let mut setup = Setup::new();
+    let messages = run_messages(RUN);
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-broker");
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    let third = messages.len() / 3;
+    publisher.send_all(&messages[..third]);
+    setup.broker.stop();
+    std::thread::sleep(Duration::from_millis(500));
+    setup.broker.restart();
+    publisher.send_all(&messages[third..]);
+    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    let stderr = child.stop();
+    assert!(stderr.contains("connected again"), "{stderr}");
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline);
+    assert_eq!(repeats, 0);
+}
+
+#[test]
+fn messages_delivered_twice_and_masks_out_of_order_give_the_same_rows() {
+    let f = fixture();
+    let setup = Setup::new();
+    let mut messages = run_messages(RUN);
+    // Every third frame's mask goes after the next frame's reading and mask.
+    for k in (0..messages.len() / 2 - 1).step_by(3) {
+        messages.swap(2 * k + 1, 2 * k + 3);
+    }
+    let doubled: Vec<Message> = messages.iter().flat_map(|m| [m.clone(), m.clone()]).collect();
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-twice");
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    publisher.send_all(&doubled);
+    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    let stderr = child.stop();
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline);
+    assert_eq!(repeats, 0);
+    let duplicates = format!("{} duplicates", messages.len());
+    assert!(stderr.contains(&duplicates), "{duplicates} expected in: {stderr}");
+}
+
+#[test]
+fn bad_messages_are_refused_with_their_reasons_while_the_cell_beside_reports_every_frame() {
+    let f = fixture();
+    let setup = Setup::new();
+    let config = setup.folder.path().join("watch.toml");
+    let text = format!(
+        "out = \"live.csv\"\nclient_id = \"watch-bad\"\n\n[[cell]]\nid = \"{RUN}\"\nmodel = \"{model}\"\n\
+         feed = \"{feed}\"\ncheckpoint = \"state/good.ckpt\"\n\n[[cell]]\nid = \"bad\"\nmodel = \"{model}\"\n\
+         feed = \"{feed}\"\ncheckpoint = \"state/bad.ckpt\"\n",
+        model = f.model.display(),
+        feed = setup.broker.feed()
+    );
+    std::fs::write(&config, text).unwrap();
+    let (heard, _listener) = listen(&setup.broker, "vistr/+/refused");
+    let child =
+        Watch::spawn(Command::new(env!("CARGO_BIN_EXE_vistr")).args(["watch", "--config", config.to_str().unwrap()]));
+    let good = run_messages(RUN);
+    let bad_run = run_messages("bad");
+    let small_png = vistr_data::encode_mask_png(&vistr_data::Mask::new(2, 3));
+    let joints = f.header.split(',').filter(|c| c.starts_with("residual_deg_")).count();
+    let msg = |level: &str, payload: Vec<u8>| Message { topic: format!("vistr/bad/{level}"), payload };
+    let bad = vec![
+        bad_run[0].clone(),
+        bad_run[1].clone(),
+        msg("mask", vec![1, 2, 3]),                                        // mask_malformed
+        msg("mask", encode_mask(1, f64::NAN, &small_png)),                 // mask_non_finite_time
+        msg("encoder", vec![0; 12]),                                       // reading_malformed
+        msg("encoder", encode_reading(0.5, &vec![1.0; joints + 1])),       // reading_joint_count
+        msg("encoder", encode_reading(f64::NAN, &vec![1.0; joints])),      // reading_non_finite
+        msg("encoder", encode_reading(0.5, &vec![f64::INFINITY; joints])), // reading_non_finite
+        msg("mask", encode_mask(1, -1.0, &small_png)),                     // mask_time_backwards
+        bad_run[2].clone(),
+        msg("mask", encode_mask(1, 1.0 / 30.0, &small_png)), // wrong size: mask_unreadable
+        Message { topic: "vistr/nobody/mask".into(), payload: bad_run[1].payload.clone() }, // unknown_cell
+    ];
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    // The bad cell's messages interleaved with the good cell's run.
+    for (k, message) in good.iter().enumerate() {
+        publisher.send(message);
+        if k % 7 == 0
+            && let Some(b) = bad.get(k / 7)
+        {
+            publisher.send(b);
+        }
+    }
+    child.wait_for_frames(&setup.folder.path().join("live.csv"), RUN, f.offline.len());
+    std::thread::sleep(Duration::from_millis(500));
+    let stderr = child.stop();
+    let (rows, _) = rows_by_frame(&setup.folder.path().join("live.csv"), RUN);
+    assert_eq!(rows, f.offline, "the healthy cell reports every frame");
+    let tags = [
+        "mask_malformed",
+        "mask_non_finite_time",
+        "reading_malformed",
+        "reading_joint_count",
+        "reading_non_finite",
+        "mask_time_backwards",
+        "mask_unreadable",
+        "unknown_cell",
+    ];
+    let heard = heard.lock().unwrap();
+    for tag in tags {
+        assert!(stderr.contains(tag), "{tag} not said in: {stderr}");
+        assert!(
+            heard.iter().any(|(_, p)| serde_json::from_slice::<serde_json::Value>(p).unwrap()["tag"] == tag),
+            "{tag} not published"
+        );
+    }
+    assert!(!heard.iter().any(|(t, _)| t == &format!("vistr/{RUN}/refused")), "nothing refused of the good cell");
+    let (bad_rows, _) = rows_by_frame(&setup.folder.path().join("live.csv"), "bad");
+    assert_eq!(bad_rows.keys().copied().collect::<Vec<_>>(), [0, 1], "the bad cell's frames 0 and 1");
+    assert!(bad_rows[&1].contains("mask_unreadable"), "{}", bad_rows[&1]);
+}
+
+#[test]
+fn the_python_example_publisher_replays_a_run_that_vistr_reports_as_offline() {
+    let f = fixture();
+    let setup = Setup::new();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../vistr-live/examples/publish_run.py");
+    let paho = Command::new("python3").args(["-c", "import paho.mqtt.client"]).status();
+    assert!(
+        paho.is_ok_and(|s| s.success()),
+        "python3 with paho-mqtt is needed: `cargo xtask test` installs it (pip install paho-mqtt)"
+    );
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-python");
+    let published = Command::new("python3")
+        .arg(&script)
+        .arg(f.data.join("runs").join(RUN))
+        .args(["--cell", RUN, "--port", &setup.broker.port.to_string()])
+        .output()
+        .unwrap();
+    assert!(published.status.success(), "{}", String::from_utf8_lossy(&published.stderr));
+    assert!(String::from_utf8_lossy(&published.stdout).contains(&format!("published {} frames", f.offline.len())));
+    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    child.stop();
+    assert_eq!(rows_by_frame(&setup.out(), RUN), (f.offline.clone(), 0));
+}
+
+#[test]
+fn a_broker_that_does_not_answer_is_refused_at_start() {
+    let folder = tempfile::tempdir().unwrap();
+    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let (out, ckpt) = (folder.path().join("o.csv"), folder.path().join("c.ckpt"));
+    let feed = format!("mqtt://127.0.0.1:{port}");
+    let model = fixture().model.to_str().unwrap();
+    let (code, _, stderr) = vistr(&[
+        "watch",
+        "--model",
+        model,
+        "--feed",
+        &feed,
+        "--out",
+        out.to_str().unwrap(),
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains(&format!("127.0.0.1:{port}")) && stderr.contains("cannot connect"), "{stderr}");
+}
