@@ -29,7 +29,8 @@
 //! (the caller waits for more readings); [`Pairer::pair_now`] decides with what has arrived
 //! (at the stream's end, or when a wait times out), and a missing right side is then stale.
 //! Only the readings a later mask can still need are held: the latest at or before the last
-//! mask's time, and those after it. The state is serde-serialisable, for checkpoints.
+//! mask's time, and those after it, and none older than the latest by more than
+//! [`READING_HISTORY_S`] (a stalled camera does not make them pile up). The state is serde-serialisable, for checkpoints.
 //!
 //! docs/pairing.md is the same rule for users.
 
@@ -37,6 +38,10 @@ use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+
+/// Readings older than the latest by more than this (seconds) are let go even before a
+/// mask passes them: a stalled camera leaves at most this much of them held.
+pub const READING_HISTORY_S: f64 = 10.0;
 
 /// How readings are put on the camera clock, and how far from a mask they may be.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -352,6 +357,11 @@ impl Pairer {
             return Ok(ReadingOutcome::Accepted);
         }
         self.readings.push_back(Reading { time_s, angles: angles.to_vec() });
+        // A camera that stalls must not make the readings pile up: those far older than the
+        // latest can pair no mask still to come but one that late, which would be stale.
+        while self.readings.len() > 1 && self.readings[0].time_s < time_s - READING_HISTORY_S {
+            self.readings.pop_front();
+        }
         Ok(ReadingOutcome::Accepted)
     }
 
@@ -499,12 +509,13 @@ mod tests {
             for ((_, row), paired) in readings.iter().zip(&paired) {
                 assert!(same_bits(expect_angles(paired), row), "{paired:?} is not {row:?}");
             }
-            // All readings first, then the masks: the same rows.
+            // All readings first (less than READING_HISTORY_S of them), then the masks: the
+            // same rows.
             let mut batch = pairer(6);
-            for (time, row) in &readings {
+            for (time, row) in &readings[..290] {
                 assert_eq!(batch.push_reading(*time, row), Ok(ReadingOutcome::Accepted));
             }
-            for (&t, (_, row)) in times.iter().zip(&readings) {
+            for (&t, (_, row)) in times.iter().zip(&readings[..290]) {
                 assert!(same_bits(expect_angles(&batch.pair(t).unwrap().unwrap()), row));
             }
         }
@@ -675,6 +686,18 @@ mod tests {
             p.push_reading(100.0, &[1.0]),
             Err(ReadingRefusal::OutOfOrder { previous_s: 100.25, time_s: 100.0 })
         );
+    }
+
+    #[test]
+    fn a_stalled_camera_leaves_ten_seconds_of_readings_held() {
+        let mut p = pairer(6);
+        for k in 0..250 * 60 {
+            let t = k as f64 / HZ;
+            assert_eq!(p.push_reading(t, &six_joints(t)), Ok(ReadingOutcome::Accepted));
+        }
+        assert_eq!(p.buffered(), 2501, "10 s at 250 Hz, both ends included");
+        // The camera comes back: its mask pairs with the readings around it.
+        expect_angles(&p.pair(59.99).unwrap().unwrap());
     }
 
     #[test]
