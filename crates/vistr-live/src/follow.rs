@@ -23,6 +23,12 @@
 //!   [`FollowSettings::grace`] after the *next* frame became complete (mask
 //!   decoded and row read), frame `k` is delivered degraded: its mask is a
 //!   [`MaskProblem`] with the reason, and the feed moves on.
+//! - **Late rows.** If frame `k`'s mask decodes but its row has not come
+//!   [`FollowSettings::grace`] after the *next* frame's mask decoded, frame
+//!   `k` is delivered with `reported: None` (the caller marks it
+//!   encoder-stale; its time is extrapolated as at END): a logger that falls
+//!   silent does not stall the frames. A row that comes after its frame was
+//!   delivered is dropped.
 //! - **END.** Once `END` exists, everything already written is final: a last
 //!   line without a newline is read, frames whose masks do not decode are
 //!   delivered degraded, a mask without a row is delivered with
@@ -114,7 +120,8 @@ pub struct DirCell {
 pub struct FollowSettings {
     /// How often the folder is looked at while waiting.
     pub poll: Duration,
-    /// How long a mask that does not decode is retried once the next frame is complete.
+    /// How long a mask that does not decode is retried once the next frame is complete,
+    /// and how long a frame waits for its row once the next frame's mask decodes.
     pub grace: Duration,
 }
 
@@ -485,6 +492,16 @@ impl DirFeed {
         let mask_ok = self.try_mask(k)?.is_ok();
         if mask_ok {
             if row_known || at_end {
+                return Ok(Some(self.deliver()));
+            }
+            // The row is late: wait, unless the camera has moved on (the next mask decodes)
+            // for the grace period; a silent encoder logger must not stall the frames.
+            if self.try_mask(k + 1)?.is_err() {
+                self.grace_since = None;
+                return Ok(None);
+            }
+            let since = *self.grace_since.get_or_insert_with(Instant::now);
+            if since.elapsed() >= self.settings.grace {
                 return Ok(Some(self.deliver()));
             }
             return Ok(None);

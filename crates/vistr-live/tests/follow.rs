@@ -171,6 +171,33 @@ fn a_mask_that_never_decodes_is_degraded_after_the_grace_once_the_next_is_comple
 }
 
 #[test]
+fn a_row_that_does_not_come_leaves_its_frame_encoder_stale_once_the_camera_moved_on() {
+    let dir = new_run();
+    let run = dir.path();
+    append(run, "frame,time_s,s,l\n");
+    append(run, &row_text(0));
+    write_mask(run, 0);
+    write_mask(run, 1);
+    let mut feed = DirFeed::open(run, cell(), settings()).unwrap();
+    assert_frame(&next(&mut feed), 0);
+    // Frame 1 has its mask, not its row; frame 2's mask is not there: frame 1 waits.
+    assert_eq!(feed.next_event(Duration::from_millis(400)).unwrap(), None);
+    write_mask(run, 2);
+    let moved_on = Instant::now();
+    match next(&mut feed) {
+        Event::Frame { frame: 1, mask: Ok(_), reported: None, time_s } => {
+            assert!(moved_on.elapsed() >= settings().grace, "delivered after {:?}", moved_on.elapsed());
+            assert!((time_s - 1.0 / FPS).abs() < 1e-9, "extrapolated from frame 0: {time_s}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Row 1, late, is dropped; row 2 comes in time for its frame.
+    append(run, &row_text(1));
+    append(run, &row_text(2));
+    assert_frame(&next(&mut feed), 2);
+}
+
+#[test]
 fn at_end_what_is_complete_is_delivered() {
     let dir = new_run();
     let run = dir.path();

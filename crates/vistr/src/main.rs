@@ -70,7 +70,8 @@ struct WatchArgs {
     /// The MQTT client id of the watch's persistent session (one watch per id).
     #[arg(long, value_name = "ID", default_value = vistr_live::config::DEFAULT_CLIENT_ID)]
     client_id: String,
-    /// How long a mask that does not decode is retried once the next frame is complete.
+    /// How long (dir: feeds) a mask that does not decode is retried once the next frame is
+    /// complete, and a frame waits for its encoder row once the next mask decodes.
     #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
     grace: f64,
 }
