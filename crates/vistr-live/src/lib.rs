@@ -11,6 +11,7 @@
 //! | reports, alarms, status and refusals, as JSON for the plant | [`outputs`] |
 //! | one cell: stream, feed, report rows, checkpoints | [`cell`] |
 //! | what `vistr watch` runs: cells, models, feeds, checkpoints | [`config`] |
+//! | a fleet worker on Kafka: cells shared by a consumer group, state moving with partitions (feature `kafka`) | `fleet` |
 //! | following a run folder as a tracker writes it (`dir:RUN_DIR`) | [`follow`] |
 //! | pairing each mask with the reported angles at its capture time | [`pairing`] |
 //! | the MQTT topics and byte layouts | [`protocol`] |
@@ -22,6 +23,8 @@ pub mod arrivals;
 pub mod broker_feed;
 pub mod cell;
 pub mod config;
+#[cfg(feature = "kafka")]
+pub mod fleet;
 pub mod follow;
 pub mod journal;
 #[cfg(feature = "mqtt")]

@@ -24,8 +24,14 @@ const TEXT_COLUMNS: [&str; 4] = ["cell", "run", "degraded_reason", "top_joint"];
 pub fn report_json(columns: &ReportColumns, origin: RowOrigin<'_>, report: &FrameReport) -> Vec<u8> {
     let mut record = Vec::new();
     columns.record(origin, report, &mut record);
+    serde_json::to_vec(&row_json(&columns.header(), record)).expect("JSON of strings and numbers")
+}
+
+/// A report CSV row (its header and fields) as the JSON object [`report_json`] publishes.
+#[must_use]
+pub fn row_json(header: &[String], record: Vec<String>) -> Value {
     let mut object = Map::new();
-    for (name, field) in columns.header().into_iter().zip(record) {
+    for (name, field) in header.iter().cloned().zip(record) {
         let value = if field.is_empty() {
             Value::Null
         } else if TEXT_COLUMNS.contains(&name.as_str()) {
@@ -37,7 +43,7 @@ pub fn report_json(columns: &ReportColumns, origin: RowOrigin<'_>, report: &Fram
         };
         object.insert(name, value);
     }
-    serde_json::to_vec(&Value::Object(object)).expect("JSON of strings and numbers")
+    Value::Object(object)
 }
 
 /// An alarm's start or end.

@@ -46,17 +46,27 @@ struct WatchArgs {
     #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew", "client_id"])]
     config: Option<PathBuf>,
     /// One cell's model file (`vistr fit --out`).
-    #[arg(long, value_name = "MODEL", required_unless_present = "config")]
+    #[arg(long, value_name = "MODEL", required_unless_present_any = ["config", "models"])]
     model: Option<PathBuf>,
+    /// A fleet worker's models folder (`<cell>.vmodel` each), with --feed kafka://...
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "model", "checkpoint", "out", "cell"])]
+    models: Option<PathBuf>,
+    /// A fleet worker's consumer group.
+    #[arg(long, value_name = "GROUP", default_value = "vistr-fleet", requires = "models")]
+    group: String,
+    /// A fleet worker: after how long without a heartbeat its partitions go to the others.
+    #[arg(long, value_name = "SECONDS", default_value_t = 10.0, requires = "models")]
+    session_timeout: f64,
     /// Its feed: dir:RUN_DIR, a run folder a tracker writes frame by frame, or
-    /// mqtt://HOST:PORT[/PREFIX], the cell's topics on a broker (docs/live.md).
+    /// mqtt://HOST:PORT[/PREFIX], the cell's topics on a broker (docs/live.md); or, with
+    /// --models, kafka://HOST:PORT[,HOST:PORT...][/PREFIX], a fleet worker (docs/fleet.md).
     #[arg(long, value_name = "FEED", required_unless_present = "config")]
     feed: Option<String>,
     /// The report CSV, appended to (a restart goes on in it), or - for standard output.
-    #[arg(long, value_name = "FILE.csv", required_unless_present = "config")]
+    #[arg(long, value_name = "FILE.csv", required_unless_present_any = ["config", "models"])]
     out: Option<PathBuf>,
     /// Where the cell's state is kept: resumed from when it exists.
-    #[arg(long, value_name = "FILE", required_unless_present = "config")]
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["config", "models"])]
     checkpoint: Option<PathBuf>,
     /// The cell's id in the report.
     #[arg(long, value_name = "ID", default_value = "cell")]

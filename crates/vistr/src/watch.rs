@@ -14,6 +14,9 @@ use crate::WatchArgs;
 
 /// Runs the command.
 pub fn run(args: WatchArgs) -> Result<()> {
+    if let Some(models) = &args.models {
+        return fleet(&args, models);
+    }
     let config = match &args.config {
         Some(path) => WatchConfig::load(path)?,
         None => one_cell(&args)?,
@@ -22,11 +25,7 @@ pub fn run(args: WatchArgs) -> Result<()> {
         bail!("--grace {}: must be a number of seconds, 0 or more", args.grace);
     }
     let follow = FollowSettings { grace: Duration::from_secs_f64(args.grace), ..FollowSettings::default() };
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("cannot handle SIGINT and SIGTERM")?;
-    }
+    let stop = stop_on_signals()?;
     let log: vistr_live::WatchLog = Arc::new(|line: &str| eprintln!("{line}"));
     let names: Vec<&str> = config.cells.iter().map(|c| c.id.as_str()).collect();
     eprintln!("watching {} cell(s): {}", names.len(), names.join(", "));
@@ -67,4 +66,50 @@ fn one_cell(args: &WatchArgs) -> Result<WatchConfig> {
     };
     vistr_live::protocol::check_cell_id(&cell.id).map_err(anyhow::Error::msg).context("--cell")?;
     Ok(WatchConfig { out: out.clone(), client_id: args.client_id.clone(), cells: vec![cell] })
+}
+
+/// A stop flag set by SIGINT and SIGTERM.
+fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("cannot handle SIGINT and SIGTERM")?;
+    Ok(stop)
+}
+
+/// A fleet worker on Kafka, until SIGINT or SIGTERM.
+#[cfg(feature = "kafka")]
+fn fleet(args: &WatchArgs, models: &Path) -> Result<()> {
+    let Some(feed) = &args.feed else { bail!("--models needs --feed kafka://HOST:PORT") };
+    let Some(rest) = feed.strip_prefix("kafka://") else {
+        bail!("--feed {feed}: --models runs a fleet worker, whose feed is kafka://HOST:PORT[,HOST:PORT...][/PREFIX]")
+    };
+    let (brokers, prefix) = rest.split_once('/').unwrap_or((rest, vistr_live::protocol::DEFAULT_PREFIX));
+    if brokers.is_empty() || prefix.is_empty() {
+        bail!("--feed {feed}: give the bootstrap servers, as in kafka://127.0.0.1:9092");
+    }
+    if !(args.session_timeout.is_finite() && args.session_timeout >= 1.0) {
+        bail!("--session-timeout {}: at least 1 second", args.session_timeout);
+    }
+    let mut settings = vistr_live::fleet::FleetSettings::new(brokers, models.to_path_buf());
+    settings.prefix = prefix.to_string();
+    settings.group = args.group.clone();
+    settings.angle_unit = parse_angle_unit(&args.angle_unit).map_err(anyhow::Error::msg).context("--angle-unit")?;
+    settings.max_skew_s =
+        args.max_skew.map(check_skew).transpose().map_err(anyhow::Error::msg).context("--max-skew")?;
+    settings.session_timeout = Duration::from_secs_f64(args.session_timeout);
+    let stop = stop_on_signals()?;
+    let log: vistr_live::WatchLog = Arc::new(|line: &str| eprintln!("{line}"));
+    eprintln!("fleet worker in group {} on {brokers}, topics {prefix}.*", settings.group);
+    let counts = vistr_live::fleet::run_worker(&settings, &stop, log)?;
+    eprintln!(
+        "fleet worker: {} frames reported, {} messages refused, {} cell checkpoints, {} assignments; stopped, checkpointed",
+        counts.frames, counts.refused, counts.checkpoints, counts.assignments
+    );
+    Ok(())
+}
+
+/// Without the `kafka` feature: refused, saying how to get it.
+#[cfg(not(feature = "kafka"))]
+fn fleet(_args: &WatchArgs, _models: &Path) -> Result<()> {
+    bail!("this vistr was built without Kafka: build it with `cargo build --release -p vistr --features kafka`")
 }

@@ -14,7 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{RUN, fixture, frame_of, vistr};
+use common::{RUN, Running, fixture, frame_of, term, vistr};
 use rumqttc::{Client, Connection, Event, MqttOptions, Packet, QoS};
 use vistr_live::protocol::{encode_mask, encode_reading};
 
@@ -94,11 +94,6 @@ impl Drop for Broker {
             let _ = child.wait();
         }
     }
-}
-
-fn term(child: &Child) {
-    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
-    assert!(status.success());
 }
 
 /// One message of a run: a reading or a mask, on its cell's topic.
@@ -199,75 +194,29 @@ fn listen(broker: &Broker, filter: &str) -> (Heard, std::thread::JoinHandle<()>)
     (heard, thread)
 }
 
-/// A running `vistr watch`, its standard error collected as it goes.
-struct Watch {
-    child: Child,
-    stderr: Arc<Mutex<String>>,
-    reader: std::thread::JoinHandle<()>,
-}
-
-impl Watch {
-    fn spawn(command: &mut Command) -> Self {
-        let mut child = command.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("vistr watch starts");
-        let stderr = Arc::new(Mutex::new(String::new()));
-        let pipe = child.stderr.take().unwrap();
-        let sink = Arc::clone(&stderr);
-        let reader = std::thread::spawn(move || {
-            use std::io::BufRead;
-            for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
-                let mut text = sink.lock().unwrap();
-                text.push_str(&line);
-                text.push('\n');
-            }
-        });
-        let watch = Self { child, stderr, reader };
-        // Messages published before the subscription would not be queued for it.
-        watch.wait_for("subscribed to");
-        watch
-    }
-
-    fn wait_for(&self, text: &str) {
-        let started = Instant::now();
-        while !self.stderr.lock().unwrap().contains(text) {
-            assert!(started.elapsed() < Duration::from_secs(60), "no `{text}` in: {}", self.stderr.lock().unwrap());
-            std::thread::sleep(Duration::from_millis(20));
+/// Waits until the report has `n` frames of `cell`.
+fn wait_for_frames(watch: &Running, out: &Path, cell: &str, n: usize) {
+    let started = Instant::now();
+    loop {
+        let got = rows_by_frame(out, cell).0.len();
+        if got >= n {
+            return;
         }
-    }
-
-    /// Waits until the report has `n` frames of `cell`.
-    fn wait_for_frames(&self, out: &Path, cell: &str, n: usize) {
-        let started = Instant::now();
-        loop {
-            let got = rows_by_frame(out, cell).0.len();
-            if got >= n {
-                return;
-            }
-            let stderr = self.stderr.lock().unwrap().clone();
-            assert!(started.elapsed() < Duration::from_secs(120), "{got} frames of {cell}, not {n}: {stderr}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    /// SIGKILL: no chance to checkpoint.
-    fn kill(mut self) {
-        self.child.kill().unwrap();
-        self.child.wait().unwrap();
-        self.reader.join().unwrap();
-    }
-
-    /// Stops it gracefully (SIGTERM); its standard error.
-    fn stop(mut self) -> String {
-        term(&self.child);
-        let status = self.child.wait().unwrap();
-        self.reader.join().unwrap();
-        let stderr = self.stderr.lock().unwrap().clone();
-        assert!(status.success(), "{stderr}");
-        stderr
+        assert!(started.elapsed() < Duration::from_secs(120), "{got} frames of {cell}, not {n}: {}", watch.said());
+        std::thread::sleep(Duration::from_millis(50));
     }
 }
 
-fn watch(broker: &Broker, out: &Path, checkpoint: &Path, client_id: &str) -> Watch {
-    Watch::spawn(
+/// Starts `vistr watch` and waits for its subscription: messages published before it
+/// would not be queued for it.
+fn subscribed(command: &mut Command) -> Running {
+    let watch = Running::spawn(command);
+    watch.wait_for("subscribed to");
+    watch
+}
+
+fn watch(broker: &Broker, out: &Path, checkpoint: &Path, client_id: &str) -> Running {
+    subscribed(
         Command::new(env!("CARGO_BIN_EXE_vistr"))
             .args(["watch", "--model", fixture().model.to_str().unwrap(), "--cell", RUN, "--client-id", client_id])
             .arg("--feed")
@@ -327,7 +276,7 @@ fn a_run_published_to_the_broker_gives_the_rows_of_vistr_detect_and_its_alarms()
     let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-offline");
     let mut publisher = Publisher::new(&setup.broker, "camera");
     publisher.send_all(&run_messages(RUN));
-    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     std::thread::sleep(Duration::from_millis(2500)); // a status message
     let stderr = child.stop();
     let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
@@ -367,12 +316,12 @@ fn killed_mid_run_and_restarted_it_loses_no_frame_and_re_reports_identically() {
     let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-crash");
     let half = messages.len() / 2;
     publisher.send_all(&messages[..half]);
-    child.wait_for_frames(&setup.out(), RUN, 100);
+    wait_for_frames(&child, &setup.out(), RUN, 100);
     child.kill();
     // Published while the watch is down: the broker keeps them for its session.
     publisher.send_all(&messages[half..]);
     let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-crash");
-    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     child.stop();
     let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
     assert_eq!(rows, f.offline, "every frame, as vistr detect reports it");
@@ -392,7 +341,7 @@ fn the_broker_restarted_mid_run_loses_nothing() {
     std::thread::sleep(Duration::from_millis(500));
     setup.broker.restart();
     publisher.send_all(&messages[third..]);
-    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     let stderr = child.stop();
     assert!(stderr.contains("connected again"), "{stderr}");
     let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
@@ -413,7 +362,7 @@ fn messages_delivered_twice_and_masks_out_of_order_give_the_same_rows() {
     let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-twice");
     let mut publisher = Publisher::new(&setup.broker, "camera");
     publisher.send_all(&doubled);
-    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     let stderr = child.stop();
     let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
     assert_eq!(rows, f.offline);
@@ -437,7 +386,7 @@ fn bad_messages_are_refused_with_their_reasons_while_the_cell_beside_reports_eve
     std::fs::write(&config, text).unwrap();
     let (heard, _listener) = listen(&setup.broker, "vistr/+/refused");
     let child =
-        Watch::spawn(Command::new(env!("CARGO_BIN_EXE_vistr")).args(["watch", "--config", config.to_str().unwrap()]));
+        subscribed(Command::new(env!("CARGO_BIN_EXE_vistr")).args(["watch", "--config", config.to_str().unwrap()]));
     let good = run_messages(RUN);
     let bad_run = run_messages("bad");
     let small_png = vistr_data::encode_mask_png(&vistr_data::Mask::new(2, 3));
@@ -467,7 +416,7 @@ fn bad_messages_are_refused_with_their_reasons_while_the_cell_beside_reports_eve
             publisher.send(b);
         }
     }
-    child.wait_for_frames(&setup.folder.path().join("live.csv"), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.folder.path().join("live.csv"), RUN, f.offline.len());
     std::thread::sleep(Duration::from_millis(500));
     let stderr = child.stop();
     let (rows, _) = rows_by_frame(&setup.folder.path().join("live.csv"), RUN);
@@ -515,7 +464,7 @@ fn the_python_example_publisher_replays_a_run_that_vistr_reports_as_offline() {
         .unwrap();
     assert!(published.status.success(), "{}", String::from_utf8_lossy(&published.stderr));
     assert!(String::from_utf8_lossy(&published.stdout).contains(&format!("published {} frames", f.offline.len())));
-    child.wait_for_frames(&setup.out(), RUN, f.offline.len());
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     child.stop();
     assert_eq!(rows_by_frame(&setup.out(), RUN), (f.offline.clone(), 0));
 }

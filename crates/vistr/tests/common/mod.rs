@@ -1,9 +1,12 @@
 //! What the watch tests share: a fitted cell and `vistr detect`'s report of one run.
+// Each test file uses its own part of it.
+#![allow(dead_code)]
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use std::process::Command;
-use std::sync::OnceLock;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
 /// The attack run streamed: it alarms, so the alarm columns are exercised.
 pub const RUN: &str = "injection-step-r1";
@@ -71,4 +74,67 @@ pub fn fixture() -> &'static Fixture {
 /// The frame column (`column`, 0-based) of a CSV row without quoted fields.
 pub fn frame_of(row: &str, column: usize) -> u64 {
     row.split(',').nth(column).unwrap().parse().unwrap()
+}
+
+/// A running `vistr`, its standard error collected as it goes.
+pub struct Running {
+    child: Child,
+    stderr: Arc<Mutex<String>>,
+    reader: std::thread::JoinHandle<()>,
+}
+
+impl Running {
+    /// Spawns `command` (standard output discarded).
+    pub fn spawn(command: &mut Command) -> Self {
+        let mut child = command.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().expect("vistr starts");
+        let stderr = Arc::new(Mutex::new(String::new()));
+        let pipe = child.stderr.take().unwrap();
+        let sink = Arc::clone(&stderr);
+        let reader = std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(pipe).lines().map_while(Result::ok) {
+                let mut text = sink.lock().unwrap();
+                text.push_str(&line);
+                text.push('\n');
+            }
+        });
+        Self { child, stderr, reader }
+    }
+
+    /// What it said on standard error so far.
+    pub fn said(&self) -> String {
+        self.stderr.lock().unwrap().clone()
+    }
+
+    /// Waits until it has said `text`.
+    pub fn wait_for(&self, text: &str) {
+        let started = Instant::now();
+        while !self.said().contains(text) {
+            assert!(started.elapsed() < Duration::from_secs(60), "no `{text}` in: {}", self.said());
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGKILL: no chance to checkpoint.
+    pub fn kill(mut self) {
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+        self.reader.join().unwrap();
+    }
+
+    /// Stops it gracefully (SIGTERM), checks it exits 0; its standard error.
+    pub fn stop(mut self) -> String {
+        term(&self.child);
+        let status = self.child.wait().unwrap();
+        self.reader.join().unwrap();
+        let said = self.stderr.lock().unwrap().clone();
+        assert!(status.success(), "{said}");
+        said
+    }
+}
+
+/// Sends SIGTERM.
+pub fn term(child: &Child) {
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
 }

@@ -1,0 +1,704 @@
+//! A fleet worker on Kafka (feature `kafka`): detector workers in one consumer group share
+//! the cells of a plant, and each cell's state moves with its partition.
+//!
+//! **Topics** (`<prefix>` is `vistr` by default; docs/fleet.md):
+//!
+//! | topic | key | value |
+//! | --- | --- | --- |
+//! | `<prefix>.input` | cell id | a mask or a reading message of [`crate::protocol`], header `vistr-kind` = `mask` or `encoder` |
+//! | `<prefix>.reports`, `.alarms`, `.status`, `.refused` | cell id | the JSON of [`crate::outputs`] |
+//! | `<prefix>.state` (compacted) | cell id | the cell's checkpoint |
+//!
+//! A cell's masks and readings share one topic so that, keyed by cell, they are in one
+//! partition in one order: the order its [`Arrivals`] decides in, so that a worker taking the
+//! partition over decides exactly as the last one did.
+//!
+//! **State moves with the partition.** Every [`FleetSettings::checkpoint_every`], and when
+//! partitions are revoked or the worker stops, each cell with new messages has its state
+//! (stream checkpoint, arrivals, counts, and the offset of its next message) produced to
+//! the state topic; once those are acknowledged, the partition's offset is committed (a
+//! commit refused during a rebalance only makes the next owner read more again). A
+//! worker given a partition reads the state topic for its cells and resumes them; a cell
+//! skips the messages before its own saved offset. A worker that dies without revoking
+//! loses nothing: its successor resumes from the last checkpoint and the committed offset,
+//! and the frames after it are decided again with identical reports (at-least-once,
+//! idempotent by cell and frame).
+//!
+//! A cell's model is `<models>/<cell>.vmodel`. A message with no key, no kind, or for a cell
+//! without a model, and every message its arrivals refuse, is reported on the refused topic
+//! and skipped: a poison message never stalls its partition.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rdkafka::ClientContext;
+use rdkafka::config::ClientConfig;
+use rdkafka::consumer::{BaseConsumer, CommitMode, Consumer, ConsumerContext, Rebalance};
+use rdkafka::error::KafkaError;
+use rdkafka::message::{Headers, Message};
+use rdkafka::producer::{BaseRecord, DefaultProducerContext, Producer, ThreadedProducer};
+use rdkafka::topic_partition_list::{Offset, TopicPartitionList};
+use serde::{Deserialize, Serialize};
+use vistr_data::{AngleUnit, Mask, decode_mask_png, model_file};
+use vistr_detect::{Degradation, Detector, DetectorStream, FrameInput, FrameReport};
+
+use crate::arrivals::{ArrivalSettings, Arrivals, ReadyFrame};
+use crate::cell::CellCounts;
+use crate::outputs::{AlarmEpisodes, RefusedMessage, StatusMessage, report_json, to_json};
+use crate::pairing::PairingSettings;
+use crate::protocol::Refusal;
+use crate::report::{ReportColumns, RowOrigin};
+use crate::watch::WatchLog;
+
+/// The header naming an input message's kind.
+pub const KIND_HEADER: &str = "vistr-kind";
+/// The kind recorded in a cell's state record.
+pub const FLEET_CELL_KIND: &str = "vistr-live/fleet-cell";
+/// Its version.
+pub const FLEET_CELL_VERSION: u32 = 1;
+/// How often each cell's status is published.
+const STATUS_EVERY: Duration = Duration::from_secs(2);
+/// How long a produce or a commit may take before the worker gives up on it.
+const KAFKA_WAIT: Duration = Duration::from_secs(10);
+
+/// How a fleet worker runs.
+#[derive(Clone, Debug)]
+pub struct FleetSettings {
+    /// The bootstrap servers, `host:port[,host:port...]`.
+    pub brokers: String,
+    /// The topics' prefix.
+    pub prefix: String,
+    /// The consumer group of the fleet's workers.
+    pub group: String,
+    /// The folder of the cells' models, `<cell>.vmodel` each.
+    pub models: PathBuf,
+    /// The unit of the readings' angles.
+    pub angle_unit: AngleUnit,
+    /// The pairing's largest skew; `None` for one frame period of each model.
+    pub max_skew_s: Option<f64>,
+    /// How often the cells with new messages are checkpointed and the offsets committed.
+    pub checkpoint_every: Duration,
+    /// After how long without a heartbeat the group gives a silent worker's partitions to
+    /// the others.
+    pub session_timeout: Duration,
+}
+
+impl FleetSettings {
+    /// The defaults for a fleet on `brokers` with models in `models`.
+    #[must_use]
+    pub fn new(brokers: &str, models: PathBuf) -> Self {
+        Self {
+            brokers: brokers.to_string(),
+            prefix: crate::protocol::DEFAULT_PREFIX.to_string(),
+            group: "vistr-fleet".to_string(),
+            models,
+            angle_unit: AngleUnit::Deg,
+            max_skew_s: None,
+            checkpoint_every: Duration::from_secs(1),
+            session_timeout: Duration::from_secs(10),
+        }
+    }
+}
+
+/// The fleet's topic names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FleetTopics {
+    /// Masks and readings, keyed by cell.
+    pub input: String,
+    /// One JSON report per frame.
+    pub reports: String,
+    /// Alarm starts and ends.
+    pub alarms: String,
+    /// Each cell's status.
+    pub status: String,
+    /// Messages refused.
+    pub refused: String,
+    /// The cells' states (compacted).
+    pub state: String,
+}
+
+impl FleetTopics {
+    /// The topics under `prefix`.
+    #[must_use]
+    pub fn new(prefix: &str) -> Self {
+        let name = |level: &str| format!("{prefix}.{level}");
+        Self {
+            input: name("input"),
+            reports: name("reports"),
+            alarms: name("alarms"),
+            status: name("status"),
+            refused: name("refused"),
+            state: name("state"),
+        }
+    }
+}
+
+/// Why a worker cannot start or go on.
+#[derive(Debug, thiserror::Error)]
+pub enum FleetError {
+    /// Kafka refused something.
+    #[error("Kafka ({brokers}): {what}: {source}")]
+    Kafka {
+        /// The bootstrap servers.
+        brokers: String,
+        /// What was being done.
+        what: String,
+        /// Why (boxed: it is large).
+        #[source]
+        source: Box<KafkaError>,
+    },
+    /// A cell's stream could not be checkpointed.
+    #[error("cell {cell}: cannot checkpoint: {reason}")]
+    Checkpoint {
+        /// The cell.
+        cell: String,
+        /// Why.
+        reason: String,
+    },
+    /// The models folder is not there.
+    #[error("{}: no such models folder", path.display())]
+    Models {
+        /// The folder.
+        path: PathBuf,
+    },
+}
+
+/// What a cell's state record holds.
+#[derive(Serialize, Deserialize)]
+struct SavedCell {
+    cell: String,
+    partition: i32,
+    /// The offset of the cell's next message in its partition.
+    next_offset: i64,
+    stream: Vec<u8>,
+    arrivals: Arrivals,
+    counts: CellCounts,
+}
+
+/// A cell this worker runs.
+struct FleetCell {
+    stream: DetectorStream,
+    arrivals: Arrivals,
+    partition: i32,
+    next_offset: i64,
+    counts: CellCounts,
+    columns: ReportColumns,
+    episodes: AlarmEpisodes,
+    /// Messages taken since the last checkpoint.
+    dirty: bool,
+    frames_at_status: u64,
+    last_message: Instant,
+}
+
+/// What the worker did, for its summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FleetCounts {
+    /// Frames reported.
+    pub frames: u64,
+    /// Messages refused.
+    pub refused: u64,
+    /// Cell checkpoints written.
+    pub checkpoints: u64,
+    /// Rebalances seen (assignments).
+    pub assignments: u64,
+}
+
+/// The worker's state, shared with the rebalance callbacks (which run inside `poll`).
+struct Core {
+    settings: FleetSettings,
+    topics: FleetTopics,
+    producer: ThreadedProducer<DefaultProducerContext>,
+    models: HashMap<String, Option<Arc<Detector>>>,
+    cells: HashMap<String, FleetCell>,
+    /// States read at assignment, for cells whose first message has not come yet.
+    saved: HashMap<String, SavedCell>,
+    assigned: BTreeSet<i32>,
+    /// Per partition, the offset after the last message taken.
+    taken: BTreeMap<i32, i64>,
+    log: WatchLog,
+    counts: FleetCounts,
+    last_checkpoint: Instant,
+    last_status: Instant,
+    failure: Option<FleetError>,
+}
+
+struct FleetContext {
+    core: Mutex<Core>,
+}
+
+impl ClientContext for FleetContext {}
+
+impl ConsumerContext for FleetContext {
+    fn pre_rebalance(&self, consumer: &BaseConsumer<Self>, rebalance: &Rebalance<'_>) {
+        if let Rebalance::Revoke(list) = rebalance {
+            let mut core = self.core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let partitions: Vec<i32> = list.elements().iter().map(|e| e.partition()).collect();
+            (core.log)(&format!("partitions {partitions:?} revoked: checkpointing their cells"));
+            if let Err(e) = core.checkpoint(consumer, &partitions) {
+                core.failure.get_or_insert(e);
+            }
+            core.release(&partitions);
+        }
+    }
+
+    fn post_rebalance(&self, _consumer: &BaseConsumer<Self>, rebalance: &Rebalance<'_>) {
+        if let Rebalance::Assign(list) = rebalance {
+            let mut core = self.core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let partitions: Vec<i32> = list.elements().iter().map(|e| e.partition()).collect();
+            (core.log)(&format!("partitions {partitions:?} assigned"));
+            core.counts.assignments += 1;
+            if let Err(e) = core.assign(&partitions) {
+                core.failure.get_or_insert(e);
+            }
+        }
+    }
+}
+
+/// Runs one fleet worker until `stop` is set: joins the group, takes its partitions' cells,
+/// reports their frames, checkpoints them, and at the end checkpoints everything and commits.
+///
+/// # Errors
+/// Kafka refusing the worker's configuration, a checkpoint or a commit, or no models folder.
+pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) -> Result<FleetCounts, FleetError> {
+    if !settings.models.is_dir() {
+        return Err(FleetError::Models { path: settings.models.clone() });
+    }
+    let kafka = |what: &str| {
+        let brokers = settings.brokers.clone();
+        let what = what.to_string();
+        move |source| FleetError::Kafka { brokers, what, source: Box::new(source) }
+    };
+    let topics = FleetTopics::new(&settings.prefix);
+    let producer: ThreadedProducer<DefaultProducerContext> = ClientConfig::new()
+        .set("bootstrap.servers", &settings.brokers)
+        .set("linger.ms", "1")
+        .set("message.max.bytes", "67108864")
+        .set("enable.idempotence", "true")
+        .create()
+        .map_err(kafka("creating the producer"))?;
+    let now = Instant::now();
+    let core = Core {
+        settings: settings.clone(),
+        topics: topics.clone(),
+        producer,
+        models: HashMap::new(),
+        cells: HashMap::new(),
+        saved: HashMap::new(),
+        assigned: BTreeSet::new(),
+        taken: BTreeMap::new(),
+        log,
+        counts: FleetCounts::default(),
+        last_checkpoint: now,
+        last_status: now,
+        failure: None,
+    };
+    let context = FleetContext { core: Mutex::new(core) };
+    let consumer: BaseConsumer<FleetContext> = ClientConfig::new()
+        .set("bootstrap.servers", &settings.brokers)
+        .set("group.id", &settings.group)
+        .set("enable.auto.commit", "false")
+        .set("auto.offset.reset", "earliest")
+        .set("session.timeout.ms", settings.session_timeout.as_millis().to_string())
+        .set("heartbeat.interval.ms", (settings.session_timeout.as_millis() / 5).max(100).to_string())
+        .set("fetch.message.max.bytes", "67108864")
+        .create_with_context(context)
+        .map_err(kafka("creating the consumer"))?;
+    consumer.subscribe(&[&topics.input]).map_err(kafka("subscribing"))?;
+    while !stop.load(Ordering::SeqCst) {
+        let message = consumer.poll(Duration::from_millis(100));
+        let core = consumer.context();
+        let mut core = core.core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(failure) = core.failure.take() {
+            return Err(failure);
+        }
+        match message {
+            Some(Ok(message)) => {
+                let kind = message
+                    .headers()
+                    .and_then(|h| h.iter().find(|h| h.key == KIND_HEADER).and_then(|h| h.value).map(<[u8]>::to_vec));
+                let key = message.key().map(<[u8]>::to_vec);
+                let payload = message.payload().unwrap_or_default().to_vec();
+                let (partition, offset) = (message.partition(), message.offset());
+                drop(message);
+                core.take(partition, offset, key, kind, payload);
+            }
+            Some(Err(e)) => (core.log)(&format!("Kafka: {e}")),
+            None => {}
+        }
+        if core.last_checkpoint.elapsed() >= core.settings.checkpoint_every {
+            let partitions: Vec<i32> = core.assigned.iter().copied().collect();
+            core.checkpoint(&consumer, &partitions)?;
+        }
+        if core.last_status.elapsed() >= STATUS_EVERY {
+            core.publish_status();
+        }
+    }
+    let counts = {
+        let mut core = consumer.context().core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let partitions: Vec<i32> = core.assigned.iter().copied().collect();
+        core.checkpoint(&consumer, &partitions)?;
+        core.publish_status();
+        core.producer.flush(KAFKA_WAIT).map_err(kafka("flushing the outputs"))?;
+        core.counts
+    };
+    // Leaving the group hands the partitions over at once (the revocation checkpoints
+    // nothing new).
+    consumer.unsubscribe();
+    let _ = consumer.poll(Duration::from_millis(100));
+    Ok(counts)
+}
+
+impl Core {
+    fn kafka_error(&self, what: &str, source: KafkaError) -> FleetError {
+        FleetError::Kafka { brokers: self.settings.brokers.clone(), what: what.to_string(), source: Box::new(source) }
+    }
+
+    /// Publishes `payload` on `topic` keyed by `cell`; a full queue is waited out.
+    fn publish(&self, topic: &str, cell: &str, payload: &[u8]) {
+        let mut record = BaseRecord::to(topic).key(cell).payload(payload);
+        for _ in 0..100 {
+            match self.producer.send(record) {
+                Ok(()) => return,
+                Err((KafkaError::MessageProduction(rdkafka::types::RDKafkaErrorCode::QueueFull), back)) => {
+                    record = back;
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                Err((e, _)) => {
+                    (self.log)(&format!("cannot publish on {topic}: {e}"));
+                    return;
+                }
+            }
+        }
+        (self.log)(&format!("dropped a message on {topic}: the producer's queue stayed full"));
+    }
+
+    fn refuse(&mut self, cell: Option<&str>, refusal: &Refusal) {
+        self.counts.refused += 1;
+        (self.log)(&format!("cell {}: refused {refusal}", cell.unwrap_or("?")));
+        let topic = self.topics.input.clone();
+        let message = RefusedMessage { cell, topic: &topic, tag: refusal.tag, reason: &refusal.reason };
+        self.publish(&self.topics.refused, cell.unwrap_or(""), &to_json(&message));
+        if let Some(cell) = cell.and_then(|c| self.cells.get_mut(c)) {
+            cell.counts.refused += 1;
+        }
+    }
+
+    /// The detector of `cell`, loaded once; `None` when it has no model.
+    fn detector(&mut self, cell: &str) -> Option<Arc<Detector>> {
+        if let Some(known) = self.models.get(cell) {
+            return known.clone();
+        }
+        let path = self.settings.models.join(format!("{cell}.vmodel"));
+        let detector = match Detector::load(&path) {
+            Ok(detector) => Some(Arc::new(detector)),
+            Err(e) => {
+                (self.log)(&format!("cell {cell}: no usable model at {}: {e}", path.display()));
+                None
+            }
+        };
+        self.models.insert(cell.to_string(), detector.clone());
+        detector
+    }
+
+    /// The cell, started from its saved state or afresh.
+    fn open_cell(&mut self, cell: &str, partition: i32) -> Result<(), Refusal> {
+        if self.cells.contains_key(cell) {
+            return Ok(());
+        }
+        if crate::protocol::check_cell_id(cell).is_err() {
+            return Err(Refusal::new("unknown_cell", format!("`{cell}` is not a cell id")));
+        }
+        let Some(detector) = self.detector(cell) else {
+            return Err(Refusal::new("unknown_cell", format!("no model {cell}.vmodel in the models folder")));
+        };
+        let info = detector.info();
+        let columns = ReportColumns::of(&detector, true);
+        let fresh = || -> Result<FleetCell, Refusal> {
+            let pairing =
+                PairingSettings { max_skew_s: self.settings.max_skew_s.unwrap_or(1.0 / info.fps), offset_s: 0.0 };
+            let arrivals =
+                Arrivals::new(info.joints.len(), self.settings.angle_unit, pairing, ArrivalSettings::default())
+                    .map_err(|e| Refusal::new("unknown_cell", e.to_string()))?;
+            Ok(FleetCell {
+                stream: detector.stream(),
+                arrivals,
+                partition,
+                next_offset: 0,
+                counts: CellCounts::default(),
+                columns: columns.clone(),
+                episodes: AlarmEpisodes::default(),
+                dirty: false,
+                frames_at_status: 0,
+                last_message: Instant::now(),
+            })
+        };
+        let state = match self.saved.remove(cell).filter(|s| s.partition == partition) {
+            Some(saved) => match DetectorStream::resume(&detector, &saved.stream) {
+                Ok(stream) => FleetCell {
+                    stream,
+                    arrivals: saved.arrivals,
+                    partition,
+                    next_offset: saved.next_offset,
+                    counts: saved.counts,
+                    columns,
+                    episodes: AlarmEpisodes::default(),
+                    dirty: false,
+                    frames_at_status: saved.counts.frames,
+                    last_message: Instant::now(),
+                },
+                Err(e) => {
+                    (self.log)(&format!("cell {cell}: its saved state does not fit its model ({e}): starting afresh"));
+                    fresh()?
+                }
+            },
+            None => fresh()?,
+        };
+        self.cells.insert(cell.to_string(), state);
+        Ok(())
+    }
+
+    /// One input message.
+    fn take(&mut self, partition: i32, offset: i64, key: Option<Vec<u8>>, kind: Option<Vec<u8>>, payload: Vec<u8>) {
+        if !self.assigned.contains(&partition) {
+            return;
+        }
+        self.taken.insert(partition, offset + 1);
+        let Some(cell) = key.and_then(|k| String::from_utf8(k).ok()) else {
+            return self.refuse(
+                None,
+                &Refusal::new("no_key", format!("partition {partition} offset {offset}: no cell id key")),
+            );
+        };
+        if let Err(refusal) = self.open_cell(&cell, partition) {
+            return self.refuse(Some(&cell), &refusal);
+        }
+        let entry = self.cells.get_mut(&cell).expect("opened");
+        if offset < entry.next_offset {
+            return; // already in the cell's saved state
+        }
+        entry.next_offset = offset + 1;
+        entry.dirty = true;
+        entry.last_message = Instant::now();
+        let outcome = match kind.as_deref() {
+            Some(b"mask") => entry.arrivals.push_mask(payload),
+            Some(b"encoder") => entry.arrivals.push_reading(&payload),
+            other => {
+                let got = other.map_or("none".to_string(), |k| String::from_utf8_lossy(k).into_owned());
+                let refusal =
+                    Refusal::new("unknown_kind", format!("header {KIND_HEADER} is {got}, not mask or encoder"));
+                return self.refuse(Some(&cell), &refusal);
+            }
+        };
+        if outcome.duplicate {
+            entry.counts.duplicates += 1;
+        }
+        if let Some(refusal) = &outcome.refused {
+            self.refuse(Some(&cell), refusal);
+        }
+        for frame in outcome.frames {
+            self.report(&cell, frame);
+        }
+    }
+
+    /// One frame through its cell's stream, reported.
+    fn report(&mut self, id: &str, ready: ReadyFrame) {
+        let cell = self.cells.get_mut(id).expect("a cell's frame");
+        let info = cell.stream.detector().info();
+        let (height, width) = (info.height, info.width);
+        let mask =
+            match ready.png() {
+                Some(png) => {
+                    let name = format!("{id}/mask frame {}", ready.frame);
+                    decode_mask_png(std::path::Path::new(&name), png, height, width)
+                        .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
+                }
+                None => Err(ready.reported.clone().err().unwrap_or(Degradation::MaskUnreadable {
+                    reason: format!("no mask came for frame {}", ready.frame),
+                })),
+            };
+        let unreadable = match &mask {
+            Err(Degradation::MaskUnreadable { reason }) if ready.message.is_some() => Some(reason.clone()),
+            _ => None,
+        };
+        let report: FrameReport = match (mask, ready.reported) {
+            (Ok(mask), Ok(reported)) => {
+                cell.stream.push(FrameInput { mask: &mask, reported: &reported, time_s: ready.time_s })
+            }
+            (Ok(mask), Err(why)) => cell.stream.push_degraded(&mask, ready.time_s, why),
+            (Err(why), _) => cell.stream.push_degraded(&Mask::new(height, width), ready.time_s, why),
+        };
+        cell.counts.frames += 1;
+        cell.counts.degraded += u64::from(report.degraded.is_some());
+        cell.counts.alarms += u64::from(report.alarm);
+        let origin = RowOrigin { cell: Some(id), run: id, frame: ready.frame, time_s: ready.time_s };
+        let json = report_json(&cell.columns, origin, &report);
+        let joints = cell.stream.detector().info().joints.clone();
+        let alarm = cell.episodes.frame(id, &joints, &report, ready.time_s);
+        self.counts.frames += 1;
+        self.publish(&self.topics.reports, id, &json);
+        if let Some(alarm) = alarm {
+            self.publish(&self.topics.alarms, id, &to_json(&alarm));
+        }
+        if let Some(reason) = unreadable {
+            self.refuse(Some(id), &Refusal::new("mask_unreadable", reason));
+        }
+    }
+
+    /// Checkpoints the cells of `partitions` that took messages since their last
+    /// checkpoint, waits for the state topic to have them, then commits those partitions.
+    fn checkpoint(&mut self, consumer: &BaseConsumer<FleetContext>, partitions: &[i32]) -> Result<(), FleetError> {
+        self.last_checkpoint = Instant::now();
+        let mut written = 0;
+        for (id, cell) in self.cells.iter_mut().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
+            let stream = cell
+                .stream
+                .checkpoint()
+                .map_err(|e| FleetError::Checkpoint { cell: id.clone(), reason: e.to_string() })?;
+            let saved = SavedCell {
+                cell: id.clone(),
+                partition: cell.partition,
+                next_offset: cell.next_offset,
+                stream,
+                arrivals: cell.arrivals.clone(),
+                counts: cell.counts,
+            };
+            let bytes =
+                model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
+            let record = BaseRecord::to(&self.topics.state).key(id.as_str()).payload(&bytes);
+            self.producer.send(record).map_err(|(e, _)| FleetError::Kafka {
+                brokers: self.settings.brokers.clone(),
+                what: format!("cell {id}: writing its state"),
+                source: Box::new(e),
+            })?;
+            cell.dirty = false;
+            written += 1;
+        }
+        self.counts.checkpoints += written;
+        self.producer.flush(KAFKA_WAIT).map_err(|e| self.kafka_error("writing the cells' states", e))?;
+        let mut list = TopicPartitionList::new();
+        for p in partitions {
+            if let Some(&offset) = self.taken.get(p) {
+                list.add_partition_offset(&self.topics.input, *p, Offset::Offset(offset))
+                    .map_err(|e| self.kafka_error("listing offsets", e))?;
+            }
+        }
+        // The committed offset only says where the next owner starts reading: each cell's
+        // state carries its own offset, and a cell skips what its state already holds. So a
+        // commit the group refuses (a rebalance under way) costs a re-read, never a frame.
+        if list.count() > 0
+            && let Err(e) = consumer.commit(&list, CommitMode::Sync)
+        {
+            (self.log)(&format!("offsets not committed ({e}): the partitions' next owner reads a little more again"));
+        }
+        Ok(())
+    }
+
+    /// Forgets the cells of revoked partitions.
+    fn release(&mut self, partitions: &[i32]) {
+        self.cells.retain(|_, c| !partitions.contains(&c.partition));
+        self.saved.retain(|_, s| !partitions.contains(&s.partition));
+        for p in partitions {
+            self.assigned.remove(p);
+            self.taken.remove(p);
+        }
+    }
+
+    /// Takes new partitions: reads the state topic for their cells.
+    fn assign(&mut self, partitions: &[i32]) -> Result<(), FleetError> {
+        self.assigned.extend(partitions.iter().copied());
+        let states = read_states(&self.settings.brokers, &self.topics.state)
+            .map_err(|e| self.kafka_error("reading the state topic", e))?;
+        let mut resumed = 0;
+        for (cell, bytes) in states {
+            let origin = format!("{}/{cell}", self.topics.state);
+            match model_file::from_bytes::<SavedCell>(origin, &bytes, FLEET_CELL_KIND, FLEET_CELL_VERSION) {
+                Ok(saved) if partitions.contains(&saved.partition) && saved.cell == cell => {
+                    self.saved.insert(cell, saved);
+                    resumed += 1;
+                }
+                Ok(_) => {}
+                Err(e) => (self.log)(&format!("cell {cell}: its state record is unreadable ({e}): ignored")),
+            }
+        }
+        (self.log)(&format!("{resumed} cell state(s) to resume in partitions {partitions:?}"));
+        Ok(())
+    }
+
+    fn publish_status(&mut self) {
+        let elapsed = self.last_status.elapsed().as_secs_f64();
+        self.last_status = Instant::now();
+        let mut messages = Vec::new();
+        for (id, cell) in &mut self.cells {
+            let status = StatusMessage {
+                cell: id.clone(),
+                frames: cell.counts.frames,
+                degraded: cell.counts.degraded,
+                alarms: cell.counts.alarms,
+                refused: cell.counts.refused,
+                duplicates: cell.counts.duplicates,
+                fps: (cell.counts.frames - cell.frames_at_status) as f64 / elapsed.max(1e-9),
+                lag_ms: None,
+                backlog: cell.arrivals.pending() as u64,
+                last_frame: None,
+                in_alarm: cell.episodes.in_alarm(),
+                stale: cell.last_message.elapsed() >= Duration::from_secs(5),
+                dropped_outputs: 0,
+            };
+            cell.frames_at_status = cell.counts.frames;
+            messages.push((id.clone(), to_json(&status)));
+        }
+        for (id, json) in messages {
+            self.publish(&self.topics.status, &id, &json);
+        }
+    }
+}
+
+/// The latest record of each key in the state topic.
+fn read_states(brokers: &str, topic: &str) -> Result<HashMap<String, Vec<u8>>, KafkaError> {
+    let reader: BaseConsumer = ClientConfig::new()
+        .set("bootstrap.servers", brokers)
+        .set("group.id", "vistr-state-reader")
+        .set("enable.auto.commit", "false")
+        .set("fetch.message.max.bytes", "67108864")
+        .create()?;
+    let metadata = reader.fetch_metadata(Some(topic), KAFKA_WAIT)?;
+    let partitions: Vec<i32> = metadata
+        .topics()
+        .iter()
+        .filter(|t| t.name() == topic)
+        .flat_map(|t| t.partitions().iter().map(|p| p.id()))
+        .collect();
+    let mut list = TopicPartitionList::new();
+    let mut ends = HashMap::new();
+    for &p in &partitions {
+        let (low, high) = reader.fetch_watermarks(topic, p, KAFKA_WAIT)?;
+        if high > low {
+            list.add_partition_offset(topic, p, Offset::Beginning)?;
+            ends.insert(p, high);
+        }
+    }
+    let mut states = HashMap::new();
+    if ends.is_empty() {
+        return Ok(states);
+    }
+    reader.assign(&list)?;
+    let deadline = Instant::now() + KAFKA_WAIT;
+    while !ends.is_empty() && Instant::now() < deadline {
+        match reader.poll(Duration::from_millis(100)) {
+            Some(Ok(message)) => {
+                if let (Some(key), Some(value)) = (message.key(), message.payload()) {
+                    states.insert(String::from_utf8_lossy(key).into_owned(), value.to_vec());
+                }
+                if ends.get(&message.partition()).is_some_and(|&end| message.offset() + 1 >= end) {
+                    ends.remove(&message.partition());
+                }
+            }
+            Some(Err(e)) => return Err(e),
+            None => {}
+        }
+    }
+    Ok(states)
+}
