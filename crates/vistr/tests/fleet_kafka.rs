@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{RUN, Running, fixture};
+use common::{Running, fixture, run_messages};
 use rdkafka::config::ClientConfig;
 use rdkafka::consumer::{BaseConsumer, Consumer};
 use rdkafka::message::{Header, Message, OwnedHeaders};
@@ -19,27 +19,9 @@ use rdkafka::mocking::MockCluster;
 use rdkafka::producer::{BaseRecord, DefaultProducerContext, Producer, ThreadedProducer};
 use rdkafka::topic_partition_list::{Offset, TopicPartitionList};
 use serde_json::Value;
-use vistr_live::protocol::{encode_mask, encode_reading};
 
 const CELLS: usize = 8;
 const PARTITIONS: i32 = 4;
-
-/// RUN's messages: for each frame, (kind, payload) of its reading then its mask.
-fn run_messages() -> Vec<(&'static str, Vec<u8>)> {
-    let source = fixture().data.join("runs").join(RUN);
-    let encoder = std::fs::read_to_string(source.join("encoder.csv")).unwrap();
-    let mut messages = Vec::new();
-    for row in encoder.lines().skip(1) {
-        let fields: Vec<&str> = row.split(',').collect();
-        let frame: u64 = fields[0].parse().unwrap();
-        let time_s: f64 = fields[1].parse().unwrap();
-        let angles: Vec<f64> = fields[2..].iter().map(|f| f.parse().unwrap()).collect();
-        let png = std::fs::read(source.join("masks").join(format!("{frame:06}.png"))).unwrap();
-        messages.push(("encoder", encode_reading(time_s, &angles)));
-        messages.push(("mask", encode_mask(frame, time_s, &png)));
-    }
-    messages
-}
 
 /// What `vistr detect` reported for RUN, as cell `cell`'s report messages would say it.
 fn expected(cell: &str) -> BTreeMap<u64, Value> {

@@ -103,22 +103,12 @@ struct Message {
     payload: Vec<u8>,
 }
 
-/// RUN's messages on `cell`'s topics, as a controller and a camera publish them: each
-/// frame's reading, then its mask.
+/// RUN's messages on `cell`'s topics.
 fn run_messages(cell: &str) -> Vec<Message> {
-    let source = fixture().data.join("runs").join(RUN);
-    let encoder = std::fs::read_to_string(source.join("encoder.csv")).unwrap();
-    let mut messages = Vec::new();
-    for row in encoder.lines().skip(1) {
-        let fields: Vec<&str> = row.split(',').collect();
-        let frame: u64 = fields[0].parse().unwrap();
-        let time_s: f64 = fields[1].parse().unwrap();
-        let angles: Vec<f64> = fields[2..].iter().map(|f| f.parse().unwrap()).collect();
-        let png = std::fs::read(source.join("masks").join(format!("{frame:06}.png"))).unwrap();
-        messages.push(Message { topic: format!("vistr/{cell}/encoder"), payload: encode_reading(time_s, &angles) });
-        messages.push(Message { topic: format!("vistr/{cell}/mask"), payload: encode_mask(frame, time_s, &png) });
-    }
-    messages
+    common::run_messages()
+        .into_iter()
+        .map(|(kind, payload)| Message { topic: format!("vistr/{cell}/{kind}"), payload })
+        .collect()
 }
 
 /// A publisher that waits for each message's acknowledgement, publishing it again after a

@@ -138,3 +138,22 @@ pub fn term(child: &Child) {
     let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
 }
+
+/// RUN's messages in the live protocol, as a controller and a camera publish them: for each
+/// frame, ("encoder", its reading), then ("mask", its mask message).
+pub fn run_messages() -> Vec<(&'static str, Vec<u8>)> {
+    use vistr_live::protocol::{encode_mask, encode_reading};
+    let source = fixture().data.join("runs").join(RUN);
+    let encoder = std::fs::read_to_string(source.join("encoder.csv")).unwrap();
+    let mut messages = Vec::new();
+    for row in encoder.lines().skip(1) {
+        let fields: Vec<&str> = row.split(',').collect();
+        let frame: u64 = fields[0].parse().unwrap();
+        let time_s: f64 = fields[1].parse().unwrap();
+        let angles: Vec<f64> = fields[2..].iter().map(|f| f.parse().unwrap()).collect();
+        let png = std::fs::read(source.join("masks").join(format!("{frame:06}.png"))).unwrap();
+        messages.push(("encoder", encode_reading(time_s, &angles)));
+        messages.push(("mask", encode_mask(frame, time_s, &png)));
+    }
+    messages
+}
