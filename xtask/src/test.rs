@@ -1,7 +1,8 @@
 //! `cargo xtask test`: what the tests need that a Rust toolchain does not bring, installed
 //! when it is absent (a mosquitto broker, Python's paho-mqtt for the protocol's example
-//! publisher), then `cargo test --workspace`. A missing piece that cannot be installed
-//! fails the run: no test is skipped in silence.
+//! publisher), then `cargo test --workspace --features vistr/kafka` (the CLI's optional
+//! Kafka fleet worker included, tested on librdkafka's mock cluster). A missing piece that
+//! cannot be installed fails the run: no test is skipped in silence.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -16,9 +17,13 @@ pub fn run(args: &[String]) -> Result<bool> {
     ensure_mosquitto()?;
     ensure_paho()?;
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    eprintln!("== cargo test --workspace {}", args.join(" "));
-    let status =
-        Command::new(cargo).args(["test", "--workspace"]).args(args).status().context("cannot run cargo test")?;
+    // The CLI's optional Kafka fleet worker is tested too (its librdkafka builds offline).
+    eprintln!("== cargo test --workspace --features vistr/kafka {}", args.join(" "));
+    let status = Command::new(cargo)
+        .args(["test", "--workspace", "--features", "vistr/kafka"])
+        .args(args)
+        .status()
+        .context("cannot run cargo test")?;
     Ok(status.success())
 }
 

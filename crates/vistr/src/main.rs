@@ -57,9 +57,9 @@ struct WatchArgs {
     /// A fleet worker: after how long without a heartbeat its partitions go to the others.
     #[arg(long, value_name = "SECONDS", default_value_t = 10.0, requires = "models")]
     session_timeout: f64,
-    /// Its feed: dir:RUN_DIR, a run folder a tracker writes frame by frame, or
-    /// mqtt://HOST:PORT[/PREFIX], the cell's topics on a broker (docs/live.md); or, with
-    /// --models, kafka://HOST:PORT[,HOST:PORT...][/PREFIX], a fleet worker (docs/fleet.md).
+    /// Its feed: `dir:RUN_DIR`, a run folder a tracker writes frame by frame, or
+    /// `mqtt://HOST:PORT[/PREFIX]`, the cell's topics on a broker (docs/live.md); or, with
+    /// --models, `kafka://HOST:PORT[,HOST:PORT...][/PREFIX]`, a fleet worker (docs/fleet.md).
     #[arg(long, value_name = "FEED", required_unless_present = "config")]
     feed: Option<String>,
     /// The report CSV, appended to (a restart goes on in it), or - for standard output.
