@@ -356,23 +356,30 @@ impl Core {
         FleetError::Kafka { brokers: self.settings.brokers.clone(), what: what.to_string(), source: Box::new(source) }
     }
 
-    /// Publishes `payload` on `topic` keyed by `cell`; a full queue is waited out.
-    fn publish(&self, topic: &str, cell: &str, payload: &[u8]) {
+    /// Produces `payload` on `topic` keyed by `cell`, waiting up to a second for room in a
+    /// full queue; `false` (and said) when it could not.
+    fn send(&self, topic: &str, cell: &str, payload: &[u8]) -> bool {
         let mut record = BaseRecord::to(topic).key(cell).payload(payload);
         for _ in 0..100 {
             match self.producer.send(record) {
-                Ok(()) => return,
+                Ok(()) => return true,
                 Err((KafkaError::MessageProduction(rdkafka::types::RDKafkaErrorCode::QueueFull), back)) => {
                     record = back;
                     std::thread::sleep(Duration::from_millis(10));
                 }
                 Err((e, _)) => {
-                    (self.log)(&format!("cannot publish on {topic}: {e}"));
-                    return;
+                    (self.log)(&format!("cannot produce on {topic}: {e}"));
+                    return false;
                 }
             }
         }
-        (self.log)(&format!("dropped a message on {topic}: the producer's queue stayed full"));
+        (self.log)(&format!("dropped a message on {topic}: the producer's queue stayed full for a second"));
+        false
+    }
+
+    /// Publishes an output (dropped, and said, when it cannot be).
+    fn publish(&self, topic: &str, cell: &str, payload: &[u8]) {
+        let _ = self.send(topic, cell, payload);
     }
 
     fn refuse(&mut self, cell: Option<&str>, refusal: &Refusal) {
@@ -551,8 +558,8 @@ impl Core {
     /// checkpoint, waits for the state topic to have them, then commits those partitions.
     fn checkpoint(&mut self, consumer: &BaseConsumer<FleetContext>, partitions: &[i32]) -> Result<(), FleetError> {
         self.last_checkpoint = Instant::now();
-        let mut written = 0;
-        for (id, cell) in self.cells.iter_mut().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
+        let mut records = Vec::new();
+        for (id, cell) in self.cells.iter().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
             let stream = cell
                 .stream
                 .checkpoint()
@@ -567,17 +574,27 @@ impl Core {
             };
             let bytes =
                 model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
-            let record = BaseRecord::to(&self.topics.state).key(id.as_str()).payload(&bytes);
-            self.producer.send(record).map_err(|(e, _)| FleetError::Kafka {
-                brokers: self.settings.brokers.clone(),
-                what: format!("cell {id}: writing its state"),
-                source: Box::new(e),
-            })?;
-            cell.dirty = false;
-            written += 1;
+            records.push((id.clone(), bytes));
         }
-        self.counts.checkpoints += written;
-        self.producer.flush(KAFKA_WAIT).map_err(|e| self.kafka_error("writing the cells' states", e))?;
+        let sent = records.iter().all(|(id, bytes)| self.send(&self.topics.state, id, bytes));
+        // Brokers away: the states are kept (the cells stay dirty) and written at the next
+        // round; the offsets are not committed past them meanwhile.
+        let written = if sent {
+            self.producer.flush(KAFKA_WAIT).map_err(|e| e.to_string())
+        } else {
+            Err("a state could not be produced".to_string())
+        };
+        if let Err(why) = written {
+            let every = self.settings.checkpoint_every;
+            (self.log)(&format!("cell states not written ({why}): kept, and tried again in {every:?}"));
+            return Ok(());
+        }
+        for (id, _) in &records {
+            if let Some(cell) = self.cells.get_mut(id) {
+                cell.dirty = false;
+            }
+        }
+        self.counts.checkpoints += records.len() as u64;
         let mut list = TopicPartitionList::new();
         for p in partitions {
             if let Some(&offset) = self.taken.get(p) {
