@@ -80,7 +80,7 @@ pub fn frame_of(row: &str, column: usize) -> u64 {
 pub struct Running {
     child: Child,
     stderr: Arc<Mutex<String>>,
-    reader: std::thread::JoinHandle<()>,
+    reader: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Running {
@@ -98,7 +98,7 @@ impl Running {
                 text.push('\n');
             }
         });
-        Self { child, stderr, reader }
+        Self { child, stderr, reader: Some(reader) }
     }
 
     /// What it said on standard error so far.
@@ -119,17 +119,27 @@ impl Running {
     pub fn kill(mut self) {
         self.child.kill().unwrap();
         self.child.wait().unwrap();
-        self.reader.join().unwrap();
+        self.reader.take().expect("read until now").join().unwrap();
     }
 
     /// Stops it gracefully (SIGTERM), checks it exits 0; its standard error.
     pub fn stop(mut self) -> String {
         term(&self.child);
         let status = self.child.wait().unwrap();
-        self.reader.join().unwrap();
+        self.reader.take().expect("read until now").join().unwrap();
         let said = self.stderr.lock().unwrap().clone();
         assert!(status.success(), "{said}");
         said
+    }
+}
+
+impl Drop for Running {
+    /// A test that fails leaves no process behind (a live feed never ends on its own).
+    fn drop(&mut self) {
+        if self.child.try_wait().is_ok_and(|status| status.is_none()) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
     }
 }
 
