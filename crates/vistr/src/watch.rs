@@ -26,7 +26,7 @@ pub fn run(args: WatchArgs) -> Result<()> {
     }
     let follow = FollowSettings { grace: Duration::from_secs_f64(args.grace), ..FollowSettings::default() };
     let stop = stop_on_signals()?;
-    let log: vistr_live::WatchLog = Arc::new(|line: &str| eprintln!("{line}"));
+    let log = stderr_log();
     let names: Vec<&str> = config.cells.iter().map(|c| c.id.as_str()).collect();
     eprintln!("watching {} cell(s): {}", names.len(), names.join(", "));
     let outcomes = vistr_live::watch(&config, follow, &stop, log)?;
@@ -98,7 +98,7 @@ fn fleet(args: &WatchArgs, models: &Path) -> Result<()> {
         args.max_skew.map(check_skew).transpose().map_err(anyhow::Error::msg).context("--max-skew")?;
     settings.session_timeout = Duration::from_secs_f64(args.session_timeout);
     let stop = stop_on_signals()?;
-    let log: vistr_live::WatchLog = Arc::new(|line: &str| eprintln!("{line}"));
+    let log = stderr_log();
     eprintln!("fleet worker in group {} on {brokers}, topics {prefix}.*", settings.group);
     let counts = vistr_live::fleet::run_worker(&settings, &stop, log)?;
     eprintln!(
@@ -112,4 +112,13 @@ fn fleet(args: &WatchArgs, models: &Path) -> Result<()> {
 #[cfg(not(feature = "kafka"))]
 fn fleet(_args: &WatchArgs, _models: &Path) -> Result<()> {
     bail!("this vistr was built without Kafka: build it with `cargo build --release -p vistr --features kafka`")
+}
+
+/// The watch's log on standard error. A closed standard error (its reader gone) must not
+/// stop a detector that runs for months: what cannot be written is dropped.
+fn stderr_log() -> vistr_live::WatchLog {
+    Arc::new(|line: &str| {
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "{line}");
+    })
 }
