@@ -76,6 +76,10 @@ enum Task {
         /// Extra arguments passed to criterion (after `--`), e.g. a filter.
         #[arg(last = true)]
         criterion_args: Vec<String>,
+        /// Only the live figures: `vistr watch`'s latency and the most cells at 30 fps,
+        /// through a local mosquitto (about 2 minutes; part of the full suite, never of --quick).
+        #[arg(long, conflicts_with_all = ["quick", "package", "criterion_args"])]
+        live: bool,
     },
     /// The false-alarm study of issue 16: seeds x presets x methods, nominal
     /// data only, holdout and hour-long-stream false-alarm rates at the
@@ -142,7 +146,7 @@ fn run(cli: Cli) -> Result<bool> {
             },
             seed,
         })?,
-        Task::Bench { quick, save, compare, factor, package, criterion_args } => {
+        Task::Bench { quick, save, compare, factor, package, criterion_args, live } => {
             let absolute = |p: PathBuf| if p.is_absolute() { p } else { invocation.join(p) };
             let options = bench::BenchOptions {
                 quick,
@@ -151,6 +155,7 @@ fn run(cli: Cli) -> Result<bool> {
                 factor,
                 package,
                 criterion_args,
+                live,
             };
             return bench::run(&options, &root);
         }

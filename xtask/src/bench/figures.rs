@@ -19,8 +19,8 @@ pub struct Figure {
     pub median: f64,
     /// Its unit: `ns/iter`, `ns/frame`, `s`, `bytes`, ...
     pub unit: String,
-    /// Times: `median / reference` (both in seconds); sizes: the median
-    /// itself (memory does not scale with a machine's speed).
+    /// Times: `median / reference` (both in seconds); sizes and the live
+    /// figures: the median itself ([`Figure::as_measured`]).
     pub normalised: f64,
 }
 
@@ -29,7 +29,29 @@ impl Figure {
     pub fn time(name: impl Into<String>, seconds: f64, unit: &str, scale: f64, reference_s: f64) -> Self {
         Self { name: name.into(), median: seconds * scale, unit: unit.into(), normalised: seconds / reference_s }
     }
+
+    /// A figure kept as measured (its normalised value is the median itself): one that does
+    /// not scale with a machine's speed as a CPU time does. A size (memory does not), and the
+    /// live figures: a latency through a broker and a count of cells on 2 cores are
+    /// properties of the whole loop (broker, network stack, scheduler), not of the CPU.
+    pub fn as_measured(name: impl Into<String>, value: f64, unit: &str) -> Self {
+        Self { name: name.into(), median: value, unit: unit.into(), normalised: value }
+    }
+
+    /// How many times worse than `baseline` this figure is, by the normalised values: above
+    /// 1 is worse. Lower is better for every figure except the [`HIGHER_IS_BETTER`] ones (a
+    /// count of cells sustained), whose ratio is inverted.
+    pub fn worse_than(&self, baseline: &Self) -> f64 {
+        if HIGHER_IS_BETTER.iter().any(|prefix| self.name.starts_with(prefix)) {
+            baseline.normalised / self.normalised
+        } else {
+            self.normalised / baseline.normalised
+        }
+    }
 }
+
+/// Figures for which more is better: capacities, not costs.
+pub const HIGHER_IS_BETTER: [&str; 1] = ["live/max_cells_"];
 
 /// A whole run of the suite.
 #[derive(Clone, Debug, PartialEq)]
@@ -131,8 +153,8 @@ fn allowed_factor(name: &str, factor: f64) -> f64 {
 }
 
 /// Compares `new` with `baseline`: a figure regresses when its normalised
-/// value exceeds the baseline's by more than `factor` (more for the
-/// `NOISY_FIGURES`). Figures present in one file only are listed and do
+/// value is worse than the baseline's by more than `factor` (more for the
+/// `NOISY_FIGURES`; for the [`HIGHER_IS_BETTER`] ones, worse is below). Figures present in one file only are listed and do
 /// not fail.
 pub fn compare(new: &BenchFile, baseline: &BenchFile, factor: f64) -> Comparison {
     let mut table =
@@ -143,7 +165,7 @@ pub fn compare(new: &BenchFile, baseline: &BenchFile, factor: f64) -> Comparison
             let _ = writeln!(table, "| {} | - | {:.4} | {} | new | |", figure.name, figure.median, figure.unit);
             continue;
         };
-        let ratio = figure.normalised / old.normalised;
+        let ratio = figure.worse_than(old);
         let verdict = if ratio > allowed_factor(&figure.name, factor) {
             regressions.push((figure.name.clone(), ratio));
             "**worse**"
@@ -223,6 +245,19 @@ mod tests {
         let c = compare(&run_on(3.0, 1.0), &file(1.0), 2.0);
         assert!(c.regressions.is_empty(), "{}", c.table);
         assert_eq!(compare(&run_on(3.0, 3.0), &file(1.0), 2.0).regressions.len(), 1);
+    }
+
+    #[test]
+    fn fewer_cells_sustained_is_worse_and_more_is_not() {
+        let with_cells = |cells: f64| {
+            let mut run = file(1.0);
+            run.figures.push(Figure::as_measured("live/max_cells_30fps", cells, "cells"));
+            run
+        };
+        let fewer = compare(&with_cells(32.0), &with_cells(128.0), 2.0);
+        assert_eq!(fewer.regressions.len(), 1, "{}", fewer.table);
+        assert!((fewer.regressions[0].1 - 4.0).abs() < 1e-12);
+        assert!(compare(&with_cells(256.0), &with_cells(128.0), 2.0).regressions.is_empty());
     }
 
     #[test]

@@ -1,8 +1,10 @@
 //! `cargo xtask bench`: the criterion suite on 2 threads, the end-to-end
-//! figures users care about, `bench.json`, and the comparison with a
-//! baseline (see `docs/performance.md`).
+//! figures users care about, the live figures of `vistr watch` through a
+//! broker ([`live`]), `bench.json`, and the comparison with a baseline (see
+//! `docs/performance.md`).
 
 mod figures;
+mod live;
 mod probe;
 mod reference;
 mod scaling;
@@ -32,6 +34,9 @@ pub struct BenchOptions {
     pub package: Option<String>,
     /// Extra arguments for criterion (a filter, for instance).
     pub criterion_args: Vec<String>,
+    /// Only the live figures ([`live`]): no criterion, no end-to-end figures. Without it,
+    /// the full suite (not `--quick`, not `--package`) measures them last.
+    pub live: bool,
 }
 
 /// The packages with criterion benchmarks.
@@ -52,6 +57,10 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
     );
     // Read the baseline first: a bad file should fail before a long run.
     let baseline = options.compare.as_deref().map(BenchFile::load).transpose()?;
+    ensure!(
+        !(options.live && (options.quick || options.package.is_some())),
+        "--live runs alone: no --quick, no --package"
+    );
     let (reference_s, figures) = measure(options, root, None)?;
     ensure!(!figures.is_empty(), "the benchmarks ran but no criterion results were found");
     let mut file = BenchFile { quick: options.quick, reference_s, figures };
@@ -90,12 +99,12 @@ pub fn run(options: &BenchOptions, root: &Path) -> Result<bool> {
 }
 
 /// Replaces each figure by its new measurement where that one is faster
-/// (lower normalised value): the fastest of repeated runs is the one least
-/// disturbed by the rest of the machine.
+/// (lower normalised value; higher for [`figures::HIGHER_IS_BETTER`]): the
+/// fastest of repeated runs is the one least disturbed by the rest of the machine.
 fn keep_the_faster(figures: &mut [Figure], again: Vec<Figure>) {
     for new in again {
         if let Some(old) = figures.iter_mut().find(|f| f.name == new.name)
-            && new.normalised < old.normalised
+            && new.worse_than(old) < 1.0
         {
             *old = new;
         }
@@ -109,28 +118,36 @@ fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Resu
     let reference_before = reference::measure();
     eprintln!("reference workload: {:.2} ms", reference_before * 1e3);
     let criterion_names: Option<Vec<&String>> =
-        only.map(|names| names.iter().filter(|n| !n.starts_with(END_TO_END)).collect());
-    if criterion_names.as_ref().is_none_or(|names| !names.is_empty()) {
+        only.map(|names| names.iter().filter(|n| !n.starts_with(END_TO_END) && !n.starts_with(live::PREFIX)).collect());
+    if !options.live && criterion_names.as_ref().is_none_or(|names| !names.is_empty()) {
         run_criterion(options, criterion_names.as_deref())?;
     }
     let mut end_to_end = Vec::new();
     let end_to_end_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(END_TO_END)));
-    if options.package.is_none() && end_to_end_wanted {
+    if !options.live && options.package.is_none() && end_to_end_wanted {
         end_to_end = end_to_end_figures(options.quick, root)?;
+    }
+    // Last, with the machine to themselves; never in the quick suite (CI).
+    let mut live_figures = Vec::new();
+    let live_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(live::PREFIX)));
+    if (options.live || (!options.quick && options.package.is_none())) && live_wanted {
+        live_figures = live::figures()?;
     }
     let reference_after = reference::measure();
     eprintln!("reference workload after the suite: {:.2} ms", reference_after * 1e3);
     let reference_s = 0.5 * (reference_before + reference_after);
 
     let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
-    let mut figures = criterion_figures(&target.join("criterion"), started, reference_s)?;
+    let mut figures =
+        if options.live { Vec::new() } else { criterion_figures(&target.join("criterion"), started, reference_s)? };
     for (name, value, unit) in end_to_end {
         figures.push(if unit == "bytes" {
-            Figure { name, median: value, unit, normalised: value }
+            Figure::as_measured(name, value, &unit)
         } else {
             Figure::time(name, value, &unit, 1.0, reference_s)
         });
     }
+    figures.extend(live_figures);
     if let Some(names) = only {
         figures.retain(|f| names.contains(&f.name));
     }
