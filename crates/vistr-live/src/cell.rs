@@ -297,6 +297,15 @@ impl Cell {
         })
     }
 
+    /// Spreads the checkpoints of `count` cells over a second: cell `index` (0-based) makes
+    /// its first checkpoint `index / count` of a second of frames early, so that cells fed
+    /// in step do not all sync their files on the same frame (which delays every cell's
+    /// next frames by the sum of those syncs).
+    pub fn stagger_checkpoints(&mut self, index: usize, count: usize) {
+        let count = count.max(1) as u64;
+        self.since_checkpoint = self.every * (index as u64 % count) / count;
+    }
+
     /// The cell's id.
     pub fn id(&self) -> &str {
         &self.config.id

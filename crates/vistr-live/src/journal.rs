@@ -15,7 +15,7 @@
 //! machine losing power.
 
 use std::fs::{File, OpenOptions};
-use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
+use std::io::{self, BufReader, IoSlice, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -105,8 +105,14 @@ impl JournalWriter {
             InputKind::Mask => 1,
             InputKind::Reading => 2,
         };
-        self.file.write_all(&header)?;
-        self.file.write_all(payload)?;
+        // One write(2) for the whole record, as a rule (vectored); what a short write
+        // leaves is written after it.
+        let mut done = self.file.write_vectored(&[IoSlice::new(&header), IoSlice::new(payload)])?;
+        if done < RECORD_HEADER {
+            self.file.write_all(&header[done..])?;
+            done = RECORD_HEADER;
+        }
+        self.file.write_all(&payload[done - RECORD_HEADER..])?;
         self.offset += (RECORD_HEADER + payload.len()) as u64;
         Ok(JournalPos { segment: self.segment, offset: self.offset })
     }

@@ -86,6 +86,8 @@ pub type LinkLog = Arc<dyn Fn(&str) + Send + Sync>;
 pub struct Link {
     publisher: Arc<Publisher>,
     stop: Arc<AtomicBool>,
+    /// Set when the publishing connection is being closed on purpose.
+    closing: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
 }
 
@@ -201,14 +203,17 @@ impl Link {
         let in_thread = {
             let (stop, log) = (Arc::clone(&stop), Arc::clone(&log));
             std::thread::spawn(move || {
-                poll_until_stopped(&mut in_connection, &stop, &log, "subscriptions", |event| router.event(event));
+                poll_until_stopped(&mut in_connection, &stop, None, &log, "subscriptions", |event| router.event(event));
             })
         };
+        let closing = Arc::new(AtomicBool::new(false));
         let out_thread = {
-            let (stop, log) = (Arc::clone(&stop), log);
-            std::thread::spawn(move || poll_until_stopped(&mut out_connection, &stop, &log, "outputs", |_| {}))
+            let (stop, closing, log) = (Arc::clone(&stop), Arc::clone(&closing), log);
+            std::thread::spawn(move || {
+                poll_until_stopped(&mut out_connection, &stop, Some(&closing), &log, "outputs", |_| {});
+            })
         };
-        Ok((Self { publisher, stop, threads: vec![in_thread, out_thread] }, links))
+        Ok((Self { publisher, stop, closing, threads: vec![in_thread, out_thread] }, links))
     }
 
     /// Where the cells' outputs go.
@@ -219,6 +224,8 @@ impl Link {
 
     /// Lets the outputs queued go out (up to a second), then ends the link's threads.
     pub fn stop(mut self) {
+        // The publishing connection's end is then no broker trouble: its thread returns.
+        self.closing.store(true, Ordering::SeqCst);
         let _ = self.publisher.client.try_disconnect();
         let deadline = Instant::now() + Duration::from_secs(1);
         while Instant::now() < deadline && !self.threads[1].is_finished() {
@@ -237,10 +244,12 @@ impl Drop for Link {
     }
 }
 
-/// Polls a connection until `stop`, retrying with backoff while the broker is away.
+/// Polls a connection until `stop`, retrying with backoff while the broker is away; once
+/// `closing` is set (the connection asked to disconnect), its end is the end.
 fn poll_until_stopped(
     connection: &mut Connection,
     stop: &AtomicBool,
+    closing: Option<&AtomicBool>,
     log: &LinkLog,
     what: &str,
     mut on: impl FnMut(Event),
@@ -258,6 +267,7 @@ fn poll_until_stopped(
                 on(event);
             }
             Ok(Err(ConnectionError::RequestsDone)) | Err(RecvTimeoutError::Disconnected) => return,
+            Ok(Err(_)) if closing.is_some_and(|c| c.load(Ordering::SeqCst)) => return,
             Ok(Err(e)) => {
                 if !away {
                     log(&format!("broker ({what}): {e}; retrying every {} ms up to 5 s", backoff.as_millis()));

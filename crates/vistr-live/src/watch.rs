@@ -89,6 +89,10 @@ pub fn watch(
         .iter()
         .map(|c| Cell::start(c, follow, attachments.remove(&c.id)))
         .collect::<Result<Vec<_>, _>>()?;
+    let count = cells.len();
+    for (index, cell) in cells.iter_mut().enumerate() {
+        cell.stagger_checkpoints(index, count);
+    }
     let refused = |cell: &str, what: &str| log(&format!("cell {cell}: refused {what}"));
     let refused = &refused;
     let columns = cells[0].columns().clone();

@@ -54,7 +54,7 @@ impl Broker {
         let conf = self.folder.path().join("mosquitto.conf");
         let text = format!(
             "listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\npersistence_location {dir}/\n\
-             max_queued_messages 0\nmax_inflight_messages 0\nuser root\n",
+             max_queued_messages 0\nmax_inflight_messages 0\nset_tcp_nodelay true\nuser root\n",
             port = self.port,
             dir = self.folder.path().display()
         );
@@ -273,6 +273,7 @@ fn a_run_published_to_the_broker_gives_the_rows_of_vistr_detect_and_its_alarms()
     assert_eq!(rows, f.offline);
     assert_eq!(repeats, 0);
     assert!(stderr.contains("stopped, checkpointed"), "{stderr}");
+    assert!(!stderr.contains("broker ("), "a graceful stop is no broker trouble: {stderr}");
 
     let heard = heard.lock().unwrap();
     let on = |level: &str| -> Vec<serde_json::Value> {
