@@ -56,7 +56,15 @@ fn pack_row(line: &[u8], color_type: ColorType, bit_depth: BitDepth, width: usiz
     match (color_type, bit_depth) {
         // 1-bit rows are already bit-packed, most significant bit first.
         (ColorType::Grayscale | ColorType::Indexed, BitDepth::One) => {
-            for (index, &byte) in line.iter().enumerate() {
+            // Eight bytes at a time: read big-endian, byte 0 is the word's top byte;
+            // reversing the word's bits then puts it at the bottom, its bits reversed too.
+            let mut chunks = line.chunks_exact(8);
+            for (word, chunk) in words.iter_mut().zip(&mut chunks) {
+                *word |= u64::from_be_bytes(chunk.try_into().expect("8 bytes")).reverse_bits();
+            }
+            let done = line.len() - chunks.remainder().len();
+            for (k, &byte) in chunks.remainder().iter().enumerate() {
+                let index = done + k;
                 words[index / 8] |= u64::from(byte.reverse_bits()) << ((index % 8) * 8);
             }
             // The PNG row's padding bits past `width` are unspecified: clear them.
@@ -153,7 +161,7 @@ mod tests {
 
     #[test]
     fn one_bit_round_trip_at_awkward_widths() {
-        for (h, w) in [(1, 1), (3, 7), (5, 64), (4, 65), (9, 130)] {
+        for (h, w) in [(1, 1), (3, 7), (5, 64), (4, 65), (9, 130), (2, 200), (3, 640)] {
             let mask = sample(h, w);
             let decoded = decode_mask_png(Path::new("m.png"), &encode_mask_png(&mask), h, w).unwrap();
             assert_eq!(decoded, mask, "{h} x {w}");
