@@ -166,6 +166,7 @@ fn listen(broker: &Broker, filter: &str) -> (Heard, std::thread::JoinHandle<()>)
     let (client, mut connection) = Client::new(options, 100);
     client.subscribe(filter, QoS::AtLeastOnce).unwrap();
     let sink = Arc::clone(&heard);
+    let (subscribed, acknowledged) = std::sync::mpsc::channel();
     let thread = std::thread::spawn(move || {
         let _client = client;
         let started = Instant::now();
@@ -174,13 +175,16 @@ fn listen(broker: &Broker, filter: &str) -> (Heard, std::thread::JoinHandle<()>)
                 Ok(Ok(Event::Incoming(Packet::Publish(p)))) => {
                     sink.lock().unwrap().push((p.topic.clone(), p.payload.to_vec()));
                 }
+                Ok(Ok(Event::Incoming(Packet::SubAck(_)))) => {
+                    let _ = subscribed.send(());
+                }
                 Ok(Ok(_)) | Err(_) => {}
                 Ok(Err(_)) => return,
             }
         }
     });
     // Subscribed before anything is published.
-    std::thread::sleep(Duration::from_millis(300));
+    acknowledged.recv_timeout(Duration::from_secs(30)).expect("the listener's subscription acknowledged");
     (heard, thread)
 }
 
