@@ -210,7 +210,12 @@ pub struct FleetCounts {
 struct Core {
     settings: FleetSettings,
     topics: FleetTopics,
+    /// The outputs' producer.
     producer: ThreadedProducer<DefaultProducerContext>,
+    /// The states' own producer: a checkpoint waits for its states, not for the outputs.
+    state_producer: ThreadedProducer<DefaultProducerContext>,
+    /// Per partition, the offset last committed.
+    committed: BTreeMap<i32, i64>,
     models: HashMap<String, Option<Arc<Detector>>>,
     cells: HashMap<String, FleetCell>,
     /// States read at assignment, for cells whose first message has not come yet.
@@ -237,7 +242,7 @@ impl ConsumerContext for FleetContext {
             let mut core = self.core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
             let partitions: Vec<i32> = list.elements().iter().map(|e| e.partition()).collect();
             (core.log)(&format!("partitions {partitions:?} revoked: checkpointing their cells"));
-            if let Err(e) = core.checkpoint(consumer, &partitions) {
+            if let Err(e) = core.checkpoint(consumer, &partitions, CommitMode::Sync) {
                 core.failure.get_or_insert(e);
             }
             core.release(&partitions);
@@ -272,23 +277,27 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
         move |source| FleetError::Kafka { brokers, what, source: Box::new(source) }
     };
     let topics = FleetTopics::new(&settings.prefix);
-    let producer: ThreadedProducer<DefaultProducerContext> = ClientConfig::new()
-        .set("bootstrap.servers", &settings.brokers)
-        .set("linger.ms", "1")
-        .set("message.max.bytes", "67108864")
-        .set("enable.idempotence", "true")
-        .create()
-        .map_err(kafka("creating the producer"))?;
+    let producer = || -> Result<ThreadedProducer<DefaultProducerContext>, FleetError> {
+        ClientConfig::new()
+            .set("bootstrap.servers", &settings.brokers)
+            .set("linger.ms", "1")
+            .set("message.max.bytes", "67108864")
+            .set("enable.idempotence", "true")
+            .create()
+            .map_err(kafka("creating a producer"))
+    };
     let now = Instant::now();
     let core = Core {
         settings: settings.clone(),
         topics: topics.clone(),
-        producer,
+        producer: producer()?,
+        state_producer: producer()?,
         models: HashMap::new(),
         cells: HashMap::new(),
         saved: HashMap::new(),
         assigned: BTreeSet::new(),
         taken: BTreeMap::new(),
+        committed: BTreeMap::new(),
         log,
         counts: FleetCounts::default(),
         last_checkpoint: now,
@@ -304,6 +313,10 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
         .set("session.timeout.ms", settings.session_timeout.as_millis().to_string())
         .set("heartbeat.interval.ms", (settings.session_timeout.as_millis() / 5).max(100).to_string())
         .set("fetch.message.max.bytes", "67108864")
+        // librdkafka's 500 ms default is harmless on a real broker, which answers a fetch as
+        // soon as data is there; librdkafka's mock broker (tests, `cargo xtask bench`) holds
+        // an empty fetch the whole time: 10 ms bounds that, at 100 empty fetches a second.
+        .set("fetch.wait.max.ms", "10")
         .create_with_context(context)
         .map_err(kafka("creating the consumer"))?;
     consumer.subscribe(&[&topics.input]).map_err(kafka("subscribing"))?;
@@ -330,7 +343,7 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
         }
         if core.last_checkpoint.elapsed() >= core.settings.checkpoint_every {
             let partitions: Vec<i32> = core.assigned.iter().copied().collect();
-            core.checkpoint(&consumer, &partitions)?;
+            core.checkpoint(&consumer, &partitions, CommitMode::Async)?;
         }
         if core.last_status.elapsed() >= STATUS_EVERY {
             core.publish_status();
@@ -339,7 +352,7 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
     let counts = {
         let mut core = consumer.context().core.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         let partitions: Vec<i32> = core.assigned.iter().copied().collect();
-        core.checkpoint(&consumer, &partitions)?;
+        core.checkpoint(&consumer, &partitions, CommitMode::Sync)?;
         core.publish_status();
         core.producer.flush(KAFKA_WAIT).map_err(kafka("flushing the outputs"))?;
         core.counts
@@ -358,10 +371,16 @@ impl Core {
 
     /// Produces `payload` on `topic` keyed by `cell`, waiting up to a second for room in a
     /// full queue; `false` (and said) when it could not.
-    fn send(&self, topic: &str, cell: &str, payload: &[u8]) -> bool {
+    fn send(
+        &self,
+        producer: &ThreadedProducer<DefaultProducerContext>,
+        topic: &str,
+        cell: &str,
+        payload: &[u8],
+    ) -> bool {
         let mut record = BaseRecord::to(topic).key(cell).payload(payload);
         for _ in 0..100 {
-            match self.producer.send(record) {
+            match producer.send(record) {
                 Ok(()) => return true,
                 Err((KafkaError::MessageProduction(rdkafka::types::RDKafkaErrorCode::QueueFull), back)) => {
                     record = back;
@@ -379,7 +398,7 @@ impl Core {
 
     /// Publishes an output (dropped, and said, when it cannot be).
     fn publish(&self, topic: &str, cell: &str, payload: &[u8]) {
-        let _ = self.send(topic, cell, payload);
+        let _ = self.send(&self.producer, topic, cell, payload);
     }
 
     fn refuse(&mut self, cell: Option<&str>, refusal: &Refusal) {
@@ -556,7 +575,15 @@ impl Core {
 
     /// Checkpoints the cells of `partitions` that took messages since their last
     /// checkpoint, waits for the state topic to have them, then commits those partitions.
-    fn checkpoint(&mut self, consumer: &BaseConsumer<FleetContext>, partitions: &[i32]) -> Result<(), FleetError> {
+    /// The periodic rounds commit asynchronously (the states are written already; the
+    /// commit only saves re-reading), a revocation and the stop synchronously (so that the
+    /// next owner re-reports nothing).
+    fn checkpoint(
+        &mut self,
+        consumer: &BaseConsumer<FleetContext>,
+        partitions: &[i32],
+        mode: CommitMode,
+    ) -> Result<(), FleetError> {
         self.last_checkpoint = Instant::now();
         let mut records = Vec::new();
         for (id, cell) in self.cells.iter().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
@@ -576,11 +603,11 @@ impl Core {
                 model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
             records.push((id.clone(), bytes));
         }
-        let sent = records.iter().all(|(id, bytes)| self.send(&self.topics.state, id, bytes));
+        let sent = records.iter().all(|(id, bytes)| self.send(&self.state_producer, &self.topics.state, id, bytes));
         // Brokers away: the states are kept (the cells stay dirty) and written at the next
         // round; the offsets are not committed past them meanwhile.
         let written = if sent {
-            self.producer.flush(KAFKA_WAIT).map_err(|e| e.to_string())
+            self.state_producer.flush(KAFKA_WAIT).map_err(|e| e.to_string())
         } else {
             Err("a state could not be produced".to_string())
         };
@@ -597,18 +624,24 @@ impl Core {
         self.counts.checkpoints += records.len() as u64;
         let mut list = TopicPartitionList::new();
         for p in partitions {
-            if let Some(&offset) = self.taken.get(p) {
+            if let Some(&offset) = self.taken.get(p)
+                && self.committed.get(p) != Some(&offset)
+            {
                 list.add_partition_offset(&self.topics.input, *p, Offset::Offset(offset))
                     .map_err(|e| self.kafka_error("listing offsets", e))?;
+                self.committed.insert(*p, offset);
             }
         }
         // The committed offset only says where the next owner starts reading: each cell's
         // state carries its own offset, and a cell skips what its state already holds. So a
         // commit the group refuses (a rebalance under way) costs a re-read, never a frame.
         if list.count() > 0
-            && let Err(e) = consumer.commit(&list, CommitMode::Sync)
+            && let Err(e) = consumer.commit(&list, mode)
         {
             (self.log)(&format!("offsets not committed ({e}): the partitions' next owner reads a little more again"));
+            for element in list.elements() {
+                self.committed.remove(&element.partition());
+            }
         }
         Ok(())
     }
@@ -620,6 +653,7 @@ impl Core {
         for p in partitions {
             self.assigned.remove(p);
             self.taken.remove(p);
+            self.committed.remove(p);
         }
     }
 

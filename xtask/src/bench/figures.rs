@@ -51,7 +51,7 @@ impl Figure {
 }
 
 /// Figures for which more is better: capacities, not costs.
-pub const HIGHER_IS_BETTER: [&str; 1] = ["live/max_cells_"];
+pub const HIGHER_IS_BETTER: [&str; 2] = ["live/max_cells_", "fleet/max_cells_"];
 
 /// A whole run of the suite.
 #[derive(Clone, Debug, PartialEq)]

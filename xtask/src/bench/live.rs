@@ -96,9 +96,9 @@ use super::Figure;
 /// The prefix of the live figures.
 pub const PREFIX: &str = "live/";
 /// Each cell's frame rate.
-const FPS: f64 = 30.0;
+pub(super) const FPS: f64 = 30.0;
 /// Frames sent before the measured window.
-const WARMUP_FRAMES: usize = 60;
+pub(super) const WARMUP_FRAMES: usize = 60;
 /// Frames measured, per cell.
 const WINDOW_FRAMES: usize = 300;
 /// The cell counts whose latencies are figures.
@@ -110,30 +110,47 @@ pub const MAX_P99_MS: f64 = 250.0;
 /// How much the last quarter's median latency may exceed the first's: one frame period.
 pub const MAX_GROWTH_MS: f64 = 1000.0 / FPS;
 /// The share of the machine other processes may use before a measurement is called shared.
-const NOISY_NEIGHBOURS: f64 = 0.05;
+pub(super) const NOISY_NEIGHBOURS: f64 = 0.05;
 /// How long the reports may take to arrive after the last frame was published.
-const DRAIN: Duration = Duration::from_secs(10);
+pub(super) const DRAIN: Duration = Duration::from_secs(10);
 /// How long the broker, the listener and the watch may take to start.
-const START_WAIT: Duration = Duration::from_secs(30);
+pub(super) const START_WAIT: Duration = Duration::from_secs(30);
 
-/// Measures the live figures (see the module docs).
+/// Measures the live figures (see the module docs) when `live`, then the fleet's
+/// ([`super::fleet`]) when `fleet`, both on one fit and one set of frames.
 ///
 /// # Errors
 /// No mosquitto, a dataset or fit that fails, a broker or watch that does not start, a watch
-/// that fails while it runs.
-pub fn figures() -> Result<Vec<Figure>> {
-    let mosquitto = crate::test::mosquitto().ok_or_else(|| {
-        anyhow!("mosquitto is not installed: `cargo xtask test` installs it (apt-get install -y mosquitto)")
-    })?;
+/// that fails while it runs; the fleet's errors ([`super::fleet::figures`]).
+pub fn figures(live: bool, fleet: bool) -> Result<Vec<Figure>> {
+    let mosquitto = if live {
+        Some(crate::test::mosquitto().ok_or_else(|| {
+            anyhow!("mosquitto is not installed: `cargo xtask test` installs it (apt-get install -y mosquitto)")
+        })?)
+    } else {
+        None
+    };
     let work = WorkDir::new()?;
     let load = Workload::prepare(&work.0)?;
+    let mut figures = match &mosquitto {
+        Some(mosquitto) => live_figures(&work.0, &load, mosquitto)?,
+        None => Vec::new(),
+    };
+    if fleet {
+        figures.extend(super::fleet::figures(&work.0, &load)?);
+    }
+    Ok(figures)
+}
+
+/// The live figures, through a mosquitto of each measurement's own.
+fn live_figures(work: &Path, load: &Workload, mosquitto: &Path) -> Result<Vec<Figure>> {
     let mut figures = Vec::new();
     let mut sustained = 0;
     let mut failed = false;
     for cells in LATENCY_CELLS {
-        let session = Session::run(&load, cells, &work.0, &mosquitto)?;
+        let session = Session::run(load, cells, work, mosquitto)?;
         let summary = session.summary();
-        summary.print(cells);
+        summary.print("live", cells);
         figures.push(Figure::as_measured(format!("{PREFIX}latency_p50_ms/cells_{cells}"), summary.p50_ms, "ms"));
         figures.push(Figure::as_measured(format!("{PREFIX}latency_p99_ms/cells_{cells}"), summary.p99_ms, "ms"));
         if summary.sustained() && !failed {
@@ -143,24 +160,48 @@ pub fn figures() -> Result<Vec<Figure>> {
         }
     }
     if !failed {
-        for cells in LADDER {
-            let summary = Session::run(&load, cells, &work.0, &mosquitto)?.summary();
-            summary.print(cells);
-            if !summary.sustained() {
-                break;
-            }
-            sustained = cells;
-        }
-    }
-    if sustained == *LADDER.last().expect("a ladder") {
-        eprintln!("live: every count tried was sustained: {sustained} is a lower bound");
+        sustained = climb("live", sustained, |cells| Ok(Session::run(load, cells, work, mosquitto)?.summary()))?;
     }
     figures.push(Figure::as_measured(format!("{PREFIX}max_cells_30fps"), sustained as f64, "cells"));
     Ok(figures)
 }
 
+/// What the reports heard say of a measurement: the frames never reported, and notes on
+/// those and on reports heard twice or of no frame published.
+pub(super) fn heard_notes(latency_ms: &[Vec<Option<f64>>], repeated: usize, stray: usize) -> (usize, Vec<String>) {
+    let missing = latency_ms.iter().flatten().filter(|l| l.is_none()).count();
+    let total: usize = latency_ms.iter().map(Vec::len).sum();
+    let mut notes = Vec::new();
+    if missing > 0 {
+        notes.push(format!("{missing} of {total} reports never heard"));
+    }
+    if repeated > 0 || stray > 0 {
+        notes.push(format!("{repeated} reports heard twice, {stray} of no frame published"));
+    }
+    (missing, notes)
+}
+
+/// The most cells sustained, from `sustained` up: each count of [`LADDER`] measured in
+/// turn until one is not sustained.
+pub(super) fn climb(
+    label: &str,
+    mut sustained: usize,
+    mut measure: impl FnMut(usize) -> Result<Summary>,
+) -> Result<usize> {
+    for cells in LADDER {
+        let summary = measure(cells)?;
+        summary.print(label, cells);
+        if !summary.sustained() {
+            return Ok(sustained);
+        }
+        sustained = cells;
+    }
+    eprintln!("{label}: every count tried was sustained: {sustained} is a lower bound");
+    Ok(sustained)
+}
+
 /// A temporary folder of this run, removed at the end.
-struct WorkDir(PathBuf);
+pub(super) struct WorkDir(PathBuf);
 
 impl WorkDir {
     fn new() -> Result<Self> {
@@ -180,16 +221,16 @@ impl Drop for WorkDir {
 }
 
 /// One frame's messages, as every cell sends them.
-struct FrameMessages {
-    reading: Vec<u8>,
-    mask: Vec<u8>,
+pub(super) struct FrameMessages {
+    pub(super) reading: Vec<u8>,
+    pub(super) mask: Vec<u8>,
 }
 
 /// What every measurement sends: the fitted model and the frames.
-struct Workload {
-    model: PathBuf,
-    unit: AngleUnit,
-    frames: Vec<FrameMessages>,
+pub(super) struct Workload {
+    pub(super) model: PathBuf,
+    pub(super) unit: AngleUnit,
+    pub(super) frames: Vec<FrameMessages>,
 }
 
 impl Workload {
@@ -402,7 +443,6 @@ impl Watch {
 
 /// What one measurement saw.
 struct Session {
-    cells: usize,
     frames: usize,
     /// `[cell][frame]`: the latency, ms, of the report heard first.
     latency_ms: Vec<Vec<Option<f64>>>,
@@ -493,64 +533,19 @@ impl Session {
         poller.join().map_err(|_| anyhow!("the publisher's connection panicked"))?;
         drop(broker);
 
-        let index: HashMap<&str, usize> = ids.iter().enumerate().map(|(c, id)| (id.as_str(), c)).collect();
-        let mut latency_ms = vec![vec![None; frames]; cells];
-        let (mut repeated, mut stray) = (0, 0);
+        let mut reports = Vec::with_capacity(heard.len());
         for (arrived, report) in &heard {
             let value: serde_json::Value = serde_json::from_slice(&report.payload)
                 .with_context(|| format!("a report on {} is not JSON", report.topic))?;
-            let cell = value["cell"].as_str().and_then(|id| index.get(id).copied());
-            let frame = value["frame"].as_u64().and_then(|f| usize::try_from(f).ok()).filter(|&f| f < frames);
-            let (Some(c), Some(k)) = (cell, frame) else {
-                stray += 1;
-                continue;
-            };
-            let Some(sent) = published[c][k] else {
-                stray += 1;
-                continue;
-            };
-            match &mut latency_ms[c][k] {
-                Some(_) => repeated += 1,
-                slot => *slot = Some(arrived.saturating_duration_since(sent).as_secs_f64() * 1e3),
-            }
+            reports.push((*arrived, value["cell"].as_str().map(String::from), value["frame"].as_u64()));
         }
-        if let Some(dump) = std::env::var_os("VISTR_BENCH_LIVE_DUMP") {
-            let path = Path::new(&dump).join(format!("cells-{cells}.csv"));
-            let mut text = String::from("cell,frame,published_s,latency_ms\n");
-            for (c, (sent, latency)) in published.iter().zip(&latency_ms).enumerate() {
-                for (k, (sent, latency)) in sent.iter().zip(latency).enumerate() {
-                    let sent = sent.map_or(f64::NAN, |t| t.saturating_duration_since(start).as_secs_f64());
-                    let _ =
-                        writeln!(text, "{c},{k},{sent:.6},{}", latency.map_or(String::new(), |l| format!("{l:.4}")));
-                }
-            }
-            std::fs::write(&path, text).with_context(|| path.display().to_string())?;
-        }
-        Ok(Self { cells, frames, latency_ms, repeated, stray, lateness_ms, outcomes, log, stop_log, drained, cpu })
+        let (latency_ms, repeated, stray) = latencies(&reports, &ids, &published, frames);
+        dump(&format!("cells-{cells}.csv"), start, &published, &latency_ms)?;
+        Ok(Self { frames, latency_ms, repeated, stray, lateness_ms, outcomes, log, stop_log, drained, cpu })
     }
 
     fn summary(&self) -> Summary {
-        let measured = |from: usize, to: usize| -> Vec<f64> {
-            let mut values: Vec<f64> =
-                self.latency_ms.iter().flat_map(|cell| cell[from..to].iter().flatten().copied()).collect();
-            values.sort_by(f64::total_cmp);
-            values
-        };
-        let window = measured(WARMUP_FRAMES, self.frames);
-        let quarter = WINDOW_FRAMES / 4;
-        let first = measured(WARMUP_FRAMES, WARMUP_FRAMES + quarter);
-        let last = measured(self.frames - quarter, self.frames);
-        let quarters = [&first, &last].map(|q| (percentile(q, 50.0), percentile(q, 99.0)));
-        let mut lateness = self.lateness_ms.clone();
-        lateness.sort_by(f64::total_cmp);
-        let missing = self.latency_ms.iter().flatten().filter(|l| l.is_none()).count();
-        let mut notes = Vec::new();
-        if missing > 0 {
-            notes.push(format!("{missing} of {} reports never heard", self.cells * self.frames));
-        }
-        if self.repeated > 0 || self.stray > 0 {
-            notes.push(format!("{} reports heard twice, {} of no frame published", self.repeated, self.stray));
-        }
+        let (missing, mut notes) = heard_notes(&self.latency_ms, self.repeated, self.stray);
         for outcome in &self.outcomes {
             let counts = outcome.counts;
             if counts.frames != self.frames as u64 || counts.refused > 0 || counts.duplicates > 0 || counts.degraded > 0
@@ -578,16 +573,8 @@ impl Session {
                 if cpu.others > NOISY_NEIGHBOURS { ": the machine was shared, the figures are not clean" } else { "" }
             ));
         }
-        Summary {
-            p50_ms: percentile(&window, 50.0),
-            p99_ms: percentile(&window, 99.0),
-            max_ms: window.last().copied().unwrap_or(f64::NAN),
-            quarters,
-            lateness_p99_ms: percentile(&lateness, 99.0),
-            complete: missing == 0 && self.repeated == 0 && self.stray == 0,
-            notes,
-            drained: self.drained,
-        }
+        let complete = missing == 0 && self.repeated == 0 && self.stray == 0;
+        Summary::of(&self.latency_ms, &self.lateness_ms, complete, notes, self.drained)
     }
 }
 
@@ -601,6 +588,26 @@ struct Paced {
     lateness_ms: Vec<f64>,
     /// The CPU time of the publishing thread, seconds (0 where /proc cannot say).
     cpu_s: f64,
+}
+
+/// Writes a measurement's frames (cell, frame, when published, latency) to `DIR/name` when
+/// `VISTR_BENCH_LIVE_DUMP=DIR` is set.
+pub(super) fn dump(
+    name: &str,
+    start: Instant,
+    published: &[Vec<Option<Instant>>],
+    latency_ms: &[Vec<Option<f64>>],
+) -> Result<()> {
+    let Some(dump) = std::env::var_os("VISTR_BENCH_LIVE_DUMP") else { return Ok(()) };
+    let path = Path::new(&dump).join(name);
+    let mut text = String::from("cell,frame,published_s,latency_ms\n");
+    for (c, (sent, latency)) in published.iter().zip(latency_ms).enumerate() {
+        for (k, (sent, latency)) in sent.iter().zip(latency).enumerate() {
+            let sent = sent.map_or(f64::NAN, |t| t.saturating_duration_since(start).as_secs_f64());
+            let _ = writeln!(text, "{c},{k},{sent:.6},{}", latency.map_or(String::new(), |l| format!("{l:.4}")));
+        }
+    }
+    std::fs::write(&path, text).with_context(|| path.display().to_string())
 }
 
 /// Publishes every cell's frames on schedule, cell `c`'s frame `k` at
@@ -631,8 +638,18 @@ fn pace(publisher: &Client, topics: &[(String, String)], frames: &[FrameMessages
 /// Clock ticks a second of `/proc`'s CPU times (`USER_HZ`, 100 on every Linux).
 const TICKS_PER_S: f64 = 100.0;
 
+/// The machine's busy and total CPU time, seconds, over all CPUs (from `/proc/stat`).
+pub(super) fn machine_cpu() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let ticks: Vec<f64> = stat.lines().next()?.split_whitespace().skip(1).filter_map(|t| t.parse().ok()).collect();
+    // user nice system idle iowait irq softirq steal
+    let busy = [0, 1, 2, 5, 6, 7].iter().filter_map(|&k| ticks.get(k)).sum::<f64>() / TICKS_PER_S;
+    let total = busy + ticks.get(3)? / TICKS_PER_S + ticks.get(4)? / TICKS_PER_S;
+    Some((busy, total))
+}
+
 /// The user + system CPU time of a `/proc/.../stat` line, seconds.
-fn cpu_seconds(stat: &str) -> Option<f64> {
+pub(super) fn cpu_seconds(stat: &str) -> Option<f64> {
     let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
     let ticks = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
     Some(ticks / TICKS_PER_S)
@@ -652,11 +669,7 @@ struct CpuSample {
 
 impl CpuSample {
     fn take(broker: u32) -> Option<Self> {
-        let stat = std::fs::read_to_string("/proc/stat").ok()?;
-        let ticks: Vec<f64> = stat.lines().next()?.split_whitespace().skip(1).filter_map(|t| t.parse().ok()).collect();
-        // user nice system idle iowait irq softirq steal
-        let busy = [0, 1, 2, 5, 6, 7].iter().filter_map(|&k| ticks.get(k)).sum::<f64>() / TICKS_PER_S;
-        let total = busy + ticks.get(3)? / TICKS_PER_S + ticks.get(4)? / TICKS_PER_S;
+        let (busy, total) = machine_cpu()?;
         let process_s = cpu_seconds(&std::fs::read_to_string("/proc/self/stat").ok()?)?;
         let main = std::process::id().to_string();
         let mut bench = HashMap::new();
@@ -704,9 +717,9 @@ impl CpuUse {
 }
 
 /// A measurement's figures and verdict.
-struct Summary {
-    p50_ms: f64,
-    p99_ms: f64,
+pub(super) struct Summary {
+    pub(super) p50_ms: f64,
+    pub(super) p99_ms: f64,
     max_ms: f64,
     /// (p50, p99) of the window's first and last quarters, ms.
     quarters: [(f64, f64); 2],
@@ -717,8 +730,44 @@ struct Summary {
 }
 
 impl Summary {
+    /// The figures of latencies `[cell][frame]` (ms, `None` for a report never heard; the
+    /// first [`WARMUP_FRAMES`] of each cell not counted) and the publisher's lateness (ms, each
+    /// mask); `complete` when every report was heard once.
+    pub(super) fn of(
+        latency_ms: &[Vec<Option<f64>>],
+        lateness_ms: &[f64],
+        complete: bool,
+        notes: Vec<String>,
+        drained: Duration,
+    ) -> Self {
+        let frames = latency_ms.first().map_or(0, Vec::len);
+        let measured = |from: usize, to: usize| -> Vec<f64> {
+            let mut values: Vec<f64> =
+                latency_ms.iter().flat_map(|cell| cell[from..to].iter().flatten().copied()).collect();
+            values.sort_by(f64::total_cmp);
+            values
+        };
+        let window = measured(WARMUP_FRAMES, frames);
+        let quarter = WINDOW_FRAMES / 4;
+        let first = measured(WARMUP_FRAMES, WARMUP_FRAMES + quarter);
+        let last = measured(frames - quarter, frames);
+        let quarters = [&first, &last].map(|q| (percentile(q, 50.0), percentile(q, 99.0)));
+        let mut lateness = lateness_ms.to_vec();
+        lateness.sort_by(f64::total_cmp);
+        Self {
+            p50_ms: percentile(&window, 50.0),
+            p99_ms: percentile(&window, 99.0),
+            max_ms: window.last().copied().unwrap_or(f64::NAN),
+            quarters,
+            lateness_p99_ms: percentile(&lateness, 99.0),
+            complete,
+            notes,
+            drained,
+        }
+    }
+
     /// Every report heard once, no growing backlog, the publisher on schedule.
-    fn sustained(&self) -> bool {
+    pub(super) fn sustained(&self) -> bool {
         let [(first_p50, _), (last_p50, last_p99)] = self.quarters;
         self.complete
             && last_p99 < MAX_P99_MS
@@ -726,9 +775,10 @@ impl Summary {
             && self.lateness_p99_ms < 1000.0 / FPS
     }
 
-    fn print(&self, cells: usize) {
+    /// Prints the figures and verdict, and the notes, each line starting with `label:`.
+    pub(super) fn print(&self, label: &str, cells: usize) {
         eprintln!(
-            "live: {cells:>3} cells at {FPS} fps: latency p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms; first / last quarter \
+            "{label}: {cells:>3} cells at {FPS} fps: latency p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms; first / last quarter \
              p50 {:.2} / {:.2} ms, p99 {:.2} / {:.2} ms; publisher p99 lateness {:.2} ms; reports drained {:.2} s after \
              the last frame: {}",
             self.p50_ms,
@@ -743,18 +793,49 @@ impl Summary {
             if self.sustained() { "sustained" } else { "NOT sustained" }
         );
         for note in &self.notes {
-            eprintln!("live:     {note}");
+            eprintln!("{label}:     {note}");
         }
     }
 }
 
 /// The nearest-rank percentile of sorted values (NaN for none).
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+pub(super) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }
     let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
     sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Each frame's latency from its publication to its report's arrival, by cell and frame, from
+/// the reports heard as (arrival, cell id, frame): with the count of frames reported more
+/// than once (the first arrival counts) and of reports of no frame published ("stray").
+pub(super) fn latencies(
+    reports: &[(Instant, Option<String>, Option<u64>)],
+    ids: &[String],
+    published: &[Vec<Option<Instant>>],
+    frames: usize,
+) -> (Vec<Vec<Option<f64>>>, usize, usize) {
+    let index: HashMap<&str, usize> = ids.iter().enumerate().map(|(c, id)| (id.as_str(), c)).collect();
+    let mut latency_ms = vec![vec![None; frames]; ids.len()];
+    let (mut repeated, mut stray) = (0, 0);
+    for (arrived, cell, frame) in reports {
+        let cell = cell.as_deref().and_then(|id| index.get(id).copied());
+        let frame = frame.and_then(|f| usize::try_from(f).ok()).filter(|&f| f < frames);
+        let (Some(c), Some(k)) = (cell, frame) else {
+            stray += 1;
+            continue;
+        };
+        let Some(sent) = published[c][k] else {
+            stray += 1;
+            continue;
+        };
+        match &mut latency_ms[c][k] {
+            Some(_) => repeated += 1,
+            slot => *slot = Some(arrived.saturating_duration_since(sent).as_secs_f64() * 1e3),
+        }
+    }
+    (latency_ms, repeated, stray)
 }
 
 #[cfg(test)]

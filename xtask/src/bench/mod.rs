@@ -4,6 +4,7 @@
 //! `docs/performance.md`).
 
 mod figures;
+mod fleet;
 mod live;
 mod probe;
 mod reference;
@@ -117,8 +118,12 @@ fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Resu
     let started = SystemTime::now();
     let reference_before = reference::measure();
     eprintln!("reference workload: {:.2} ms", reference_before * 1e3);
-    let criterion_names: Option<Vec<&String>> =
-        only.map(|names| names.iter().filter(|n| !n.starts_with(END_TO_END) && !n.starts_with(live::PREFIX)).collect());
+    let criterion_names: Option<Vec<&String>> = only.map(|names| {
+        names
+            .iter()
+            .filter(|n| !n.starts_with(END_TO_END) && !n.starts_with(live::PREFIX) && !n.starts_with(fleet::PREFIX))
+            .collect()
+    });
     if !options.live && criterion_names.as_ref().is_none_or(|names| !names.is_empty()) {
         run_criterion(options, criterion_names.as_deref())?;
     }
@@ -130,8 +135,9 @@ fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Resu
     // Last, with the machine to themselves; never in the quick suite (CI).
     let mut live_figures = Vec::new();
     let live_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(live::PREFIX)));
-    if (options.live || (!options.quick && options.package.is_none())) && live_wanted {
-        live_figures = live::figures()?;
+    let fleet_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(fleet::PREFIX)));
+    if (options.live || (!options.quick && options.package.is_none())) && (live_wanted || fleet_wanted) {
+        live_figures = live::figures(live_wanted, fleet_wanted)?;
     }
     let reference_after = reference::measure();
     eprintln!("reference workload after the suite: {:.2} ms", reference_after * 1e3);
