@@ -23,7 +23,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
-use vistr_data::AngleUnit;
+use vistr_data::{AngleUnit, Mask, decode_mask_png};
 use vistr_detect::Degradation;
 
 use crate::pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome};
@@ -68,6 +68,23 @@ impl ReadyFrame {
     #[must_use]
     pub fn png(&self) -> Option<&[u8]> {
         self.message.as_deref().map(|m| &m[MASK_HEADER_BYTES..])
+    }
+
+    /// The frame's mask of `height` x `width` (cell `cell`'s, for the messages), or why it
+    /// has none: its PNG does not decode at that size, or it never came.
+    pub fn mask(&self, cell: &str, height: usize, width: usize) -> Result<Mask, Degradation> {
+        match self.png() {
+            Some(png) => {
+                let name = format!("{cell}/mask frame {}", self.frame);
+                decode_mask_png(std::path::Path::new(&name), png, height, width)
+                    .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
+            }
+            None => {
+                Err(self.reported.clone().err().unwrap_or(Degradation::MaskUnreadable {
+                    reason: format!("no mask came for frame {}", self.frame),
+                }))
+            }
+        }
     }
 }
 

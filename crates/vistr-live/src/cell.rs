@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
-use vistr_data::{Mask, decode_mask_png, model_file};
+use vistr_data::{Mask, model_file};
 use vistr_detect::{Degradation, Detector, DetectorStream, FrameInput, FrameReport};
 
 use crate::arrivals::{ArrivalSettings, Arrivals};
@@ -122,8 +122,6 @@ pub struct BrokerAttachment {
     pub link: BrokerLink,
     /// Its outputs' way to the broker.
     pub publisher: Arc<dyn Publish>,
-    /// Outputs dropped so far (the publisher's count).
-    pub dropped: Arc<dyn Fn() -> u64 + Send + Sync>,
 }
 
 /// A cell's journal folder: beside its checkpoint file.
@@ -161,7 +159,6 @@ enum Arrived {
 /// A broker cell's outputs and status.
 struct Announcer {
     publisher: Arc<dyn Publish>,
-    dropped: Arc<dyn Fn() -> u64 + Send + Sync>,
     episodes: AlarmEpisodes,
     last_status: Instant,
     frames_at_status: u64,
@@ -273,7 +270,6 @@ impl Cell {
                 let now = Instant::now();
                 let announcer = Announcer {
                     publisher: attachment.publisher,
-                    dropped: attachment.dropped,
                     episodes: AlarmEpisodes::default(),
                     last_status: now,
                     frames_at_status: counts.frames,
@@ -401,16 +397,7 @@ impl Cell {
             }
             BrokerEvent::Frame(ready, received) => {
                 let info = self.stream.detector().info();
-                let mask = match ready.png() {
-                    Some(png) => {
-                        let name = format!("{}/mask frame {}", self.config.id, ready.frame);
-                        decode_mask_png(Path::new(&name), png, info.height, info.width)
-                            .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
-                    }
-                    None => Err(ready.reported.clone().err().unwrap_or(Degradation::MaskUnreadable {
-                        reason: format!("no mask came for frame {}", ready.frame),
-                    })),
-                };
+                let mask = ready.mask(&self.config.id, info.height, info.width);
                 Arrived::Frame { frame: ready.frame, time_s: ready.time_s, mask, reported: ready.reported, received }
             }
         }
@@ -449,7 +436,7 @@ impl Cell {
                         refused,
                     )?;
                 }
-                let report = self.push(mask, reported, time_s);
+                let report = push_frame(&mut self.stream, mask, reported, time_s);
                 let origin = RowOrigin { cell: Some(&self.config.id), run: &self.run, frame, time_s };
                 let written =
                     out.lock().unwrap_or_else(std::sync::PoisonError::into_inner).write(&self.columns, origin, &report);
@@ -507,29 +494,11 @@ impl Cell {
             last_frame: announcer.last_frame,
             in_alarm: announcer.episodes.in_alarm(),
             stale: silent >= STALE_AFTER,
-            dropped_outputs: (announcer.dropped)(),
+            dropped_outputs: announcer.publisher.dropped(),
         };
         announcer.publisher.publish(&self.config.id, OutputKind::Status.level(), to_json(&status), true);
         announcer.last_status = Instant::now();
         announcer.frames_at_status = self.counts.frames;
-    }
-
-    /// One frame through the stream: tested when its mask decoded and its reading is there.
-    fn push(
-        &mut self,
-        mask: Result<Mask, Degradation>,
-        reported: Result<Vec<f64>, Degradation>,
-        time_s: f64,
-    ) -> FrameReport {
-        match (mask, reported) {
-            (Ok(mask), Ok(reported)) => self.stream.push(FrameInput { mask: &mask, reported: &reported, time_s }),
-            (Ok(mask), Err(why)) => self.stream.push_degraded(&mask, time_s, why),
-            (Err(why), _) => {
-                let info = self.stream.detector().info();
-                let blank = Mask::new(info.height, info.width);
-                self.stream.push_degraded(&blank, time_s, why)
-            }
-        }
     }
 
     /// Writes the cell's whole state to its checkpoint file (a temporary file, renamed),
@@ -566,5 +535,24 @@ impl Cell {
         }
         self.since_checkpoint = 0;
         Ok(())
+    }
+}
+
+/// One frame through `stream`: tested when its mask decoded and its reading is there, else
+/// pushed degraded (an empty mask standing for one that never came or does not decode).
+pub(crate) fn push_frame(
+    stream: &mut DetectorStream,
+    mask: Result<Mask, Degradation>,
+    reported: Result<Vec<f64>, Degradation>,
+    time_s: f64,
+) -> FrameReport {
+    match (mask, reported) {
+        (Ok(mask), Ok(reported)) => stream.push(FrameInput { mask: &mask, reported: &reported, time_s }),
+        (Ok(mask), Err(why)) => stream.push_degraded(&mask, time_s, why),
+        (Err(why), _) => {
+            let info = stream.detector().info();
+            let blank = Mask::new(info.height, info.width);
+            stream.push_degraded(&blank, time_s, why)
+        }
     }
 }

@@ -42,11 +42,11 @@ use rdkafka::message::{Headers, Message};
 use rdkafka::producer::{BaseRecord, DefaultProducerContext, Producer, ThreadedProducer};
 use rdkafka::topic_partition_list::{Offset, TopicPartitionList};
 use serde::{Deserialize, Serialize};
-use vistr_data::{AngleUnit, Mask, decode_mask_png, model_file};
-use vistr_detect::{Degradation, Detector, DetectorStream, FrameInput, FrameReport};
+use vistr_data::{AngleUnit, model_file};
+use vistr_detect::{Degradation, Detector, DetectorStream};
 
 use crate::arrivals::{ArrivalSettings, Arrivals, ReadyFrame};
-use crate::cell::CellCounts;
+use crate::cell::{CellCounts, push_frame};
 use crate::outputs::{AlarmEpisodes, RefusedMessage, StatusMessage, report_json, to_json};
 use crate::pairing::PairingSettings;
 use crate::protocol::Refusal;
@@ -533,29 +533,12 @@ impl Core {
     fn report(&mut self, id: &str, ready: ReadyFrame) {
         let cell = self.cells.get_mut(id).expect("a cell's frame");
         let info = cell.stream.detector().info();
-        let (height, width) = (info.height, info.width);
-        let mask =
-            match ready.png() {
-                Some(png) => {
-                    let name = format!("{id}/mask frame {}", ready.frame);
-                    decode_mask_png(std::path::Path::new(&name), png, height, width)
-                        .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
-                }
-                None => Err(ready.reported.clone().err().unwrap_or(Degradation::MaskUnreadable {
-                    reason: format!("no mask came for frame {}", ready.frame),
-                })),
-            };
+        let mask = ready.mask(id, info.height, info.width);
         let unreadable = match &mask {
             Err(Degradation::MaskUnreadable { reason }) if ready.message.is_some() => Some(reason.clone()),
             _ => None,
         };
-        let report: FrameReport = match (mask, ready.reported) {
-            (Ok(mask), Ok(reported)) => {
-                cell.stream.push(FrameInput { mask: &mask, reported: &reported, time_s: ready.time_s })
-            }
-            (Ok(mask), Err(why)) => cell.stream.push_degraded(&mask, ready.time_s, why),
-            (Err(why), _) => cell.stream.push_degraded(&Mask::new(height, width), ready.time_s, why),
-        };
+        let report = push_frame(&mut cell.stream, mask, ready.reported, ready.time_s);
         cell.counts.frames += 1;
         cell.counts.degraded += u64::from(report.degraded.is_some());
         cell.counts.alarms += u64::from(report.alarm);

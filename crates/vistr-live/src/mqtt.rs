@@ -106,12 +106,8 @@ impl Publish for Publisher {
         }
         sent
     }
-}
 
-impl Publisher {
-    /// Outputs dropped so far.
-    #[must_use]
-    pub fn dropped(&self) -> u64 {
+    fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
 }

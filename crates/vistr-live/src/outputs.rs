@@ -13,6 +13,9 @@ pub trait Publish: Send + Sync {
     /// Publishes `payload` on `<prefix>/<cell>/<level>`; returns `false` when it had to be
     /// dropped (the broker away for long).
     fn publish(&self, cell: &str, level: &str, payload: Vec<u8>, retain: bool) -> bool;
+
+    /// Outputs dropped so far.
+    fn dropped(&self) -> u64;
 }
 
 /// Columns whose values are text even when they look like numbers.

@@ -165,13 +165,8 @@ fn connect(
         let attachments = links
             .into_iter()
             .map(|(id, link)| {
-                let dropped = Arc::clone(&publisher);
-                let attachment = BrokerAttachment {
-                    link,
-                    publisher: Arc::clone(&publisher) as Arc<dyn crate::outputs::Publish>,
-                    dropped: Arc::new(move || dropped.dropped()),
-                };
-                (id, attachment)
+                let publisher = Arc::clone(&publisher) as Arc<dyn crate::outputs::Publish>;
+                (id, BrokerAttachment { link, publisher })
             })
             .collect();
         Ok((Some(link), attachments))
