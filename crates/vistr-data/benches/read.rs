@@ -43,6 +43,7 @@ fn write_dataset(root: &Path) {
         height: HEIGHT,
         width: WIDTH,
         cycle_length: FRAMES_PER_RUN,
+        object_ids: None,
     };
     let mut writer = DatasetWriter::create(root, info).expect("create the bench dataset");
     for r in 0..RUNS {

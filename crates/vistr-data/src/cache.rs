@@ -7,7 +7,11 @@
 //! It is written to a temporary file and renamed, so a crash leaves either the
 //! old cache or none, never a partial one.
 //!
-//! Layout (little-endian): `VSTRMASK`, version `u32`, height `u32`, width `u32`,
+//! The object ids the masks were decoded with are part of the header too: a cache written
+//! under other ids (or none) holds other masks and is stale.
+//!
+//! Layout (little-endian): `VSTRMASK`, version `u32` (2), height `u32`, width `u32`,
+//! the number of object ids `u32` (0: none, the non-zero rule) and each id `u16`,
 //! frames `u64`, then per frame its source's size `u64` and mtime `i64` (ns),
 //! then a CRC-32 of all of the above; then per frame `height * words_per_row`
 //! words `u64` followed by their CRC-32.
@@ -18,9 +22,21 @@ use std::path::{Path, PathBuf};
 
 use crate::layout::MaskFile;
 use crate::mask::Mask;
+use crate::object_ids::ObjectIds;
 
 const MAGIC: &[u8; 8] = b"VSTRMASK";
-const VERSION: u32 = 1;
+/// 2: the header records the object ids.
+const VERSION: u32 = 2;
+
+/// What a run's cache must have been written from: the source files, the mask size and the
+/// object ids they were decoded with.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CacheKey<'a> {
+    pub files: &'a [MaskFile],
+    pub height: usize,
+    pub width: usize,
+    pub ids: Option<&'a ObjectIds>,
+}
 
 /// Where a dataset's mask caches are kept.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -53,12 +69,18 @@ pub(crate) fn cache_path(folder: &Path, run_id: &str) -> PathBuf {
     folder.join(format!("{run_id}.vmask"))
 }
 
-fn header_bytes(files: &[MaskFile], height: usize, width: usize) -> Vec<u8> {
-    let mut header = Vec::with_capacity(28 + files.len() * 16);
+fn header_bytes(key: CacheKey<'_>) -> Vec<u8> {
+    let CacheKey { files, height, width, ids } = key;
+    let ids = ids.map_or(&[][..], ObjectIds::as_slice);
+    let mut header = Vec::with_capacity(32 + ids.len() * 2 + files.len() * 16);
     header.extend_from_slice(MAGIC);
     header.extend_from_slice(&VERSION.to_le_bytes());
     header.extend_from_slice(&(height as u32).to_le_bytes());
     header.extend_from_slice(&(width as u32).to_le_bytes());
+    header.extend_from_slice(&(ids.len() as u32).to_le_bytes());
+    for id in ids {
+        header.extend_from_slice(&id.to_le_bytes());
+    }
     header.extend_from_slice(&(files.len() as u64).to_le_bytes());
     for file in files {
         header.extend_from_slice(&file.len.to_le_bytes());
@@ -78,20 +100,20 @@ pub(crate) struct CacheReader {
 }
 
 impl CacheReader {
-    /// Opens the cache if it exists and matches `files`; `None` otherwise.
-    pub(crate) fn open(path: &Path, files: &[MaskFile], height: usize, width: usize) -> Option<Self> {
-        let expected = header_bytes(files, height, width);
+    /// Opens the cache if it exists and was written from `key`; `None` otherwise.
+    pub(crate) fn open(path: &Path, key: CacheKey<'_>) -> Option<Self> {
+        let expected = header_bytes(key);
         let mut input = BufReader::with_capacity(1 << 20, File::open(path).ok()?);
         let mut found = vec![0; expected.len()];
         input.read_exact(&mut found).ok()?;
-        (found == expected).then(|| Self { input, height, width, buffer: Vec::new() })
+        (found == expected).then(|| Self { input, height: key.height, width: key.width, buffer: Vec::new() })
     }
 
     /// The state of the cache at `path` for these sources.
-    pub(crate) fn state(path: &Path, files: &[MaskFile], height: usize, width: usize) -> CacheState {
+    pub(crate) fn state(path: &Path, key: CacheKey<'_>) -> CacheState {
         if !path.exists() {
             CacheState::Missing
-        } else if Self::open(path, files, height, width).is_some() {
+        } else if Self::open(path, key).is_some() {
             CacheState::Fresh
         } else {
             CacheState::Stale
@@ -122,12 +144,12 @@ pub(crate) struct CacheWriter {
 
 impl CacheWriter {
     /// Starts a cache for these sources; `None` if the folder is not writable.
-    pub(crate) fn create(path: &Path, files: &[MaskFile], height: usize, width: usize) -> Option<Self> {
+    pub(crate) fn create(path: &Path, key: CacheKey<'_>) -> Option<Self> {
         let folder = path.parent()?;
         std::fs::create_dir_all(folder).ok()?;
         let temp = tempfile::Builder::new().prefix(".vmask-").suffix(".tmp").tempfile_in(folder).ok()?;
         let mut output = BufWriter::with_capacity(1 << 20, temp);
-        output.write_all(&header_bytes(files, height, width)).ok()?;
+        output.write_all(&header_bytes(key)).ok()?;
         Some(Self { output, target: path.to_path_buf(), buffer: Vec::new() })
     }
 

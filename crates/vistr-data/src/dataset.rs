@@ -6,13 +6,14 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use crate::angles::{Angles, read_angle_csv};
-use crate::cache::{CacheLocation, CacheReader, CacheState, cache_path};
+use crate::cache::{CacheKey, CacheLocation, CacheReader, CacheState, cache_path};
 use crate::error::{DataError, Result};
 use crate::info::{DatasetInfo, RunInfo};
 use crate::layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE, list_masks, run_dir};
 use crate::manifest::{Manifest, parse_manifest};
 use crate::mask::Mask;
-use crate::png_io::read_mask_png;
+use crate::object_ids::ObjectIds;
+use crate::png_io::read_mask_png_labels;
 use crate::stream::MaskStream;
 
 /// How to open a dataset.
@@ -43,6 +44,7 @@ pub struct Run {
     masks: Vec<MaskFile>,
     height: usize,
     width: usize,
+    object_ids: Option<ObjectIds>,
     cache_path: Option<PathBuf>,
 }
 
@@ -204,6 +206,7 @@ fn load_run(
             masks,
             height: dataset.height,
             width: dataset.width,
+            object_ids: dataset.object_ids.clone(),
         }),
         _ => Err(errors),
     }
@@ -255,11 +258,21 @@ impl Run {
         &self.masks
     }
 
-    /// Streams the masks in frame order, holding a bounded number at a time.
-    /// Reads the packed cache when it is fresh; otherwise decodes the PNGs in
-    /// parallel and writes the cache once every frame decoded cleanly.
+    /// The manifest's object ids, which every mask of the run is read with.
+    pub fn object_ids(&self) -> Option<&ObjectIds> {
+        self.object_ids.as_ref()
+    }
+
+    fn cache_key(&self) -> CacheKey<'_> {
+        CacheKey { files: &self.masks, height: self.height, width: self.width, ids: self.object_ids.as_ref() }
+    }
+
+    /// Streams the masks in frame order, holding a bounded number at a time, read with the
+    /// manifest's object ids. Reads the packed cache when it is fresh (written from the same
+    /// files under the same ids); otherwise decodes the PNGs in parallel and writes the cache
+    /// once every frame decoded cleanly.
     pub fn masks(&self) -> MaskStream<'_> {
-        MaskStream::new(&self.masks, self.height, self.width, self.cache_path.clone())
+        MaskStream::new(self.cache_key(), self.cache_path.clone())
     }
 
     /// All masks of the run in memory (about 38 KB a frame at 480 x 640).
@@ -270,20 +283,20 @@ impl Run {
         self.masks().collect()
     }
 
-    /// The mask of one frame, decoded from its PNG.
+    /// The mask of one frame, decoded from its PNG with the manifest's object ids.
     ///
     /// # Panics
     /// If `frame >= len()`.
     #[track_caller]
     pub fn mask(&self, frame: usize) -> Result<Mask> {
-        read_mask_png(&self.masks[frame].path, self.height, self.width)
+        read_mask_png_labels(&self.masks[frame].path, self.height, self.width, self.object_ids.as_ref())
     }
 
     /// Whether this run's mask cache is fresh, stale, missing or off.
     pub fn cache_state(&self) -> CacheState {
         match &self.cache_path {
             None => CacheState::Off,
-            Some(path) => CacheReader::state(path, &self.masks, self.height, self.width),
+            Some(path) => CacheReader::state(path, self.cache_key()),
         }
     }
 }

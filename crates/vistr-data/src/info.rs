@@ -2,6 +2,8 @@
 
 use serde_json::{Map, Value};
 
+use crate::object_ids::ObjectIds;
+
 /// Dataset-wide facts from `dataset.json`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DatasetInfo {
@@ -19,6 +21,10 @@ pub struct DatasetInfo {
     pub width: usize,
     /// Nominal number of frames `T` of one cycle.
     pub cycle_length: usize,
+    /// Which mask labels are the robot (the optional `object_ids` key): `None` is the
+    /// format's rule, any non-zero pixel; with ids, a pixel whose palette index or gray level
+    /// is one of them.
+    pub object_ids: Option<ObjectIds>,
 }
 
 impl DatasetInfo {

@@ -34,7 +34,9 @@ pub struct MaskFile {
 
 /// Lists the mask files of `masks_dir`, one per frame in frame order, checking
 /// the naming rule and that frames run from 0 without gaps. `rows` is the
-/// number of encoder rows, when known, to report missing and extra masks.
+/// number of encoder rows, when known, to report missing and extra masks. Every problem is
+/// named by its culprit: the odd-width file, the first file after a gap, the first mask
+/// without an encoder row, or `encoder.csv`'s line of the first row without a mask.
 pub fn list_masks(masks_dir: &Path, rows: Option<usize>) -> Result<Vec<MaskFile>, Vec<DataError>> {
     let entries = std::fs::read_dir(masks_dir).map_err(|e| vec![DataError::io(masks_dir, e)])?;
     let mut candidates: Vec<(usize, u64, PathBuf)> = Vec::new();
@@ -63,7 +65,7 @@ pub fn list_masks(masks_dir: &Path, rows: Option<usize>) -> Result<Vec<MaskFile>
         }
     }
     let digits = widths.iter().max_by_key(|(d, count)| (*count, *d)).map_or(WRITTEN_MASK_DIGITS, |(d, _)| *d);
-    let mut errors: Vec<DataError> = candidates
+    let errors: Vec<DataError> = candidates
         .iter()
         .filter(|(d, _, _)| *d != digits)
         .map(|(d, _, path)| DataError::Mask {
@@ -83,40 +85,68 @@ pub fn list_masks(masks_dir: &Path, rows: Option<usize>) -> Result<Vec<MaskFile>
             metadata.modified().ok().and_then(|t| t.duration_since(UNIX_EPOCH).ok()).map_or(0, |d| d.as_nanos() as i64);
         numbered.push((number, MaskFile { path, len: metadata.len(), modified_ns }));
     }
-    let contiguous = numbered.iter().enumerate().all(|(k, (n, _))| *n == k as u64);
-    let name_of = |frame: usize| masks_dir.join(format!("{frame:0digits$}.png"));
+    let errors = numbering_problems(masks_dir, &numbered, digits, rows);
+    if errors.is_empty() { Ok(numbered.into_iter().map(|(_, file)| file).collect()) } else { Err(errors) }
+}
 
-    if contiguous {
-        if let Some(rows) = rows
-            && rows != numbered.len()
-        {
-            return Err(vec![DataError::Run {
-                path: masks_dir.to_path_buf(),
-                message: format!(
-                    "{} masks (frames 0..{}) but {ENCODER_FILE} has {rows} rows: the row count must equal the mask count",
-                    numbered.len(),
-                    numbered.len() as i64 - 1
-                ),
-            }]);
-        }
-        return Ok(numbered.into_iter().map(|(_, file)| file).collect());
-    }
-
-    // Name each missing and each extra frame.
-    let present: std::collections::HashSet<u64> = numbered.iter().map(|(n, _)| *n).collect();
-    let frames = rows.unwrap_or_else(|| numbered.last().map_or(0, |(n, _)| *n as usize + 1));
-    for frame in 0..frames {
-        if !present.contains(&(frame as u64)) {
-            errors.push(DataError::Mask { path: name_of(frame), message: format!("missing mask for frame {frame}") });
-        }
-    }
-    for (number, file) in &numbered {
-        if *number as usize >= frames {
+/// What is wrong with the numbering of a run's masks (sorted by number), each problem named
+/// by its culprit file: the first mask after a gap, the first mask without an encoder row,
+/// the encoder row (its line) of the first frame after the last mask.
+fn numbering_problems(
+    masks_dir: &Path,
+    numbered: &[(u64, MaskFile)],
+    digits: usize,
+    rows: Option<usize>,
+) -> Vec<DataError> {
+    let name = |frame: u64| format!("{frame:0digits$}.png");
+    let frames = |first: u64, last: u64| {
+        if first == last { format!("frame {first} has") } else { format!("frames {first}..{last} have") }
+    };
+    let mut errors = Vec::new();
+    // Masks past the encoder rows are extra; gaps are looked for among the others only.
+    let limit = rows.map_or(u64::MAX, |rows| rows as u64);
+    let mut expected = 0u64;
+    for (number, file) in numbered.iter().take_while(|(n, _)| *n < limit) {
+        if *number > expected {
+            let after = if expected == 0 { "the run's start".to_string() } else { name(expected - 1) };
             errors.push(DataError::Mask {
                 path: file.path.clone(),
-                message: format!("extra mask: {ENCODER_FILE} has {frames} rows (frames 0..{})", frames as i64 - 1),
+                message: format!(
+                    "a gap in the mask numbering: {} no mask (from {after} to this file)",
+                    frames(expected, number - 1)
+                ),
             });
         }
+        expected = number + 1;
     }
-    Err(errors)
+    let Some(rows) = rows else { return errors };
+    let extra: Vec<&MaskFile> = numbered.iter().filter(|(n, _)| *n >= limit).map(|(_, file)| file).collect();
+    if let Some(first) = extra.first() {
+        let more = match extra.len() - 1 {
+            0 => String::new(),
+            1 => ", nor for the 1 mask after it".to_string(),
+            n => format!(", nor for the {n} masks after it"),
+        };
+        errors.push(DataError::Mask {
+            path: first.path.clone(),
+            message: format!(
+                "no {ENCODER_FILE} row for this mask ({ENCODER_FILE} has {rows} rows, frames 0..{}){more}",
+                rows as i64 - 1
+            ),
+        });
+    }
+    if (expected as usize) < rows {
+        let last = match expected {
+            0 => format!("{} holds no mask", masks_dir.display()),
+            n => format!("the last mask is {}", masks_dir.join(name(n - 1)).display()),
+        };
+        errors.push(DataError::Csv {
+            path: masks_dir.parent().unwrap_or(masks_dir).join(ENCODER_FILE),
+            // The header is line 1: frame k is on line k + 2.
+            line: expected + 2,
+            column: None,
+            message: format!("{} no mask: {last}", frames(expected, rows as u64 - 1)),
+        });
+    }
+    errors
 }

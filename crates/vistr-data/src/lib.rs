@@ -8,12 +8,14 @@ mod cleanup;
 mod dataset;
 mod error;
 mod info;
+mod labels;
 mod layout;
 mod manifest;
 mod mask;
 mod matrix;
 pub mod model_file;
 mod morphology;
+mod object_ids;
 mod png_io;
 mod stream;
 mod writer;
@@ -28,11 +30,16 @@ pub use error::{DataError, Result};
 pub use info::{
     AngleUnit, Attack, AttackKind, DatasetInfo, Fault, FaultKind, FrameGap, RunInfo, RunKind, Split, TrackerLossMode,
 };
-pub use layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE};
+pub use labels::{LabelMask, sam_track_palette};
+pub use layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, MaskFile, TRUTH_FILE, list_masks};
 pub use manifest::{FORMAT_NAME, FORMAT_VERSION, Manifest, manifest_json, parse_manifest};
 pub use mask::{Mask, MaskWordsError};
 pub use matrix::StoredMatrix;
 pub use morphology::temporal_median;
-pub use png_io::{decode_mask_png, encode_mask_png, read_mask_png};
+pub use object_ids::{ObjectIds, ObjectIdsError};
+pub use png_io::{
+    decode_label_png, decode_mask_png, decode_mask_png_labels, encode_label_png, encode_mask_png, read_mask_png,
+    read_mask_png_labels,
+};
 pub use stream::MaskStream;
-pub use writer::{DatasetWriter, Frame, RunWriter};
+pub use writer::{DatasetWriter, Frame, MaskImage, RunWriter};

@@ -9,6 +9,7 @@ use crate::error::{DataError, Result};
 use crate::info::{
     AngleUnit, Attack, AttackKind, DatasetInfo, Fault, FaultKind, FrameGap, RunInfo, RunKind, Split, TrackerLossMode,
 };
+use crate::object_ids::ObjectIds;
 
 /// The `format` value of every manifest.
 pub const FORMAT_NAME: &str = "vistr-dataset";
@@ -152,6 +153,7 @@ pub fn parse_manifest(path: &Path, text: &str) -> Result<Manifest, Vec<DataError
     let height = reader.count(root, "", "height", 1);
     let width = reader.count(root, "", "width", 1);
     let cycle_length = reader.count(root, "", "cycle_length", 1);
+    let object_ids = parse_object_ids(&mut reader, root.get("object_ids"));
 
     let mut runs = Vec::new();
     match reader.required(root, "", "runs") {
@@ -171,13 +173,54 @@ pub fn parse_manifest(path: &Path, text: &str) -> Result<Manifest, Vec<DataError
         None => {}
     }
 
-    match (robot, joints, angle_unit, fps, height, width, cycle_length) {
-        (Some(robot), Some(joints), Some(angle_unit), Some(fps), Some(height), Some(width), Some(cycle_length))
-            if reader.errors.is_empty() =>
-        {
-            Ok(Manifest { info: DatasetInfo { robot, joints, angle_unit, fps, height, width, cycle_length }, runs })
-        }
+    match (robot, joints, angle_unit, fps, height, width, cycle_length, object_ids) {
+        (
+            Some(robot),
+            Some(joints),
+            Some(angle_unit),
+            Some(fps),
+            Some(height),
+            Some(width),
+            Some(cycle_length),
+            Some(object_ids),
+        ) if reader.errors.is_empty() => Ok(Manifest {
+            info: DatasetInfo { robot, joints, angle_unit, fps, height, width, cycle_length, object_ids },
+            runs,
+        }),
         _ => Err(reader.errors),
+    }
+}
+
+/// The optional `object_ids`: absent or null is the non-zero rule; otherwise a non-empty array
+/// of labels from 1 to 65535.
+fn parse_object_ids(reader: &mut FieldReader<'_>, value: Option<&Value>) -> Option<Option<ObjectIds>> {
+    let items = match value {
+        None | Some(Value::Null) => return Some(None),
+        Some(Value::Array(items)) => items,
+        Some(other) => {
+            reader.fail("object_ids", format!("expected an array of object ids such as [1, 3], found {other}"));
+            return None;
+        }
+    };
+    let mut ids = Vec::with_capacity(items.len());
+    for (k, item) in items.iter().enumerate() {
+        match item.as_u64() {
+            Some(id) => ids.push(id),
+            None => {
+                reader.fail(
+                    &format!("object_ids[{k}]"),
+                    format!("expected a whole number from 1 to 65535, found {item}"),
+                );
+                return None;
+            }
+        }
+    }
+    match ObjectIds::new(ids) {
+        Ok(ids) => Some(Some(ids)),
+        Err(e) => {
+            reader.fail("object_ids", e.to_string());
+            None
+        }
     }
 }
 
@@ -414,7 +457,7 @@ pub fn manifest_json(manifest: &Manifest) -> String {
             Value::Object(entry)
         })
         .collect();
-    let root = json!({
+    let mut root = json!({
         "format": FORMAT_NAME,
         "version": FORMAT_VERSION,
         "robot": info.robot,
@@ -424,8 +467,11 @@ pub fn manifest_json(manifest: &Manifest) -> String {
         "height": info.height,
         "width": info.width,
         "cycle_length": info.cycle_length,
-        "runs": runs,
     });
+    if let Some(ids) = &info.object_ids {
+        root["object_ids"] = json!(ids.as_slice());
+    }
+    root["runs"] = Value::Array(runs);
     let mut text = serde_json::to_string_pretty(&root).expect("a JSON value always serializes");
     text.push('\n');
     text

@@ -1,4 +1,5 @@
-//! Mask PNG decoding (every colour type the format allows) and 1-bit encoding.
+//! Mask PNG decoding (every colour type the format allows, by the non-zero rule or by object
+//! ids) and encoding (1-bit binary masks, 8-bit palette label masks).
 
 use std::io::{BufReader, Cursor};
 use std::path::Path;
@@ -6,7 +7,9 @@ use std::path::Path;
 use png::{BitDepth, ColorType, Transformations};
 
 use crate::error::{DataError, Result};
+use crate::labels::{LabelMask, sam_track_palette};
 use crate::mask::Mask;
+use crate::object_ids::ObjectIds;
 
 /// Decodes a mask PNG file, checking it is `height` x `width`.
 ///
@@ -14,13 +17,39 @@ use crate::mask::Mask;
 /// colour (alpha is ignored), a non-zero palette index (the raw index, not
 /// its colour: SAM-Track's palettes map object ids to colours).
 pub fn read_mask_png(path: &Path, height: usize, width: usize) -> Result<Mask> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    decode_mask_png(path, &bytes, height, width)
+    read_mask_png_labels(path, height, width, None)
 }
 
 /// Decodes mask PNG bytes; `path` names them in errors.
 pub fn decode_mask_png(path: &Path, bytes: &[u8], height: usize, width: usize) -> Result<Mask> {
+    decode_mask_png_labels(path, bytes, height, width, None)
+}
+
+/// As [`read_mask_png`], with the dataset's object ids: see [`decode_mask_png_labels`].
+pub fn read_mask_png_labels(path: &Path, height: usize, width: usize, ids: Option<&ObjectIds>) -> Result<Mask> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    decode_mask_png_labels(path, &bytes, height, width, ids)
+}
+
+/// Decodes mask PNG bytes (`path` names them in errors) with the dataset's object ids.
+///
+/// With `ids` `None` this is [`decode_mask_png`]: any non-zero sample is foreground. With
+/// ids, a pixel is foreground when its *label* is one of them: its palette index (indexed
+/// PNGs) or its gray level (grayscale of any depth, alpha ignored).
+///
+/// # Errors
+/// Beyond an unreadable PNG or one of the wrong size: under ids, an RGB or RGBA mask
+/// (colours are not ids), and a PNG whose bit depth cannot hold the largest id (a 1-bit mask
+/// under ids 1,3: it is a binary mask, not a labelled one).
+pub fn decode_mask_png_labels(
+    path: &Path,
+    bytes: &[u8],
+    height: usize,
+    width: usize,
+    ids: Option<&ObjectIds>,
+) -> Result<Mask> {
     let png_error = |e: png::DecodingError| DataError::Png { path: path.to_path_buf(), message: e.to_string() };
+    let mask_error = |message: String| DataError::Mask { path: path.to_path_buf(), message };
     let mut decoder = png::Decoder::new(BufReader::new(Cursor::new(bytes)));
     // Raw samples: palette indices stay indices, sub-byte depths stay packed.
     decoder.set_transformations(Transformations::IDENTITY);
@@ -28,14 +57,16 @@ pub fn decode_mask_png(path: &Path, bytes: &[u8], height: usize, width: usize) -
     let info = reader.info();
     let (found_width, found_height) = (info.width as usize, info.height as usize);
     if (found_height, found_width) != (height, width) {
-        return Err(DataError::Mask {
-            path: path.to_path_buf(),
-            message: format!(
-                "mask is {found_height} x {found_width} (height x width), the manifest says {height} x {width}"
-            ),
-        });
+        return Err(mask_error(format!(
+            "mask is {found_height} x {found_width} (height x width), the manifest says {height} x {width}"
+        )));
     }
     let (color_type, bit_depth) = (info.color_type, info.bit_depth);
+    // A 1-bit image under ids that are only `1` reads as without ids: keep its fast path.
+    let labels = match ids {
+        Some(ids) => Some(LabelTable::new(path, ids, color_type, bit_depth)?).filter(|t| !t.is_nonzero_rule()),
+        None => None,
+    };
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| DataError::Png { path: path.to_path_buf(), message: "image too large".into() })?;
@@ -46,9 +77,157 @@ pub fn decode_mask_png(path: &Path, bytes: &[u8], height: usize, width: usize) -
     let mut mask = Mask::new(height, width);
     for row in 0..height {
         let line = &buffer[row * line_size..(row + 1) * line_size];
-        pack_row(line, color_type, bit_depth, width, mask.row_words_mut(row));
+        match &labels {
+            None => pack_row(line, color_type, bit_depth, width, mask.row_words_mut(row)),
+            Some(table) => table.pack_row(line, width, mask.row_words_mut(row)),
+        }
     }
     Ok(mask)
+}
+
+/// Decodes a labelled mask PNG (`path` names it in errors) into its labels, whatever its size:
+/// each pixel's palette index (indexed PNGs) or gray level (grayscale of any depth, alpha
+/// ignored). What an importer stores when object ids choose the robot, so that the dataset
+/// keeps every object and its manifest says which are the robot.
+///
+/// # Errors
+/// An unreadable PNG, an RGB or RGBA one (colours are not labels), or a 16-bit label above
+/// 255 (a [`LabelMask`] holds 8-bit labels).
+pub fn decode_label_png(path: &Path, bytes: &[u8]) -> Result<LabelMask> {
+    let png_error = |e: png::DecodingError| DataError::Png { path: path.to_path_buf(), message: e.to_string() };
+    let mut decoder = png::Decoder::new(BufReader::new(Cursor::new(bytes)));
+    decoder.set_transformations(Transformations::IDENTITY);
+    let mut reader = decoder.read_info().map_err(png_error)?;
+    let info = reader.info();
+    let (width, height, color_type, bit_depth) =
+        (info.width as usize, info.height as usize, info.color_type, info.bit_depth);
+    if matches!(color_type, ColorType::Rgb | ColorType::Rgba) {
+        return Err(DataError::Mask {
+            path: path.to_path_buf(),
+            message: "an RGB or RGBA mask holds colours, not object labels: use a palette-indexed or grayscale mask"
+                .into(),
+        });
+    }
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| DataError::Png { path: path.to_path_buf(), message: "image too large".into() })?;
+    let mut buffer = vec![0; size];
+    let line_size = reader.next_frame(&mut buffer).map_err(png_error)?.line_size;
+    let bits = match bit_depth {
+        BitDepth::One => 1,
+        BitDepth::Two => 2,
+        BitDepth::Four => 4,
+        BitDepth::Eight => 8,
+        BitDepth::Sixteen => 16,
+    };
+    let channels = if color_type == ColorType::GrayscaleAlpha { 2 } else { 1 };
+    let mut labels = LabelMask::new(height, width);
+    for row in 0..height {
+        let line = &buffer[row * line_size..(row + 1) * line_size];
+        for col in 0..width {
+            let label = match bits {
+                1 | 2 | 4 => {
+                    let per_byte = 8 / bits;
+                    let shift = 8 - bits * (col % per_byte + 1);
+                    u16::from((line[col / per_byte] >> shift) & ((1u8 << bits) - 1))
+                }
+                8 => u16::from(line[col * channels]),
+                _ => u16::from_be_bytes([line[col * channels * 2], line[col * channels * 2 + 1]]),
+            };
+            let label = u8::try_from(label).map_err(|_| DataError::Mask {
+                path: path.to_path_buf(),
+                message: format!(
+                    "label {label} at row {row}, column {col} is above 255, the largest a labelled mask holds"
+                ),
+            })?;
+            labels.set(row, col, label);
+        }
+    }
+    Ok(labels)
+}
+
+/// Which labels are foreground, for one PNG's sample layout.
+struct LabelTable {
+    /// Bits per label sample: 1, 2, 4, 8 or 16.
+    bits: usize,
+    /// Bytes per pixel for byte-aligned samples (a gray-alpha pixel's alpha is skipped).
+    pixel_bytes: usize,
+    /// Per label below 256, whether it is foreground.
+    small: [bool; 256],
+    /// The ids, for 16-bit labels.
+    ids: ObjectIds,
+}
+
+impl LabelTable {
+    fn new(path: &Path, ids: &ObjectIds, color_type: ColorType, bit_depth: BitDepth) -> Result<Self> {
+        let refuse = |message: String| DataError::Mask { path: path.to_path_buf(), message };
+        if matches!(color_type, ColorType::Rgb | ColorType::Rgba) {
+            return Err(refuse(format!(
+                "an {} mask holds colours, not object ids: with `object_ids` ({ids}) set in the manifest, masks \
+                 must be palette-indexed or grayscale",
+                if color_type == ColorType::Rgb { "RGB" } else { "RGBA" }
+            )));
+        }
+        let bits = match bit_depth {
+            BitDepth::One => 1,
+            BitDepth::Two => 2,
+            BitDepth::Four => 4,
+            BitDepth::Eight => 8,
+            BitDepth::Sixteen => 16,
+        };
+        let largest = (1u32 << bits) - 1;
+        if u32::from(ids.max()) > largest {
+            return Err(refuse(format!(
+                "a {bits}-bit mask holds labels 0..={largest}, so object id {} (of `object_ids` {ids}) cannot appear \
+                 in it: a labelled mask needs a deeper image",
+                ids.max()
+            )));
+        }
+        let channels = if color_type == ColorType::GrayscaleAlpha { 2 } else { 1 };
+        let mut small = [false; 256];
+        for &id in ids.as_slice() {
+            if let Some(slot) = small.get_mut(usize::from(id)) {
+                *slot = true;
+            }
+        }
+        Ok(Self { bits, pixel_bytes: channels * bits.div_ceil(8), small, ids: ids.clone() })
+    }
+
+    /// Whether the ids pick exactly the non-zero labels (a 1-bit image under id 1).
+    fn is_nonzero_rule(&self) -> bool {
+        self.bits == 1
+    }
+
+    fn pack_row(&self, line: &[u8], width: usize, words: &mut [u64]) {
+        let mut set = |col: usize| words[col / 64] |= 1 << (col % 64);
+        match self.bits {
+            2 | 4 => {
+                let bits = self.bits;
+                let per_byte = 8 / bits;
+                let sample_mask = (1u8 << bits) - 1;
+                for col in 0..width {
+                    let shift = 8 - bits * (col % per_byte + 1);
+                    if self.small[usize::from((line[col / per_byte] >> shift) & sample_mask)] {
+                        set(col);
+                    }
+                }
+            }
+            8 => {
+                for (col, pixel) in line.chunks_exact(self.pixel_bytes).take(width).enumerate() {
+                    if self.small[usize::from(pixel[0])] {
+                        set(col);
+                    }
+                }
+            }
+            _ => {
+                for (col, pixel) in line.chunks_exact(self.pixel_bytes).take(width).enumerate() {
+                    if self.ids.contains(u16::from_be_bytes([pixel[0], pixel[1]])) {
+                        set(col);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Packs one raw PNG row into mask words (LSB-first columns).
@@ -130,6 +309,24 @@ pub fn encode_mask_png(mask: &Mask) -> Vec<u8> {
     out
 }
 
+/// Encodes a labelled mask as an 8-bit palette PNG whose index is the label, with
+/// SAM-Track's colours ([`crate::sam_track_palette`]) for labels 0 up to the largest present.
+pub fn encode_label_png(labels: &LabelMask) -> Vec<u8> {
+    let (height, width) = (labels.height(), labels.width());
+    let largest = labels.labels().iter().copied().max().unwrap_or(0);
+    let mut out = Vec::with_capacity(labels.labels().len() / 16 + 256);
+    {
+        let mut encoder = png::Encoder::new(&mut out, width as u32, height as u32);
+        encoder.set_color(ColorType::Indexed);
+        encoder.set_depth(BitDepth::Eight);
+        encoder.set_palette(sam_track_palette(usize::from(largest) + 1));
+        encoder.set_compression(png::Compression::Fast);
+        let mut writer = encoder.write_header().expect("writing a PNG header to memory cannot fail");
+        writer.write_image_data(labels.labels()).expect("the label buffer matches the header");
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -191,6 +388,27 @@ mod tests {
         for (index, bytes) in cases.iter().enumerate() {
             assert_eq!(decode_mask_png(Path::new("m.png"), bytes, h, w).unwrap(), mask, "case {index}");
         }
+    }
+
+    #[test]
+    fn object_ids_pick_labels_and_refuse_colours() {
+        let (h, w) = (2, 70);
+        let labels = LabelMask::from_fn(h, w, |r, c| ((r + c) % 4) as u8);
+        let ids = ObjectIds::new([1, 3]).unwrap();
+        let png = encode_label_png(&labels);
+        let picked = decode_mask_png_labels(Path::new("m.png"), &png, h, w, Some(&ids)).unwrap();
+        assert_eq!(picked, labels.foreground(Some(&ids)));
+        assert_eq!(decode_mask_png(Path::new("m.png"), &png, h, w).unwrap(), labels.foreground(None));
+        // A 1-bit mask under id 1 alone is read as it is without ids.
+        let mask = sample(h, w);
+        let one = ObjectIds::new([1]).unwrap();
+        let binary = encode_mask_png(&mask);
+        assert_eq!(decode_mask_png_labels(Path::new("m.png"), &binary, h, w, Some(&one)).unwrap(), mask);
+        let error = decode_mask_png_labels(Path::new("b.png"), &binary, h, w, Some(&ids)).unwrap_err().to_string();
+        assert!(error.starts_with("b.png: a 1-bit mask holds labels 0..=1, so object id 3"), "{error}");
+        let rgb = encode_raw(w as u32, h as u32, ColorType::Rgb, BitDepth::Eight, &vec![0; h * w * 3], None);
+        let error = decode_mask_png_labels(Path::new("c.png"), &rgb, h, w, Some(&ids)).unwrap_err().to_string();
+        assert!(error.starts_with("c.png: an RGB mask holds colours, not object ids"), "{error}");
     }
 
     #[test]

@@ -6,11 +6,12 @@ use std::path::PathBuf;
 
 use rayon::prelude::*;
 
-use crate::cache::{CacheReader, CacheWriter};
+use crate::cache::{CacheKey, CacheReader, CacheWriter};
 use crate::error::Result;
 use crate::layout::MaskFile;
 use crate::mask::Mask;
-use crate::png_io::read_mask_png;
+use crate::object_ids::ObjectIds;
+use crate::png_io::read_mask_png_labels;
 
 /// Frames decoded per parallel chunk: enough to keep every thread busy, few
 /// enough that memory stays bounded (about 5 MB at 480 x 640).
@@ -23,6 +24,7 @@ pub struct MaskStream<'a> {
     files: &'a [MaskFile],
     height: usize,
     width: usize,
+    ids: Option<&'a ObjectIds>,
     next: usize,
     cache_path: Option<PathBuf>,
     reader: Option<CacheReader>,
@@ -31,13 +33,14 @@ pub struct MaskStream<'a> {
 }
 
 impl<'a> MaskStream<'a> {
-    pub(crate) fn new(files: &'a [MaskFile], height: usize, width: usize, cache_path: Option<PathBuf>) -> Self {
-        let reader = cache_path.as_deref().and_then(|p| CacheReader::open(p, files, height, width));
+    pub(crate) fn new(key: CacheKey<'a>, cache_path: Option<PathBuf>) -> Self {
+        let reader = cache_path.as_deref().and_then(|p| CacheReader::open(p, key));
         let writer = match (&reader, &cache_path) {
-            (None, Some(path)) => CacheWriter::create(path, files, height, width),
+            (None, Some(path)) => CacheWriter::create(path, key),
             _ => None,
         };
-        Self { files, height, width, next: 0, cache_path, reader, writer, decoded: VecDeque::new() }
+        let CacheKey { files, height, width, ids } = key;
+        Self { files, height, width, ids, next: 0, cache_path, reader, writer, decoded: VecDeque::new() }
     }
 
     /// Whether the masks are being read from a fresh cache.
@@ -48,9 +51,11 @@ impl<'a> MaskStream<'a> {
     fn decode_chunk(&mut self) {
         let end = (self.next + self.decoded.len() + CHUNK).min(self.files.len());
         let start = self.next + self.decoded.len();
-        let (height, width) = (self.height, self.width);
-        let chunk: Vec<Result<Mask>> =
-            self.files[start..end].par_iter().map(|file| read_mask_png(&file.path, height, width)).collect();
+        let (height, width, ids) = (self.height, self.width, self.ids);
+        let chunk: Vec<Result<Mask>> = self.files[start..end]
+            .par_iter()
+            .map(|file| read_mask_png_labels(&file.path, height, width, ids))
+            .collect();
         self.decoded.extend(chunk);
     }
 

@@ -12,14 +12,52 @@ use rayon::prelude::*;
 use crate::angles::{format_angle_row, header_row};
 use crate::error::{DataError, Result};
 use crate::info::{DatasetInfo, RunInfo};
+use crate::labels::LabelMask;
 use crate::layout::{ENCODER_FILE, MANIFEST_FILE, MASKS_DIR, TRUTH_FILE, WRITTEN_MASK_DIGITS, run_dir};
 use crate::manifest::{Manifest, is_valid_run_id, manifest_json};
 use crate::mask::Mask;
-use crate::png_io::encode_mask_png;
+use crate::png_io::{encode_label_png, encode_mask_png};
 
-/// One frame to write: angles in radians.
+/// A frame's mask image, as the writer encodes it: a binary [`Mask`] as a 1-bit grayscale
+/// PNG, a [`LabelMask`] as an 8-bit palette PNG whose index is the label (set the
+/// manifest's [`DatasetInfo::object_ids`] to say which labels are the robot). Sealed.
+pub trait MaskImage: Sync + sealed::Sealed {
+    /// (height, width) in pixels.
+    fn size(&self) -> (usize, usize);
+    /// The PNG file's bytes.
+    fn to_png(&self) -> Vec<u8>;
+}
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for crate::Mask {}
+    impl Sealed for crate::LabelMask {}
+}
+
+impl MaskImage for Mask {
+    fn size(&self) -> (usize, usize) {
+        (self.height(), self.width())
+    }
+
+    fn to_png(&self) -> Vec<u8> {
+        encode_mask_png(self)
+    }
+}
+
+impl MaskImage for LabelMask {
+    fn size(&self) -> (usize, usize) {
+        (self.height(), self.width())
+    }
+
+    fn to_png(&self) -> Vec<u8> {
+        encode_label_png(self)
+    }
+}
+
+/// One frame to write: angles in radians, and its mask: a binary [`Mask`] (the default) or a
+/// labelled [`LabelMask`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
+pub struct Frame<M = Mask> {
     /// Timestamp in seconds from the start of the run.
     pub time_s: f64,
     /// The angles the controller reports (radians).
@@ -27,8 +65,8 @@ pub struct Frame {
     /// The angles actually executed (radians), for simulators; all frames of a
     /// run have it or none does.
     pub truth: Option<Vec<f64>>,
-    /// The foreground mask.
-    pub mask: Mask,
+    /// The foreground mask, or the labelled mask.
+    pub mask: M,
 }
 
 /// Writes a dataset; see the module docs for the atomicity guarantee.
@@ -135,25 +173,24 @@ pub struct RunWriter<'a> {
 }
 
 impl RunWriter<'_> {
-    /// Appends frames: masks are encoded as 1-bit PNGs in parallel.
+    /// Appends frames: masks are encoded in parallel, as 1-bit PNGs (a [`Mask`]) or 8-bit
+    /// palette PNGs (a [`LabelMask`]).
     ///
     /// # Errors
     /// A frame whose mask size, joint count or angles do not fit the dataset,
     /// truth given for some frames only, or a failed write.
-    pub fn write_frames(&mut self, frames: &[Frame]) -> Result<()> {
+    pub fn write_frames<M: MaskImage>(&mut self, frames: &[Frame<M>]) -> Result<()> {
         let info = &self.dataset.manifest.info;
         let from_radians = 1.0 / info.angle_unit.to_radians();
         let has_truth = self.frames == 0 && frames.first().is_some_and(|f| f.truth.is_some()) || self.truth.is_some();
         for (offset, frame) in frames.iter().enumerate() {
             let number = self.frames + offset;
             let invalid = |message: String| DataError::InvalidFrame { path: self.dir.clone(), frame: number, message };
-            if (frame.mask.height(), frame.mask.width()) != (info.height, info.width) {
+            let (height, width) = frame.mask.size();
+            if (height, width) != (info.height, info.width) {
                 return Err(invalid(format!(
-                    "mask is {} x {}, the dataset is {} x {}",
-                    frame.mask.height(),
-                    frame.mask.width(),
-                    info.height,
-                    info.width
+                    "mask is {height} x {width}, the dataset is {} x {}",
+                    info.height, info.width
                 )));
             }
             for (name, angles) in [("reported", Some(&frame.reported)), ("truth", frame.truth.as_ref())] {
@@ -191,7 +228,7 @@ impl RunWriter<'_> {
         let first = self.frames;
         frames.par_iter().enumerate().try_for_each(|(offset, frame)| {
             let path = masks_dir.join(format!("{:0width$}.png", first + offset, width = WRITTEN_MASK_DIGITS));
-            std::fs::write(&path, encode_mask_png(&frame.mask)).map_err(|e| DataError::io(&path, e))
+            std::fs::write(&path, frame.mask.to_png()).map_err(|e| DataError::io(&path, e))
         })?;
 
         self.rows.clear();

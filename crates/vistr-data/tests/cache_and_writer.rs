@@ -16,6 +16,7 @@ fn info() -> DatasetInfo {
         height: 9,
         width: 70,
         cycle_length: 5,
+        object_ids: None,
     }
 }
 

@@ -113,6 +113,7 @@ fn info() -> DatasetInfo {
         height: 4,
         width: 8,
         cycle_length: 10,
+        object_ids: None,
     }
 }
 

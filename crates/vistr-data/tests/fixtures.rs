@@ -98,7 +98,12 @@ fn the_valid_runs_of_a_broken_dataset_do_not_hide_its_errors() {
     std::fs::write(&encoder, text).unwrap();
     let messages: Vec<String> = all_errors(&root).iter().map(ToString::to_string).collect();
     assert_eq!(messages.len(), 2, "{messages:#?}");
-    assert!(messages.iter().any(|m| m.contains("nominal-01/masks/000004.png: missing mask for frame 4")));
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("nominal-01/masks/000005.png: a gap in the mask numbering: frame 4 has no mask")),
+        "{messages:#?}"
+    );
     assert!(messages.iter().any(|m| m.contains("holdout-0/encoder.csv:5: column `frame`")));
 }
 

@@ -24,6 +24,7 @@ fn bench_stream(c: &mut Criterion) {
         fps: 30.0,
         height: arm.height,
         width: arm.width,
+        object_ids: None,
     };
     let detector = DetectorSettings::paper().fit(info.clone(), &runs, &|_, _, _| {}).expect("fit");
     // Three runs are too few for the default's hold-out split; the stream's

@@ -3,7 +3,7 @@
 use std::sync::{Arc, OnceLock};
 
 use serde::{Deserialize, Serialize};
-use vistr_data::{MaskCleanup, model_file};
+use vistr_data::{MaskCleanup, ObjectIds, model_file};
 
 use crate::accumulate::Accumulation;
 use crate::camera::CameraTemplate;
@@ -31,6 +31,10 @@ pub struct ModelInfo {
     pub height: usize,
     /// Mask width.
     pub width: usize,
+    /// The mask labels that are the robot (the dataset's `object_ids`), `None` for masks
+    /// whose every non-zero pixel is the robot. Live masks are decoded with them, and a
+    /// frame whose robot mask is empty is reported [`crate::Degradation::ObjectsAbsent`].
+    pub object_ids: Option<ObjectIds>,
 }
 
 impl ModelInfo {
@@ -42,6 +46,7 @@ impl ModelInfo {
             fps: info.fps,
             height: info.height,
             width: info.width,
+            object_ids: info.object_ids.clone(),
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use std::fmt;
 
-use vistr_data::Mask;
+use vistr_data::{Mask, ObjectIds};
 
 /// One frame of a live cell: the tracker's mask, the controller's reported
 /// angles and the frame's timestamp.
@@ -22,6 +22,14 @@ pub struct FrameInput<'a> {
 pub enum Degradation {
     /// The mask has no foreground pixel (the tracker lost the robot and wrote nothing).
     EmptyMask,
+    /// None of the robot's object ids is in the labelled mask (the tracker lost the robot's
+    /// objects, or labels them otherwise): the robot's mask is empty, whatever else the image
+    /// shows. Reported instead of [`Degradation::EmptyMask`] by a model fitted on masks with
+    /// object ids ([`crate::ModelInfo::object_ids`]).
+    ObjectsAbsent {
+        /// The robot's object ids.
+        ids: ObjectIds,
+    },
     /// Most of the mask's foreground lies outside the envelope of the fit runs' masks: the
     /// tracker lost the robot and latched onto something else.
     TrackerLost {
@@ -114,6 +122,7 @@ impl Degradation {
     pub fn tag(&self) -> &'static str {
         match self {
             Self::EmptyMask => "empty_mask",
+            Self::ObjectsAbsent { .. } => "objects_absent",
             Self::TrackerLost { .. } => "tracker_lost",
             Self::Occluded { .. } => "occluded",
             Self::CameraMoved { .. } => "camera_moved",
@@ -143,6 +152,7 @@ impl fmt::Display for Degradation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::EmptyMask => write!(f, "the mask is empty"),
+            Self::ObjectsAbsent { ids } => write!(f, "none of the robot's object ids ({ids}) is in the mask"),
             Self::TrackerLost { pixels, outside } => {
                 write!(f, "{outside} of the mask's {pixels} foreground pixels are outside where the robot can be")
             }

@@ -13,8 +13,8 @@ pub const MODEL_KIND: &str = "vistr-detect/detector";
 /// The payload version (2: the detector records its `Accumulation`; 3: and
 /// its phase template; 4: and its mask clean-up and image channel; 5: the
 /// bootstrap threshold and its summary; 6: the camera template; 7: one phase source,
-/// from vision or by frame count, instead of both).
-pub const MODEL_VERSION: u32 = 7;
+/// from vision or by frame count, instead of both; 8: the cell's mask object ids).
+pub const MODEL_VERSION: u32 = 8;
 
 impl Detector {
     /// Saves the detector (a temporary file renamed into place, so a failed

@@ -266,7 +266,7 @@ impl DetectorStream {
                 estimated.then_some(e)
             }
             Err(reason) => {
-                degraded.get_or_insert(reason);
+                degraded.get_or_insert(named_for(reason, parts));
                 None
             }
         };
@@ -483,6 +483,15 @@ impl DetectorStream {
                 }
             }
         }
+    }
+}
+
+/// An empty mask of a cell whose masks carry object ids means none of the robot's ids is in
+/// the image: it has its own reason.
+fn named_for(reason: Degradation, parts: &DetectorParts) -> Degradation {
+    match (reason, &parts.info.object_ids) {
+        (Degradation::EmptyMask, Some(ids)) => Degradation::ObjectsAbsent { ids: ids.clone() },
+        (reason, _) => reason,
     }
 }
 

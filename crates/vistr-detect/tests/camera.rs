@@ -22,7 +22,14 @@ const J: usize = 2;
 const FPS: f64 = 30.0;
 
 fn info() -> ModelInfo {
-    ModelInfo { robot: "two-link".into(), joints: vec!["yaw".into(), "elbow".into()], fps: FPS, height: H, width: W }
+    ModelInfo {
+        robot: "two-link".into(),
+        joints: vec!["yaw".into(), "elbow".into()],
+        fps: FPS,
+        height: H,
+        width: W,
+        object_ids: None,
+    }
 }
 
 /// Deterministic noise in [-0.5, 0.5).

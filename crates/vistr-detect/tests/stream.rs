@@ -264,3 +264,43 @@ fn a_frame_degraded_before_the_stream_is_not_tested_and_leaves_the_state_as_a_de
     assert_eq!(report.degraded.as_ref().map(|d| d.tag()), Some("mask_unreadable"));
     assert!(report.degraded.unwrap().to_string().contains("truncated PNG"));
 }
+
+#[test]
+fn a_model_with_object_ids_reports_their_absence_and_keeps_them_in_its_file() {
+    let (masks, angles) = recording(&[2, 2]);
+    let runs: Vec<TrainingRun> = [2, 3, 1, 2, 4, 2]
+        .iter()
+        .enumerate()
+        .map(|(k, &hold)| {
+            let (masks, reported) = cycle(k, hold);
+            TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(JOINTS, reported) }
+        })
+        .collect();
+    let ids: vistr_data::ObjectIds = "1,3".parse().unwrap();
+    let labelled = ModelInfo { object_ids: Some(ids.clone()), ..info() };
+    let settings = DetectorSettings { alpha: 0.02, ..DetectorSettings::paper() };
+    let detector = settings.fit(labelled, &runs, &|_, _, _| {}).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("labelled.vistr");
+    detector.save(&path).unwrap();
+    let detector = Detector::load(&path).unwrap();
+    assert_eq!(detector.info().object_ids, Some(ids.clone()));
+
+    let empty = Mask::new(48, 64);
+    let mut stream = detector.stream();
+    for t in 0..20 {
+        let mut frame = input(&masks, &angles, t);
+        if t == 10 {
+            frame.mask = &empty;
+        }
+        let report = stream.push(frame);
+        let expected = (t == 10).then(|| vistr_detect::Degradation::ObjectsAbsent { ids: ids.clone() });
+        assert_eq!(report.degraded, expected, "frame {t}");
+        if t == 10 {
+            let reason = report.degraded.unwrap();
+            assert_eq!(reason.tag(), "objects_absent");
+            assert!(reason.is_camera());
+            assert_eq!(reason.to_string(), "none of the robot's object ids (1,3) is in the mask");
+        }
+    }
+}

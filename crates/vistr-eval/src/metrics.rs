@@ -226,7 +226,7 @@ impl RunTally {
 /// A run's camera status, from its reports.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CameraTally {
-    /// Frames whose mask was empty or not the robot (`empty_mask`, `tracker_lost`).
+    /// Frames whose mask was empty or not the robot (`empty_mask`, `objects_absent`, `tracker_lost`).
     pub tracker_lost: u64,
     /// Frames with part of the robot hidden (`occluded`, the frames just after included).
     pub occluded: u64,
@@ -251,7 +251,7 @@ impl CameraTally {
     pub fn add(&mut self, frame: u64, report: &FrameReport) {
         use vistr_detect::Degradation as D;
         match &report.degraded {
-            Some(D::EmptyMask | D::TrackerLost { .. }) => self.tracker_lost += 1,
+            Some(D::EmptyMask | D::ObjectsAbsent { .. } | D::TrackerLost { .. }) => self.tracker_lost += 1,
             Some(D::Occluded { .. }) => self.occluded += 1,
             Some(D::CameraMoved { seen: Some(_), .. }) => self.moving += 1,
             Some(D::CameraMoved { seen: None, .. }) => self.unexplained += 1,
@@ -656,6 +656,8 @@ mod tests {
                 5..20 => with(None, false),
                 20..30 => moved(None),
                 30 => with(Some(D::EmptyMask), false),
+                // None of a labelled mask's robot ids: the tracker lost the robot too.
+                31 => with(Some(D::ObjectsAbsent { ids: "1,3".parse().unwrap() }), false),
                 _ => with(None, false),
             };
             r.camera_shift = if (5..30).contains(&k) { (2, 1) } else { (0, 0) };
@@ -663,13 +665,13 @@ mod tests {
             c.add(k, &r);
         }
         assert!(!c.is_ok());
-        assert_eq!((c.moving, c.unexplained, c.tracker_lost), (5, 10, 1));
+        assert_eq!((c.moving, c.unexplained, c.tracker_lost), (5, 10, 2));
         assert_eq!(c.vision_lost, (5, 2));
         assert_eq!(c.registrations, vec![(5, (2, 1)), (30, (0, 0))]);
         assert_eq!(
             c.status(),
             "camera moved by (2, 1) px: re-registered at frame 5; camera back in place at frame 30; \
-             camera moving 5 frames; camera moved: refit (10 frames); tracker lost 1 frame; vision lost 2 times (5 frames)"
+             camera moving 5 frames; camera moved: refit (10 frames); tracker lost 2 frames; vision lost 2 times (5 frames)"
         );
     }
 }

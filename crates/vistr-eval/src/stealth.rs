@@ -500,10 +500,9 @@ fn baseline_of(report: &FrameReport, image_alarm: bool) -> Baseline {
     // The same arithmetic as the stream's standardization.
     let innovation = residual.iter().zip(&mean).zip(&sd).map(|((r, m), s)| (r - m) / s).collect();
     // The verdicts of the camera checks (`camera::CameraStream`), by name.
-    let camera_fault = report
-        .degraded
-        .as_ref()
-        .is_some_and(|d| matches!(d.tag(), "empty_mask" | "tracker_lost" | "occluded" | "camera_moved"));
+    let camera_fault = report.degraded.as_ref().is_some_and(|d| {
+        matches!(d.tag(), "empty_mask" | "objects_absent" | "tracker_lost" | "occluded" | "camera_moved")
+    });
     Baseline {
         scored,
         estimated: report.estimate.is_some(),

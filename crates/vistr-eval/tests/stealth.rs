@@ -22,7 +22,14 @@ const CYCLES: usize = 4;
 
 /// A three-joint synthetic cell with masks of `height` x `width`, at 30 fps.
 fn synthetic_cell(height: usize, width: usize) -> ModelInfo {
-    ModelInfo { robot: "synthetic".into(), joints: vec!["a".into(), "b".into(), "c".into()], fps: 30.0, height, width }
+    ModelInfo {
+        robot: "synthetic".into(),
+        joints: vec!["a".into(), "b".into(), "c".into()],
+        fps: 30.0,
+        height,
+        width,
+        object_ids: None,
+    }
 }
 
 /// Runs `0..n` of `arm`, one cycle each, as nominal fit runs.

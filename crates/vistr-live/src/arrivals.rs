@@ -23,8 +23,8 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
-use vistr_data::{AngleUnit, Mask, decode_mask_png};
-use vistr_detect::Degradation;
+use vistr_data::{AngleUnit, Mask, decode_mask_png_labels};
+use vistr_detect::{Degradation, ModelInfo};
 
 use crate::pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome};
 use crate::protocol::{MASK_HEADER_BYTES, Refusal, decode_mask, decode_reading};
@@ -70,14 +70,21 @@ impl ReadyFrame {
         self.message.as_deref().map(|m| &m[MASK_HEADER_BYTES..])
     }
 
-    /// The frame's mask of `height` x `width` (cell `cell`'s, for the messages), or why it
-    /// has none: its PNG does not decode at that size, or it never came.
-    pub fn mask(&self, cell: &str, height: usize, width: usize) -> Result<Mask, Degradation> {
+    /// The frame's mask as the model `info` of cell `cell` (named in the messages) reads it:
+    /// its size, and its object ids if the model's masks carry labels. Or why it has none: its
+    /// PNG does not decode that way, or it never came.
+    pub fn mask(&self, cell: &str, info: &ModelInfo) -> Result<Mask, Degradation> {
         match self.png() {
             Some(png) => {
                 let name = format!("{cell}/mask frame {}", self.frame);
-                decode_mask_png(std::path::Path::new(&name), png, height, width)
-                    .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
+                decode_mask_png_labels(
+                    std::path::Path::new(&name),
+                    png,
+                    info.height,
+                    info.width,
+                    info.object_ids.as_ref(),
+                )
+                .map_err(|e| Degradation::MaskUnreadable { reason: e.to_string() })
             }
             None => {
                 Err(self.reported.clone().err().unwrap_or(Degradation::MaskUnreadable {
@@ -485,5 +492,23 @@ mod tests {
         split.extend(feed(&mut resumed, &messages[45..]));
         assert_eq!(split, all);
         assert_eq!(resumed, whole);
+    }
+
+    #[test]
+    fn a_mask_is_decoded_as_the_model_reads_it() {
+        use vistr_data::{LabelMask, ObjectIds, encode_label_png};
+        let labels = LabelMask::from_fn(2, 3, |r, c| [0, 1, 2][(r + c) % 3]);
+        let ids: ObjectIds = "1,3".parse().unwrap();
+        let ready = ReadyFrame {
+            frame: 4,
+            time_s: 0.1,
+            message: Some(encode_mask(4, 0.1, &encode_label_png(&labels))),
+            reported: Ok(vec![0.0]),
+        };
+        let binary =
+            ModelInfo { robot: "r".into(), joints: vec!["a".into()], fps: FPS, height: 2, width: 3, object_ids: None };
+        let labelled = ModelInfo { object_ids: Some(ids.clone()), ..binary.clone() };
+        assert_eq!(ready.mask("c", &binary).unwrap(), labels.foreground(None));
+        assert_eq!(ready.mask("c", &labelled).unwrap(), labels.foreground(Some(&ids)));
     }
 }

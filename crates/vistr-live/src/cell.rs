@@ -235,6 +235,7 @@ impl Cell {
                     width: info.width,
                     fps: info.fps,
                     angle_unit: config.angle_unit,
+                    object_ids: info.object_ids.clone(),
                 };
                 let dir_error = |e: crate::follow::FollowError| feed_error(e.to_string());
                 let feed = match position {
@@ -397,7 +398,7 @@ impl Cell {
             }
             BrokerEvent::Frame(ready, received) => {
                 let info = self.stream.detector().info();
-                let mask = ready.mask(&self.config.id, info.height, info.width);
+                let mask = ready.mask(&self.config.id, info);
                 Arrived::Frame { frame: ready.frame, time_s: ready.time_s, mask, reported: ready.reported, received }
             }
         }

@@ -533,7 +533,7 @@ impl Core {
     fn report(&mut self, id: &str, ready: ReadyFrame) {
         let cell = self.cells.get_mut(id).expect("a cell's frame");
         let info = cell.stream.detector().info();
-        let mask = ready.mask(id, info.height, info.width);
+        let mask = ready.mask(id, info);
         let unreadable = match &mask {
             Err(Degradation::MaskUnreadable { reason }) if ready.message.is_some() => Some(reason.clone()),
             _ => None,

@@ -68,7 +68,14 @@
 //! std::fs::write(run.path().join("encoder.csv"), "frame,time_s,s\n0,0.0,90\n")?;
 //! std::fs::write(run.path().join("END"), "")?;
 //!
-//! let cell = DirCell { joints: vec!["s".into()], height: 2, width: 3, fps: 30.0, angle_unit: AngleUnit::Deg };
+//! let cell = DirCell {
+//!     joints: vec!["s".into()],
+//!     height: 2,
+//!     width: 3,
+//!     fps: 30.0,
+//!     angle_unit: AngleUnit::Deg,
+//!     object_ids: None,
+//! };
 //! let mut feed = DirFeed::open(run.path(), cell, FollowSettings::default())?;
 //! match feed.next_event(Duration::from_secs(1))? {
 //!     Some(Event::Frame { frame: 0, reported: Some(angles), .. }) => {
@@ -89,7 +96,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime};
 
 use serde::{Deserialize, Serialize};
-use vistr_data::{AngleRowError, AngleUnit, DataError, ENCODER_FILE, MASKS_DIR, Mask};
+use vistr_data::{AngleRowError, AngleUnit, DataError, ENCODER_FILE, MASKS_DIR, Mask, ObjectIds};
 
 /// The file whose appearance ends the stream.
 pub const END_FILE: &str = "END";
@@ -113,6 +120,8 @@ pub struct DirCell {
     pub fps: f64,
     /// The unit of `encoder.csv`'s angles (the dataset manifest's `angle_unit`).
     pub angle_unit: AngleUnit,
+    /// The mask labels that are the robot (the model's object ids), `None` for binary masks.
+    pub object_ids: Option<ObjectIds>,
 }
 
 /// How the feed polls and how long it waits for a mask that does not decode.
@@ -613,7 +622,8 @@ impl DirFeed {
                 Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
                 Err(source) => return Err(FollowError::Io { path, source }),
             };
-            let result = vistr_data::decode_mask_png(&path, &bytes, self.cell.height, self.cell.width)
+            let (height, width, ids) = (self.cell.height, self.cell.width, self.cell.object_ids.as_ref());
+            let result = vistr_data::decode_mask_png_labels(&path, &bytes, height, width, ids)
                 .map_err(|e| MaskProblem::Unreadable { message: e.to_string(), path: path.clone() });
             return Ok((stamp, result));
         }

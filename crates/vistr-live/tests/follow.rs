@@ -14,7 +14,14 @@ const W: usize = 32;
 const FPS: f64 = 30.0;
 
 fn cell() -> DirCell {
-    DirCell { joints: vec!["s".into(), "l".into()], height: H, width: W, fps: FPS, angle_unit: AngleUnit::Deg }
+    DirCell {
+        joints: vec!["s".into(), "l".into()],
+        height: H,
+        width: W,
+        fps: FPS,
+        angle_unit: AngleUnit::Deg,
+        object_ids: None,
+    }
 }
 
 fn settings() -> FollowSettings {
@@ -390,4 +397,34 @@ fn public_types_are_send_and_sync() {
     check::<Event>();
     check::<FollowError>();
     check::<Position>();
+}
+
+#[test]
+fn labelled_masks_are_decoded_with_the_models_object_ids() {
+    use vistr_data::{LabelMask, ObjectIds, encode_label_png};
+    let dir = new_run();
+    let run = dir.path();
+    let ids: ObjectIds = "1,3".parse().unwrap();
+    // Robot 1 and gripper 3 in frame 0, only the workpiece 2 in frame 1.
+    let labels = [
+        LabelMask::from_fn(H, W, |r, c| [0, 1, 2, 3][(r + c) % 4]),
+        LabelMask::from_fn(H, W, |r, c| if (r + c) % 4 == 2 { 2 } else { 0 }),
+    ];
+    append(run, "frame,time_s,s,l\n");
+    for (k, l) in labels.iter().enumerate() {
+        fs::write(run.join(format!("masks/{k:06}.png")), encode_label_png(l)).unwrap();
+        append(run, &row_text(k as u64));
+    }
+    end(run);
+    let mut feed = DirFeed::open(run, DirCell { object_ids: Some(ids.clone()), ..cell() }, settings()).unwrap();
+    let events = collect(&mut feed);
+    let masks: Vec<&Mask> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Frame { mask: Ok(m), .. } => Some(m),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(masks, [&labels[0].foreground(Some(&ids)), &labels[1].foreground(Some(&ids))]);
+    assert_eq!(masks[1].count_ones(), 0, "the workpiece alone is no robot");
 }

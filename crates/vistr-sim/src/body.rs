@@ -104,9 +104,15 @@ impl ArmBody {
         &self.gripper
     }
 
+    /// How many of [`ArmBody::shapes`]' solids are the links'; the gripper's follow them.
+    pub fn link_shape_count(&self) -> usize {
+        self.link_shapes.len()
+    }
+
     /// All solids in the world frame for joints `q` (one frame's angles) and a gripper
     /// opening `open` in [0, 1] (0 closed on the part, 1 fully open); `world_from_base`
-    /// places the robot in the cell.
+    /// places the robot in the cell. The links' solids come first
+    /// ([`ArmBody::link_shape_count`] of them), then the gripper's.
     ///
     /// # Panics
     /// If `q` does not hold [`JOINTS`](crate::JOINTS) angles.

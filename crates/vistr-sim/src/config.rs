@@ -12,6 +12,7 @@ use crate::camera::CameraConfig;
 use crate::error::{Result, SimError};
 use crate::fault::{DroppedGap, FaultSpec, LossMode, Occluder};
 use crate::job::{JobConfig, JobTiming};
+use crate::labels::MaskOutput;
 use crate::mask_noise::MaskNoiseConfig;
 use crate::noise::NoiseConfig;
 
@@ -85,6 +86,10 @@ pub struct SimConfig {
     pub job: JobConfig,
     /// Nominal variability.
     pub noise: NoiseConfig,
+    /// How masks are written: binary (the default, also when the key is absent) or
+    /// SAM-Track's labelled palette masks.
+    #[serde(default)]
+    pub masks: MaskOutput,
     /// The runs to record, in order.
     pub runs: Vec<RunSpec>,
 }
@@ -311,6 +316,7 @@ impl SimConfig {
             runs: standard_runs(small, &timing, fps, width),
             job: JobConfig { timing, ..JobConfig::default() },
             noise: NoiseConfig { mask, ..NoiseConfig::default() },
+            masks: MaskOutput::default(),
         }
     }
 

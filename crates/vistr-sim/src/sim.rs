@@ -2,7 +2,7 @@
 //! reported) and their camera masks.
 
 use nalgebra::Isometry3;
-use vistr_data::{Angles, Mask};
+use vistr_data::{Angles, LabelMask, Mask};
 
 use crate::attack::AttackSpec;
 use crate::body::ArmBody;
@@ -11,6 +11,7 @@ use crate::config::{RunKindSpec, SimConfig};
 use crate::error::{Result, SimError};
 use crate::fault::{FaultFrames, FaultSpec, LossMode, garbage_mask};
 use crate::job::{CyclePlan, KeyPoses};
+use crate::labels::{GRIPPER_LABEL, MaskLabels, ROBOT_LABEL, WORKPIECE_LABEL, workpiece};
 use crate::render::render;
 use crate::robot::{JOINTS, Joints};
 use crate::seed::{Stream, rng_for};
@@ -81,6 +82,14 @@ impl Simulator {
         let body = ArmBody::gp8(config.gripper.clone());
         let camera = config.camera.build()?;
         let nominal_keys = config.job.key_poses(body.robot(), 0.0, 0.0)?;
+        if config.masks.labels == MaskLabels::Palette
+            && render(&[workpiece(config.job.pick_m)], &camera).count_ones() == 0
+        {
+            return Err(SimError::InvalidConfig {
+                field: "masks.labels".into(),
+                reason: "the workpiece at the pick position is outside the camera's view".into(),
+            });
+        }
         Ok(Self { config, body, camera, world_from_base: Isometry3::identity(), nominal_keys })
     }
 
@@ -260,7 +269,7 @@ impl Simulator {
     /// [`SimError::OutOfView`] if the robot's silhouette touches the image border.
     pub fn frame_mask(&self, trace: &RunTrace, run: usize, frame: usize, seed: u64) -> Result<Mask> {
         let fault = self.fault_at(trace, run, frame);
-        let bumped = fault.and_then(FaultSpec::bump).map(|(shift, rotation)| self.camera.bumped(shift, rotation));
+        let bumped = self.frame_camera(fault);
         let camera = bumped.as_ref().unwrap_or(&self.camera);
         let shapes = self.body.shapes(trace.truth.frame(frame), trace.grip[frame], &self.world_from_base);
         let mut mask = render(&shapes, camera);
@@ -293,6 +302,43 @@ impl Simulator {
             None => {}
         }
         Ok(mask)
+    }
+
+    /// The knocked camera of a bump fault covering the frame, if any.
+    fn frame_camera(&self, fault: Option<&FaultSpec>) -> Option<Camera> {
+        fault.and_then(FaultSpec::bump).map(|(shift, rotation)| self.camera.bumped(shift, rotation))
+    }
+
+    /// The labelled mask SAM-Track would write for camera frame `frame` (see
+    /// [`MaskLabels::Palette`]): the robot's pixels are [`Simulator::frame_mask`]'s exactly,
+    /// labelled [`GRIPPER_LABEL`] where the clean gripper is seen and [`ROBOT_LABEL`]
+    /// elsewhere; the workpiece's visible pixels (not behind the robot or an occluder) are
+    /// [`WORKPIECE_LABEL`]. A tracker that lost the robot still tracks the workpiece.
+    ///
+    /// # Errors
+    /// As [`Simulator::frame_mask`].
+    pub fn frame_labels(&self, trace: &RunTrace, run: usize, frame: usize, seed: u64) -> Result<LabelMask> {
+        let robot = self.frame_mask(trace, run, frame, seed)?;
+        let fault = self.fault_at(trace, run, frame);
+        let bumped = self.frame_camera(fault);
+        let camera = bumped.as_ref().unwrap_or(&self.camera);
+        let (h, w) = (robot.height(), robot.width());
+        let mut workpiece = render(&[workpiece(self.config.job.pick_m)], camera);
+        if let Some(occluder) = fault.and_then(|f| f.occluder_mask(trace.times_s[frame], h, w)) {
+            workpiece = Mask::from_fn(h, w, |r, c| workpiece.get(r, c) && !occluder.get(r, c));
+        }
+        let shapes = self.body.shapes(trace.truth.frame(frame), trace.grip[frame], &self.world_from_base);
+        let gripper = render(&shapes[self.body.link_shape_count()..], camera);
+        let mut labels = LabelMask::new(h, w);
+        // The robot is above the workpiece: it hides it where they overlap.
+        labels.paint(&workpiece, WORKPIECE_LABEL);
+        labels.paint(&robot, ROBOT_LABEL);
+        for (r, c) in gripper.iter_ones() {
+            if robot.get(r, c) {
+                labels.set(r, c, GRIPPER_LABEL);
+            }
+        }
+        Ok(labels)
     }
 }
 

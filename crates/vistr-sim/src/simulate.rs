@@ -4,14 +4,15 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use vistr_data::{
-    AngleUnit, Attack, AttackKind, DatasetInfo, DatasetWriter, Fault, FaultKind, Frame, FrameGap, RunInfo, RunKind,
-    TrackerLossMode,
+    AngleUnit, Attack, AttackKind, DatasetInfo, DatasetWriter, Fault, FaultKind, Frame, FrameGap, MaskImage, ObjectIds,
+    RunInfo, RunKind, RunWriter, TrackerLossMode,
 };
 
 use crate::attack::AttackSpec;
 use crate::config::{RunKindSpec, SimConfig, Split};
 use crate::error::Result;
 use crate::fault::{FaultSpec, LossMode};
+use crate::labels::{MaskLabels, ROBOT_OBJECT_IDS};
 use crate::sim::{RunTrace, Simulator};
 
 /// How far the simulation has got; passed to the progress callback after every chunk of frames.
@@ -54,6 +55,10 @@ pub fn dataset_info(sim: &Simulator) -> DatasetInfo {
         height: cfg.camera.intrinsics.height,
         width: cfg.camera.intrinsics.width,
         cycle_length: cfg.cycle_length(),
+        object_ids: match cfg.masks.labels {
+            MaskLabels::Binary => None,
+            MaskLabels::Palette => Some(ObjectIds::new(ROBOT_OBJECT_IDS).expect("valid object ids")),
+        },
     }
 }
 
@@ -133,23 +138,37 @@ pub fn simulate(
         let spec = &sim.config().runs[r];
         let mut run = writer.run(run_info(&spec.id, spec.cycles, &spec.kind, spec.fault.as_ref(), trace))?;
         for chunk in trace.recorded.chunks(CHUNK) {
-            let frames: Vec<Frame> = chunk
-                .par_iter()
-                .map(|&k| {
-                    Ok(Frame {
-                        time_s: trace.times_s[k],
-                        reported: trace.reported.frame(k).to_vec(),
-                        truth: Some(trace.truth.frame(k).to_vec()),
-                        mask: sim.frame_mask(trace, r, k, seed)?,
-                    })
-                })
-                .collect::<Result<_>>()?;
-            run.write_frames(&frames)?;
-            frames_done += frames.len();
+            match sim.config().masks.labels {
+                MaskLabels::Binary => write_chunk(&mut run, trace, chunk, |k| sim.frame_mask(trace, r, k, seed))?,
+                MaskLabels::Palette => write_chunk(&mut run, trace, chunk, |k| sim.frame_labels(trace, r, k, seed))?,
+            }
+            frames_done += chunk.len();
             progress(&Progress { run: r, runs, run_id: spec.id.clone(), frames_done, frames_total });
         }
         run.finish()?;
     }
     let root = writer.finish()?;
     Ok(SimSummary { root, runs, frames: frames_total })
+}
+
+/// Renders the camera frames `chunk` of a trace in parallel and writes them.
+fn write_chunk<M: MaskImage + Send>(
+    run: &mut RunWriter<'_>,
+    trace: &RunTrace,
+    chunk: &[usize],
+    mask: impl Fn(usize) -> Result<M> + Sync,
+) -> Result<()> {
+    let frames: Vec<Frame<M>> = chunk
+        .par_iter()
+        .map(|&k| {
+            Ok(Frame {
+                time_s: trace.times_s[k],
+                reported: trace.reported.frame(k).to_vec(),
+                truth: Some(trace.truth.frame(k).to_vec()),
+                mask: mask(k)?,
+            })
+        })
+        .collect::<Result<_>>()?;
+    run.write_frames(&frames)?;
+    Ok(())
 }

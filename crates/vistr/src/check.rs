@@ -62,6 +62,9 @@ fn print_summary(dataset: &Dataset) {
         info.angle_unit.as_str()
     );
     println!("  masks       {} x {} pixels (height x width)", info.height, info.width);
+    if let Some(ids) = &info.object_ids {
+        println!("  object ids  {ids} (the mask labels that are the robot)");
+    }
     println!(
         "  timing      {} fps; nominal cycle {} frames ({:.2} s)",
         info.fps,

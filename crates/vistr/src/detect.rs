@@ -109,6 +109,19 @@ fn check_compatible(detector: &Detector, dataset: &Dataset, data: &Path) -> Resu
             model.width
         );
     }
+    // Other ids pick other pixels as the robot: the model's estimator would see other masks.
+    if model.object_ids != info.object_ids {
+        let ids = |ids: &Option<vistr_data::ObjectIds>| {
+            ids.as_ref().map_or("none (every non-zero pixel is the robot)".to_string(), |ids| format!("[{ids}]"))
+        };
+        bail!(
+            "{}: field `object_ids`: the masks' robot labels are {}, the model was fitted on {}: refit on masks \
+             labelled the same way",
+            manifest.display(),
+            ids(&info.object_ids),
+            ids(&model.object_ids)
+        );
+    }
     Ok(())
 }
 

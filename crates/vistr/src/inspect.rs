@@ -23,12 +23,13 @@ pub fn describe(detector: &Detector) -> String {
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     let _ = writeln!(
         out,
-        "cell: {} with joints {} at {} fps, {} x {} masks",
+        "cell: {} with joints {} at {} fps, {} x {} masks{}",
         p.info.robot,
         names.join(", "),
         p.info.fps,
         p.info.height,
-        p.info.width
+        p.info.width,
+        p.info.object_ids.as_ref().map_or(String::new(), |ids| format!(" (robot labels {ids})"))
     );
     let _ = writeln!(out, "fitted on {} runs ({} frames): {}", s.fit_runs.len(), s.frames, s.fit_runs.join(", "));
     let _ = writeln!(out, "estimator: {}", s.estimator);

@@ -12,6 +12,7 @@ use vistr_data::CacheLocation;
 mod check;
 mod detect;
 mod fit;
+mod import;
 mod inspect;
 mod simulate;
 mod watch;
@@ -35,6 +36,10 @@ enum Command {
     Detect(DetectArgs),
     /// Print what a model file holds.
     Inspect(InspectArgs),
+    /// Make a dataset of a real cell's recordings: rosbag2 bags, or tracker masks with a
+    /// controller log (docs/import.md).
+    #[command(subcommand)]
+    Import(Box<import::ImportCommand>),
     /// Run fitted detectors on live feeds: one CSV row per frame as it is decided,
     /// checkpointed, resumed after a restart; SIGINT or SIGTERM stops it gracefully.
     Watch(WatchArgs),
@@ -292,6 +297,7 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Watch(args) => watch::run(args),
+        Command::Import(command) => import::run(*command),
         Command::Check(args) => check::run(&args.data, args.cache.location()),
         Command::Simulate(args) => {
             let source = match (args.config, args.preset) {

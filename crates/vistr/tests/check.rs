@@ -64,7 +64,10 @@ fn every_error_is_listed_not_only_the_first() {
     std::fs::write(root.join("runs/holdout-0/masks/000003.png"), b"garbage").unwrap();
     let (code, _, stderr) = check(&root);
     assert_eq!(code, 1);
-    assert!(stderr.contains("nominal-01/masks/000004.png: missing mask for frame 4"), "{stderr}");
+    assert!(
+        stderr.contains("nominal-01/masks/000005.png: a gap in the mask numbering: frame 4 has no mask"),
+        "the first mask after the gap is named: {stderr}"
+    );
     assert!(stderr.contains("1 problem found"), "the listing error stops at the run level: {stderr}");
     // Fix the listing error: now the unreadable PNG is found while decoding.
     std::fs::copy(root.join("runs/nominal-01/masks/000003.png"), root.join("runs/nominal-01/masks/000004.png"))

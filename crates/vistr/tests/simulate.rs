@@ -202,3 +202,69 @@ fn a_bad_config_file_is_refused_naming_the_file_and_the_field() {
         assert!(stderr.contains(name), "{name} missing from {stderr}");
     }
 }
+
+#[test]
+fn palette_masks_are_read_by_their_object_ids_from_simulation_to_detection() {
+    let folder = tempfile::tempdir().unwrap();
+    // The small preset with SAM-Track's labelled masks (robot 1, workpiece 2, gripper 3),
+    // five fit runs and the run whose tracker loses the robot (but not the workpiece).
+    let (code, text, _) = vistr(&["simulate", "--preset", "small", "--print-config"]);
+    assert_eq!(code, 0);
+    let mut config: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(config["masks"]["labels"], "binary", "--print-config shows the key and its default");
+    config["masks"]["labels"] = "palette".into();
+    let keep = ["nominal-00", "nominal-01", "nominal-02", "nominal-03", "nominal-04", "fault-tracker-empty"];
+    config["runs"].as_array_mut().unwrap().retain(|r| keep.iter().any(|id| r["id"] == *id));
+    let path = folder.path().join("palette.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&config).unwrap()).unwrap();
+    let data = folder.path().join("palette");
+    let data_arg = data.to_str().unwrap();
+    let (code, _, stderr) = vistr(&["simulate", "--config", path.to_str().unwrap(), "--seed", "4", "--out", data_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    let manifest_path = data.join("dataset.json");
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&manifest_path).unwrap()).unwrap();
+    assert_eq!(manifest["object_ids"], serde_json::json!([1, 3]));
+
+    let (code, stdout, stderr) = vistr(&["check", "--data", data_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("object ids  1,3"), "{stdout}");
+
+    let model = folder.path().join("palette.vmodel");
+    let model_arg = model.to_str().unwrap();
+    let (code, _, stderr) = vistr(&["fit", "--data", data_arg, "--out", model_arg]);
+    assert_eq!(code, 0, "{stderr}");
+    let (code, inspected, _) = vistr(&["inspect", model_arg]);
+    assert_eq!(code, 0);
+    assert!(inspected.contains("(robot labels 1,3)"), "{inspected}");
+
+    let csv = folder.path().join("lost.csv");
+    let (code, _, stderr) = vistr(&[
+        "detect",
+        "--model",
+        model_arg,
+        "--data",
+        data_arg,
+        "--run",
+        "fault-tracker-empty",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let degraded = header.iter().position(|c| *c == "degraded_reason").expect("a degraded_reason column");
+    let reasons: Vec<&str> = text.lines().skip(1).map(|l| l.split(',').nth(degraded).unwrap()).collect();
+    let absent = reasons.iter().filter(|r| **r == "objects_absent").count();
+    assert!(absent > 10, "the tracker loss's frames are objects_absent: {absent} of {}", reasons.len());
+    assert!(!reasons.contains(&"empty_mask"), "not empty_mask: the image still shows the workpiece");
+
+    // The same files read without the ids are other masks (the workpiece is the robot's):
+    // detection refuses rather than misread them.
+    let mut manifest = manifest;
+    manifest.as_object_mut().unwrap().remove("object_ids");
+    std::fs::write(&manifest_path, serde_json::to_string_pretty(&manifest).unwrap()).unwrap();
+    let (code, _, stderr) =
+        vistr(&["detect", "--model", model_arg, "--data", data_arg, "--out", csv.to_str().unwrap()]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("dataset.json: field `object_ids`: the masks' robot labels are none"), "{stderr}");
+}

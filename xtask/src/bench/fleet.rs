@@ -74,7 +74,7 @@ use super::live::{
 };
 
 /// The prefix of the fleet figures.
-pub const PREFIX: &str = "fleet/";
+pub const PREFIX: &str = super::FLEET_PREFIX;
 /// The workers of the fleet.
 const WORKERS: usize = 2;
 /// The partitions of the input, reports and state topics.

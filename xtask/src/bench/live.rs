@@ -121,7 +121,7 @@ pub(super) const START_WAIT: Duration = Duration::from_secs(30);
 ///
 /// # Errors
 /// No mosquitto, a dataset or fit that fails, a broker or watch that does not start, a watch
-/// that fails while it runs; the fleet's errors ([`super::fleet::figures`]).
+/// that fails while it runs; the fleet's errors (`fleet::figures`).
 pub fn figures(live: bool, fleet: bool) -> Result<Vec<Figure>> {
     let mosquitto = if live {
         Some(crate::test::mosquitto().ok_or_else(|| {
@@ -132,14 +132,28 @@ pub fn figures(live: bool, fleet: bool) -> Result<Vec<Figure>> {
     };
     let work = WorkDir::new()?;
     let load = Workload::prepare(&work.0)?;
-    let mut figures = match &mosquitto {
+    let live_figures = match &mosquitto {
         Some(mosquitto) => live_figures(&work.0, &load, mosquitto)?,
         None => Vec::new(),
     };
-    if fleet {
-        figures.extend(super::fleet::figures(&work.0, &load)?);
+    Ok([live_figures, fleet_figures(fleet, &work.0, &load)?].concat())
+}
+
+/// The fleet figures when wanted, on xtask built with Kafka.
+#[cfg(feature = "kafka")]
+fn fleet_figures(wanted: bool, work: &Path, load: &Workload) -> Result<Vec<Figure>> {
+    if wanted { super::fleet::figures(work, load) } else { Ok(Vec::new()) }
+}
+
+/// Without Kafka, the fleet figures are said to be skipped.
+#[cfg(not(feature = "kafka"))]
+fn fleet_figures(wanted: bool, _work: &Path, _load: &Workload) -> Result<Vec<Figure>> {
+    if wanted {
+        eprintln!(
+            "fleet figures skipped: xtask was built without Kafka (cargo run --release -p xtask --features kafka -- bench --live)"
+        );
     }
-    Ok(figures)
+    Ok(Vec::new())
 }
 
 /// The live figures, through a mosquitto of each measurement's own.

@@ -4,11 +4,15 @@
 //! `docs/performance.md`).
 
 mod figures;
+#[cfg(feature = "kafka")]
 mod fleet;
 mod live;
 mod probe;
 mod reference;
 mod scaling;
+
+/// The prefix of the fleet figures' names (measured when xtask is built with `kafka`).
+const FLEET_PREFIX: &str = "fleet/";
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -121,7 +125,7 @@ fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Resu
     let criterion_names: Option<Vec<&String>> = only.map(|names| {
         names
             .iter()
-            .filter(|n| !n.starts_with(END_TO_END) && !n.starts_with(live::PREFIX) && !n.starts_with(fleet::PREFIX))
+            .filter(|n| !n.starts_with(END_TO_END) && !n.starts_with(live::PREFIX) && !n.starts_with(FLEET_PREFIX))
             .collect()
     });
     if !options.live && criterion_names.as_ref().is_none_or(|names| !names.is_empty()) {
@@ -135,7 +139,7 @@ fn measure(options: &BenchOptions, root: &Path, only: Option<&[String]>) -> Resu
     // Last, with the machine to themselves; never in the quick suite (CI).
     let mut live_figures = Vec::new();
     let live_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(live::PREFIX)));
-    let fleet_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(fleet::PREFIX)));
+    let fleet_wanted = only.is_none_or(|names| names.iter().any(|n| n.starts_with(FLEET_PREFIX)));
     if (options.live || (!options.quick && options.package.is_none())) && (live_wanted || fleet_wanted) {
         live_figures = live::figures(live_wanted, fleet_wanted)?;
     }

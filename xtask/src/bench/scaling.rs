@@ -199,6 +199,7 @@ pub fn run() -> Result<(), String> {
             fps: 30.0,
             height: h,
             width: w,
+            object_ids: None,
         };
         let detector = DetectorSettings::paper().fit(info, &data, &|_, _, _| {}).map_err(|e| e.to_string())?;
         let (masks, angles) = arm.run(9);
