@@ -178,24 +178,33 @@ def test_the_gil_is_released_during_a_push(cell, run):
     """Another thread keeps running Python while push_many works in Rust: its longest
     pause is far shorter than the call (a held GIL would pause it for the whole call)."""
     detector = vistr.Detector.load(cell["model"])
-    reps = 4
-    masks = np.concatenate([run["masks"]] * reps)
-    reported = np.concatenate([run["reported"]] * reps)
     period = run["times"][1] - run["times"][0]
-    times = np.arange(len(masks)) * period
-    span = {}
 
-    def work():
-        start = time.perf_counter()
-        detector.stream().push_many(masks, reported, times)
-        span["call"] = time.perf_counter() - start
+    def watch(reps):
+        """The call's length and the other thread's longest pause during it."""
+        masks = np.concatenate([run["masks"]] * reps)
+        reported = np.concatenate([run["reported"]] * reps)
+        times = np.arange(len(masks)) * period
+        span = {}
 
-    worker = threading.Thread(target=work)
-    longest, last = 0.0, time.perf_counter()
-    worker.start()
-    while worker.is_alive():
-        now = time.perf_counter()
-        longest, last = max(longest, now - last), now
-    worker.join()
-    assert span["call"] > 0.05, span
+        def work():
+            start = time.perf_counter()
+            detector.stream().push_many(masks, reported, times)
+            span["call"] = time.perf_counter() - start
+
+        worker = threading.Thread(target=work)
+        longest, last = 0.0, time.perf_counter()
+        worker.start()
+        while worker.is_alive():
+            now = time.perf_counter()
+            longest, last = max(longest, now - last), now
+        worker.join()
+        return longest, span
+
+    # A call long enough that a held GIL would show, on a fast machine or a slow one.
+    reps = 4
+    longest, span = watch(reps)
+    while span["call"] < 0.2 and reps < 256:
+        reps *= 2
+        longest, span = watch(reps)
     assert longest < 0.5 * span["call"], (longest, span)
