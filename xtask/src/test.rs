@@ -6,12 +6,13 @@
 //! under the target folder. A missing piece that cannot be installed fails the run: no test
 //! is skipped in silence.
 //!
-//! The Python tests import the extension module `cargo test --workspace` has just built
-//! (`target/debug/deps/lib_vistr.so`, with the workspace's unified features, so nothing is
-//! compiled for them), staged beside the package's Python files. `VISTR_PY_WHEEL=1` builds
-//! and installs the release wheel instead (`maturin build --release`, then `pip install`),
-//! as `pip install ./crates/vistr-py` would: about 7 more minutes cold, because the wheel's
-//! dependency features differ from every other build's (docs/performance.md).
+//! The Python tests run against the release wheel maturin builds (`maturin build --release`,
+//! then `pip install` into the virtualenv), what `pip install ./crates/vistr-py` gives a user:
+//! about 3 more minutes cold after xtask's own release build, because the wheel's dependency
+//! features differ from every other build's (docs/performance.md). `VISTR_PY_WHEEL=0` skips
+//! the wheel while iterating: the tests then import the extension module `cargo test
+//! --workspace` has just built (`target/debug/deps/lib_vistr.so`), staged beside the
+//! package's Python files.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -135,7 +136,7 @@ fn python_tests() -> Result<bool> {
     let started = std::time::Instant::now();
     let target = target_dir();
     let python = ensure_venv(&target.join("python-venv"))?;
-    let wheel = std::env::var_os("VISTR_PY_WHEEL").is_some_and(|v| !v.is_empty() && v != "0");
+    let wheel = std::env::var_os("VISTR_PY_WHEEL").is_none_or(|v| v != "0");
     let mut wanted: Vec<(&str, &str)> = PY_PACKAGES.to_vec();
     if wheel {
         wanted.push(("maturin", "maturin>=1.9.4,<2"));
