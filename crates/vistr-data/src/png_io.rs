@@ -113,13 +113,8 @@ pub fn decode_label_png(path: &Path, bytes: &[u8]) -> Result<LabelMask> {
         .ok_or_else(|| DataError::Png { path: path.to_path_buf(), message: "image too large".into() })?;
     let mut buffer = vec![0; size];
     let line_size = reader.next_frame(&mut buffer).map_err(png_error)?.line_size;
-    let bits = match bit_depth {
-        BitDepth::One => 1,
-        BitDepth::Two => 2,
-        BitDepth::Four => 4,
-        BitDepth::Eight => 8,
-        BitDepth::Sixteen => 16,
-    };
+    // `BitDepth`'s discriminants are the bits per sample.
+    let bits = bit_depth as usize;
     let channels = if color_type == ColorType::GrayscaleAlpha { 2 } else { 1 };
     let mut labels = LabelMask::new(height, width);
     for row in 0..height {
@@ -168,13 +163,7 @@ impl LabelTable {
                 if color_type == ColorType::Rgb { "RGB" } else { "RGBA" }
             )));
         }
-        let bits = match bit_depth {
-            BitDepth::One => 1,
-            BitDepth::Two => 2,
-            BitDepth::Four => 4,
-            BitDepth::Eight => 8,
-            BitDepth::Sixteen => 16,
-        };
+        let bits = bit_depth as usize;
         let largest = (1u32 << bits) - 1;
         if u32::from(ids.max()) > largest {
             return Err(refuse(format!(

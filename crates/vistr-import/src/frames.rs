@@ -304,16 +304,8 @@ pub fn import_frames(
         let (height, width) = recording.size;
         let ids = options.object_ids.as_ref();
         let written = match ids {
-            None => {
-                let mut assembly = RunAssembly::<Mask>::new(&mut run_writer, pairing);
-                assembly.offer_files(&recording.masks, height, width, ids)?;
-                assembly.finish()?
-            }
-            Some(_) => {
-                let mut assembly = RunAssembly::<LabelMask>::new(&mut run_writer, pairing);
-                assembly.offer_files(&recording.masks, height, width, ids)?;
-                assembly.finish()?
-            }
+            None => write_files::<Mask>(&mut run_writer, pairing, &recording.masks, (height, width), ids)?,
+            Some(_) => write_files::<LabelMask>(&mut run_writer, pairing, &recording.masks, (height, width), ids)?,
         };
         run_writer.finish()?;
         reports.push(RunReport {
@@ -329,4 +321,17 @@ pub fn import_frames(
     let report = ImportReport { dataset: root, fps, measured_fps: options.fps.is_none(), runs: reports };
     write_report(&report)?;
     Ok(report)
+}
+
+/// Writes a run's frames from its mask files; returns how many were written.
+fn write_files<M: crate::recorded::RecordedMask>(
+    writer: &mut vistr_data::RunWriter<'_>,
+    pairing: crate::assemble::Pairing,
+    files: &[PathBuf],
+    (height, width): (usize, usize),
+    ids: Option<&ObjectIds>,
+) -> Result<usize> {
+    let mut assembly = RunAssembly::<M>::new(writer, pairing);
+    assembly.offer_files(files, height, width, ids)?;
+    Ok(assembly.finish()?)
 }
