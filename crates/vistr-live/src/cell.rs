@@ -27,8 +27,8 @@ use crate::report::{ReportColumns, ReportWriter, RowOrigin};
 
 /// The kind recorded in a cell's checkpoint file.
 pub const CELL_KIND: &str = "vistr-live/cell";
-/// The cell checkpoint's version (2: broker feeds).
-pub const CELL_VERSION: u32 = 2;
+/// The cell checkpoint's version (2: broker feeds; 3: the alarm episode in progress).
+pub const CELL_VERSION: u32 = 3;
 /// How often a broker cell publishes its status.
 pub const STATUS_EVERY: Duration = Duration::from_secs(2);
 /// A broker cell from which no message came for this long is stale.
@@ -54,6 +54,36 @@ struct CellState {
     position: FeedPosition,
     /// What was counted so far.
     counts: CellCounts,
+    /// The alarm in progress, if any: a restart in its middle does not announce it again.
+    episodes: AlarmEpisodes,
+}
+
+/// A version-2 checkpoint (before episodes were kept): resumed as not in alarm, so an
+/// alarm in progress across the upgrade is announced once more.
+#[derive(Deserialize)]
+struct CellStateV2 {
+    cell: String,
+    feed: String,
+    stream: Vec<u8>,
+    position: FeedPosition,
+    counts: CellCounts,
+}
+
+impl From<CellStateV2> for CellState {
+    fn from(v2: CellStateV2) -> Self {
+        let CellStateV2 { cell, feed, stream, position, counts } = v2;
+        Self { cell, feed, stream, position, counts, episodes: AlarmEpisodes::default() }
+    }
+}
+
+impl CellState {
+    /// Reads a checkpoint file of this version or the one before.
+    fn load(path: &Path) -> vistr_data::Result<Self> {
+        match model_file::peek(path)? {
+            (kind, 2) if kind == CELL_KIND => model_file::load::<CellStateV2>(path, CELL_KIND, 2).map(Self::from),
+            _ => model_file::load(path, CELL_KIND, CELL_VERSION),
+        }
+    }
 }
 
 /// A cell's counts, for its status.
@@ -206,8 +236,7 @@ impl Cell {
         let feed_name = config.feed.to_string();
         let feed_error = |reason: String| CellError::Feed { cell: cell.clone(), feed: feed_name.clone(), reason };
         let saved = if config.checkpoint.exists() {
-            let state: CellState = model_file::load(&config.checkpoint, CELL_KIND, CELL_VERSION)
-                .map_err(|e| checkpoint_error(e.to_string()))?;
+            let state = CellState::load(&config.checkpoint).map_err(|e| checkpoint_error(e.to_string()))?;
             if state.cell != config.id {
                 return Err(checkpoint_error(format!("it is cell {}'s, not {}'s", state.cell, config.id)));
             }
@@ -219,13 +248,13 @@ impl Cell {
             }
             let stream =
                 DetectorStream::resume(&detector, &state.stream).map_err(|e| checkpoint_error(e.to_string()))?;
-            Some((stream, state.position, state.counts))
+            Some((stream, state.position, state.counts, state.episodes))
         } else {
             None
         };
-        let (stream, position, counts) = match saved {
-            Some((stream, position, counts)) => (stream, Some(position), counts),
-            None => (detector.stream(), None, CellCounts::default()),
+        let (stream, position, counts, episodes) = match saved {
+            Some((stream, position, counts, episodes)) => (stream, Some(position), counts, episodes),
+            None => (detector.stream(), None, CellCounts::default(), AlarmEpisodes::default()),
         };
         let (feed, run, announcer) = match (&config.feed, position) {
             (FeedSpec::Dir(run_dir), position) => {
@@ -271,7 +300,7 @@ impl Cell {
                 let now = Instant::now();
                 let announcer = Announcer {
                     publisher: attachment.publisher,
-                    episodes: AlarmEpisodes::default(),
+                    episodes,
                     last_status: now,
                     frames_at_status: counts.frames,
                     lag_ms: None,
@@ -525,6 +554,7 @@ impl Cell {
             stream,
             position,
             counts: self.counts,
+            episodes: self.announcer.as_ref().map(|a| a.episodes.clone()).unwrap_or_default(),
         };
         if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(folder).map_err(|e| error(format!("cannot create {}: {e}", folder.display())))?;
@@ -555,5 +585,77 @@ pub(crate) fn push_frame(
             let blank = Mask::new(info.height, info.width);
             stream.push_degraded(&blank, time_s, why)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn alarm_report() -> FrameReport {
+        FrameReport {
+            frame: 7,
+            cycle: 0,
+            phase: 7,
+            estimate: None,
+            residual: None,
+            predictive_mean: None,
+            omega: None,
+            predictive_sd: None,
+            statistic: Some(40.0),
+            threshold: 20.0,
+            alarm: true,
+            image_statistic: None,
+            image_threshold: None,
+            contributions: None,
+            degraded: None,
+            camera_shift: (0, 0),
+            vision_lost: false,
+        }
+    }
+
+    fn counts() -> CellCounts {
+        CellCounts { frames: 90, degraded: 1, alarms: 12, refused: 0, duplicates: 3 }
+    }
+
+    #[test]
+    fn a_checkpoint_keeps_the_alarm_in_progress() {
+        let folder = tempfile::tempdir().unwrap();
+        let path = folder.path().join("cell.ckpt");
+        let mut episodes = AlarmEpisodes::default();
+        let state = CellState {
+            cell: "press-3".into(),
+            feed: "dir:/runs/r".into(),
+            stream: vec![1, 2, 3],
+            position: FeedPosition::Dir(Position::at_frame(90)),
+            counts: counts(),
+            episodes: episodes.clone(),
+        };
+        model_file::save(&path, CELL_KIND, CELL_VERSION, &state).unwrap();
+        assert_eq!(CellState::load(&path).unwrap().episodes, episodes);
+        // In alarm: a frame past the threshold.
+        let report = alarm_report();
+        assert!(episodes.frame("press-3", &[], &report, 3.0).is_some_and(|m| m.event == "start"));
+        let state = CellState { episodes: episodes.clone(), ..state };
+        model_file::save(&path, CELL_KIND, CELL_VERSION, &state).unwrap();
+        let mut resumed = CellState::load(&path).unwrap().episodes;
+        assert!(resumed.in_alarm());
+        assert_eq!(resumed.frame("press-3", &[], &report, 3.1), None, "the alarm goes on, not announced again");
+    }
+
+    #[test]
+    fn a_version_2_checkpoint_resumes_out_of_alarm() {
+        let folder = tempfile::tempdir().unwrap();
+        let path = folder.path().join("cell.ckpt");
+        // Version 2's fields, in order (bincode writes a struct as its fields).
+        let v2 = ("press-3", "dir:/runs/r", vec![1u8, 2, 3], FeedPosition::Dir(Position::at_frame(90)), counts());
+        model_file::save(&path, CELL_KIND, 2, &v2).unwrap();
+        let state = CellState::load(&path).unwrap();
+        assert_eq!((state.cell.as_str(), state.stream, state.counts), ("press-3", vec![1, 2, 3], counts()));
+        assert!(!state.episodes.in_alarm());
+        // Any other version is refused, naming it.
+        model_file::save(&path, CELL_KIND, 1, &v2).unwrap();
+        let error = CellState::load(&path).err().unwrap().to_string();
+        assert!(error.contains("version"), "{error}");
     }
 }

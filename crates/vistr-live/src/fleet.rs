@@ -57,8 +57,8 @@ use crate::watch::WatchLog;
 pub const KIND_HEADER: &str = "vistr-kind";
 /// The kind recorded in a cell's state record.
 pub const FLEET_CELL_KIND: &str = "vistr-live/fleet-cell";
-/// Its version.
-pub const FLEET_CELL_VERSION: u32 = 1;
+/// Its version (2: the alarm episode in progress).
+pub const FLEET_CELL_VERSION: u32 = 2;
 /// How often each cell's status is published.
 const STATUS_EVERY: Duration = Duration::from_secs(2);
 /// How long a produce or a commit may take before the worker gives up on it.
@@ -176,6 +176,31 @@ struct SavedCell {
     stream: Vec<u8>,
     arrivals: Arrivals,
     counts: CellCounts,
+    /// The alarm in progress, if any: a cell resumed in its middle does not announce it again.
+    episodes: AlarmEpisodes,
+}
+
+/// A version-1 state record (before episodes were kept), its layout frozen: resumed as not
+/// in alarm.
+#[derive(Deserialize)]
+struct SavedCellV1 {
+    cell: String,
+    partition: i32,
+    next_offset: i64,
+    stream: Vec<u8>,
+    arrivals: Arrivals,
+    counts: CellCounts,
+}
+
+impl SavedCell {
+    /// Decodes a state record of this version or the one before.
+    fn from_bytes(origin: String, bytes: &[u8]) -> vistr_data::Result<Self> {
+        model_file::from_bytes(&origin, bytes, FLEET_CELL_KIND, FLEET_CELL_VERSION).or_else(|error| {
+            let v1 = model_file::from_bytes::<SavedCellV1>(&origin, bytes, FLEET_CELL_KIND, 1).map_err(|_| error)?;
+            let SavedCellV1 { cell, partition, next_offset, stream, arrivals, counts } = v1;
+            Ok(Self { cell, partition, next_offset, stream, arrivals, counts, episodes: AlarmEpisodes::default() })
+        })
+    }
 }
 
 /// A cell this worker runs.
@@ -470,7 +495,7 @@ impl Core {
                     next_offset: saved.next_offset,
                     counts: saved.counts,
                     columns,
-                    episodes: AlarmEpisodes::default(),
+                    episodes: saved.episodes,
                     dirty: false,
                     frames_at_status: saved.counts.frames,
                     last_message: Instant::now(),
@@ -581,6 +606,7 @@ impl Core {
                 stream,
                 arrivals: cell.arrivals.clone(),
                 counts: cell.counts,
+                episodes: cell.episodes.clone(),
             };
             let bytes =
                 model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
@@ -648,7 +674,7 @@ impl Core {
         let mut resumed = 0;
         for (cell, bytes) in states {
             let origin = format!("{}/{cell}", self.topics.state);
-            match model_file::from_bytes::<SavedCell>(origin, &bytes, FLEET_CELL_KIND, FLEET_CELL_VERSION) {
+            match SavedCell::from_bytes(origin, &bytes) {
                 Ok(saved) if partitions.contains(&saved.partition) && saved.cell == cell => {
                     self.saved.insert(cell, saved);
                     resumed += 1;

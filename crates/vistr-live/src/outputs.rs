@@ -2,7 +2,7 @@
 //! end, its status every few seconds and each message refused, as JSON objects
 //! (docs/live.md has every field), handed to a [`Publish`] (the MQTT link; or nothing).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use crate::report::{ReportColumns, RowOrigin};
@@ -71,8 +71,9 @@ pub struct AlarmMessage {
     pub frames: Option<u64>,
 }
 
-/// Follows a cell's alarm episodes, frame by frame.
-#[derive(Clone, Debug, Default)]
+/// Follows a cell's alarm episodes, frame by frame; kept in the cell's checkpoint, so that
+/// an alarm in progress at a restart is not announced twice.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AlarmEpisodes {
     /// Frames of the current alarm, 0 when none.
     length: u64,

@@ -5,6 +5,11 @@ of two cycles, about 1,270 frames), fits vistr's default detector and the paper'
 (chi2 thresholds: the threshold does not change a push's cost), then times
 `push` frame by frame (and `push_many`) over the holdout run, best of 5 passes.
 
+Two cases of `push`: masks read from the run's array (390 MB, so each one comes from main
+memory; packing it into bits is then bound by memory bandwidth, about 15 us), and a mask
+just written, as a tracker in the same process hands it over (copied into one buffer before
+each push, that copy not timed; it is then in cache).
+
     python3 crates/vistr-py/benches/push.py [--vistr target/release/vistr] [--keep DIR]
 
 Beside each, the Rust stream's own `push` on the same frames, masks packed beforehand
@@ -39,19 +44,27 @@ def simulate(binary, out):
 
 
 def per_frame(detector, masks, reported, times, repeats=5):
-    best_push, best_many, best_rust = np.inf, np.inf, np.inf
+    best_push, best_fresh, best_many, best_rust = np.inf, np.inf, np.inf, np.inf
+    fresh = np.empty_like(masks[0])
     for _ in range(repeats):
         best_rust = min(best_rust, vistr._vistr._rust_push_seconds(detector, masks, reported, times))
-        stream = detector.stream()
-        push = stream.push
+        push = detector.stream().push
         start = time.perf_counter()
         for k in range(len(times)):
             push(masks[k], reported[k], times[k])
         best_push = min(best_push, (time.perf_counter() - start) / len(times))
+        push = detector.stream().push
+        spent = 0.0
+        for k in range(len(times)):
+            np.copyto(fresh, masks[k])
+            start = time.perf_counter()
+            push(fresh, reported[k], times[k])
+            spent += time.perf_counter() - start
+        best_fresh = min(best_fresh, spent / len(times))
         start = time.perf_counter()
         detector.stream().push_many(masks, reported, times)
         best_many = min(best_many, (time.perf_counter() - start) / len(times))
-    return best_push, best_many, best_rust
+    return best_push, best_fresh, best_many, best_rust
 
 
 def main():
@@ -68,10 +81,11 @@ def main():
     print(f"{len(times)} frames of {masks.shape[1]} x {masks.shape[2]} ({masks.dtype})")
     for name, settings in [("vistr's default", {}), ("the paper's", {"paper": True})]:
         detector = vistr.Detector.fit(folder, threshold="chi2", **settings)
-        push, many, rust = per_frame(detector, masks, reported, times)
+        push, fresh, many, rust = per_frame(detector, masks, reported, times)
         print(
-            f"{name:16} Python push {push * 1e6:5.1f} us/frame, push_many {many * 1e6:5.1f} us/frame; "
-            f"Rust DetectorStream::push on packed masks {rust * 1e6:5.1f} us/frame: {push / rust:.2f}x"
+            f"{name:16} Python push {push * 1e6:5.1f} us/frame ({push / rust:.2f}x), of a just-written mask "
+            f"{fresh * 1e6:5.1f} ({fresh / rust:.2f}x), push_many {many * 1e6:5.1f}; "
+            f"Rust DetectorStream::push on packed masks {rust * 1e6:5.1f} us/frame"
         )
 
 

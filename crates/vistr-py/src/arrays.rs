@@ -16,6 +16,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 use vistr_data::Mask;
+use wide::u8x16;
 
 /// One axis of an expected shape: its name in messages and, when known, its length.
 #[derive(Clone, Copy, Debug)]
@@ -281,55 +282,33 @@ impl PixelSlice<'_> {
 
 /// A pixel of a mask array.
 trait Pixel: Copy {
-    /// Whether the pixel's byte is always 0 or 1.
-    const ZERO_ONE: bool;
     /// The pixel's byte.
     fn byte(self) -> u8;
 }
 
 impl Pixel for bool {
-    const ZERO_ONE: bool = true;
     fn byte(self) -> u8 {
         u8::from(self)
     }
 }
 
 impl Pixel for u8 {
-    const ZERO_ONE: bool = false;
     fn byte(self) -> u8 {
         self
     }
 }
 
-/// The lowest bit of each byte.
-const LOW_BITS: u64 = 0x0101_0101_0101_0101;
-
-/// Sixty-four pixels as one word, pixel `i` at bit `i`, from eight 8-byte loads.
-///
-/// Word `j` of the run holds pixel `8j + i` in byte `i`; with each byte made 0 or 1,
-/// `y = Σ_j w_j << j` has pixel `8j + i` at bit `8i + j`: the 8 x 8 bit matrix transposed,
-/// which three swap steps (Hacker's Delight, 7-3) undo.
+/// Sixty-four pixels as one word, pixel `i` at bit `i`: four 16-byte compares with zero
+/// and their byte masks (SSE2's `pcmpeqb` + `pmovmskb` through `wide`, which stays safe
+/// and falls back to plain Rust off x86). A mask read from main memory then packs at the
+/// speed of reading it (docs/performance.md).
 #[inline]
 fn word64<P: Pixel>(run: &[P; 64]) -> u64 {
-    let (octets, _) = run.as_chunks::<8>();
-    let mut y = 0u64;
-    for (j, octet) in octets.iter().enumerate() {
-        let mut x = u64::from_le_bytes(octet.map(P::byte));
-        if !P::ZERO_ONE {
-            // Fold each byte's bits onto its lowest: non-zero bytes become 1.
-            x |= x >> 4;
-            x |= x >> 2;
-            x |= x >> 1;
-            x &= LOW_BITS;
-        }
-        y |= x << j;
-    }
-    let t = (y ^ (y >> 7)) & 0x00AA_00AA_00AA_00AA;
-    y ^= t ^ (t << 7);
-    let t = (y ^ (y >> 14)) & 0x0000_CCCC_0000_CCCC;
-    y ^= t ^ (t << 14);
-    let t = (y ^ (y >> 28)) & 0x0000_0000_F0F0_F0F0;
-    y ^ t ^ (t << 28)
+    let (lanes, _) = run.as_chunks::<16>();
+    lanes.iter().enumerate().fold(0, |word, (j, lane)| {
+        let background = u8x16::new(lane.map(P::byte)).simd_eq(u8x16::ZERO).to_bitmask();
+        word | u64::from(!background & 0xFFFF) << (16 * j)
+    })
 }
 
 /// A row-major `height x width` buffer as a mask, 64 pixels per word (written once, not

@@ -2,7 +2,8 @@
 //! cluster (in this process, over real sockets): 8 cells on 4 partitions; a worker killed
 //! mid-stream, then a third one joining, and every frame of every cell is reported exactly
 //! as `vistr detect` reports it (re-reports identical); poison messages are refused and
-//! skipped without stalling their partition.
+//! skipped without stalling their partition; a cell handed over to another worker in the
+//! middle of an alarm does not announce that alarm again.
 #![cfg(feature = "kafka")]
 
 mod common;
@@ -204,17 +205,7 @@ fn poison_messages_are_refused_and_skipped_without_stalling_their_partition() {
     let fleet = Fleet::new();
     let messages = run_messages();
     let producer = fleet.producer();
-    let mut refused = {
-        let consumer: BaseConsumer = ClientConfig::new()
-            .set("bootstrap.servers", fleet.cluster.bootstrap_servers())
-            .set("group.id", "test-refused")
-            .create()
-            .unwrap();
-        let mut list = TopicPartitionList::new();
-        list.add_partition_offset("vistr.refused", 0, Offset::Beginning).unwrap();
-        consumer.assign(&list).unwrap();
-        consumer
-    };
+    let mut refused = topic_reader(&fleet, "vistr.refused", "test-refused");
     let mut reports = Reports::new(&fleet);
     let worker = fleet.worker();
     worker.wait_for("assigned");
@@ -235,7 +226,7 @@ fn poison_messages_are_refused_and_skipped_without_stalling_their_partition() {
     let mut tags = Vec::new();
     let until = Instant::now() + Duration::from_secs(10);
     while tags.len() < 4 && Instant::now() < until {
-        if let Some(message) = refused_poll(&mut refused) {
+        if let Some(message) = poll_json(&mut refused) {
             tags.push(message["tag"].as_str().unwrap().to_string());
         }
     }
@@ -243,7 +234,63 @@ fn poison_messages_are_refused_and_skipped_without_stalling_their_partition() {
     assert_eq!(tags, ["mask_malformed", "unknown_cell", "unknown_kind", "unknown_kind"]);
 }
 
-fn refused_poll(consumer: &mut BaseConsumer) -> Option<Value> {
+#[test]
+fn a_cell_handed_over_in_the_middle_of_an_alarm_announces_that_alarm_once() {
+    let fleet = Fleet::new();
+    let messages = run_messages();
+    let producer = fleet.producer();
+    let mut reports = Reports::new(&fleet);
+    let mut alarms = topic_reader(&fleet, "vistr.alarms", "test-alarms");
+    // A frame s with s, s + 1 and s + 2 in alarm: the first worker stops after s or s + 1.
+    let offline = &fixture().offline;
+    let in_alarm = |k: u64| offline.get(&k).is_some_and(|r| r.split(',').nth(7) == Some("1"));
+    let s = (0..offline.len() as u64).find(|&k| (k..k + 3).all(in_alarm)).expect("an alarm of three frames");
+    let first_alarm = (0..offline.len() as u64).find(|&k| in_alarm(k)).unwrap();
+    let through_next = 2 * (s as usize + 2); // two messages a frame: frames 0..=s + 1
+    let publish = |range: std::ops::Range<usize>| {
+        for (kind, payload) in &messages[range] {
+            send(&producer, "cell-0", Some(kind), payload);
+        }
+        producer.flush(Duration::from_secs(30)).unwrap();
+    };
+    let a = fleet.worker();
+    a.wait_for("assigned");
+    publish(0..through_next);
+    reports.wait_for(s as usize + 1, &[&a]);
+    let said_a = a.stop(); // revoked on its way out: the cell's state written at its last frame
+    let last = *reports.by_cell["cell-0"].keys().last().unwrap();
+    assert!(in_alarm(last) && in_alarm(last + 1), "stopped at frame {last}, in the middle of an alarm");
+    let b = fleet.worker();
+    b.wait_for("assigned");
+    publish(through_next..messages.len());
+    reports.wait_for(messages.len() / 2, &[&b]);
+    let said_b = b.stop();
+    assert_eq!(reports.by_cell["cell-0"], expected("cell-0"), "{said_a}\n{said_b}");
+    assert_eq!(reports.repeats, 0, "a graceful handover re-reports nothing");
+    let mut starts = Vec::new();
+    let until = Instant::now() + Duration::from_secs(5);
+    while Instant::now() < until {
+        if let Some(message) = poll_json(&mut alarms) {
+            starts.extend((message["event"] == "start").then(|| message["frame"].as_u64().unwrap()));
+        }
+    }
+    assert_eq!(starts, [first_alarm], "the alarm in progress at the handover announced once\n{said_a}\n{said_b}");
+}
+
+/// A consumer of `topic`'s partition 0 from its beginning.
+fn topic_reader(fleet: &Fleet, topic: &str, group: &str) -> BaseConsumer {
+    let consumer: BaseConsumer = ClientConfig::new()
+        .set("bootstrap.servers", fleet.cluster.bootstrap_servers())
+        .set("group.id", group)
+        .create()
+        .unwrap();
+    let mut list = TopicPartitionList::new();
+    list.add_partition_offset(topic, 0, Offset::Beginning).unwrap();
+    consumer.assign(&list).unwrap();
+    consumer
+}
+
+fn poll_json(consumer: &mut BaseConsumer) -> Option<Value> {
     let message = consumer.poll(Duration::from_millis(100))?.unwrap();
     Some(serde_json::from_slice(message.payload().unwrap()).unwrap())
 }

@@ -323,6 +323,70 @@ fn killed_mid_run_and_restarted_it_loses_no_frame_and_re_reports_identically() {
     assert!(repeats <= 60, "{repeats} frames re-reported");
 }
 
+/// The alarm messages (event, frame, frames) an uninterrupted run gives, from `vistr
+/// detect`'s rows: an alarm starts on its first frame and ends on the first tested frame
+/// out of alarm (a degraded frame does not end it).
+fn offline_alarm_messages(offline: &BTreeMap<u64, String>) -> Vec<(String, u64, Option<u64>)> {
+    let mut messages = Vec::new();
+    let mut length = 0;
+    for (&frame, row) in offline {
+        let fields: Vec<&str> = row.split(',').collect();
+        if fields[7] == "1" {
+            if length == 0 {
+                messages.push(("start".to_string(), frame, None));
+            }
+            length += 1;
+        } else if length > 0 && fields[8] == "0" {
+            messages.push(("end".to_string(), frame, Some(length)));
+            length = 0;
+        }
+    }
+    messages
+}
+
+#[test]
+fn stopped_in_the_middle_of_an_alarm_and_restarted_it_announces_that_alarm_once() {
+    let f = fixture();
+    let setup = Setup::new();
+    let (heard, _listener) = listen(&setup.broker, &format!("vistr/{RUN}/alarm"));
+    let expected = offline_alarm_messages(&f.offline);
+    // A frame s with s, s + 1 and s + 2 in alarm: the watch stops after s or s + 1.
+    let in_alarm = |k: u64| f.offline.get(&k).is_some_and(|r| r.split(',').nth(7) == Some("1"));
+    let s = (0..f.offline.len() as u64).find(|&k| (k..k + 3).all(in_alarm)).expect("an alarm of three frames");
+    let messages = run_messages(RUN);
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-episode");
+    let through_next = 2 * (s as usize + 2); // two messages a frame: frames 0..=s + 1
+    publisher.send_all(&messages[..through_next]);
+    wait_for_frames(&child, &setup.out(), RUN, s as usize + 1);
+    child.stop();
+    let reported = rows_by_frame(&setup.out(), RUN).0;
+    let last = *reported.keys().last().unwrap();
+    assert!(in_alarm(last) && in_alarm(last + 1), "stopped at frame {last}, in the middle of an alarm");
+
+    let child = watch(&setup.broker, &setup.out(), &setup.checkpoint(), "watch-episode");
+    publisher.send_all(&messages[through_next..]);
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
+    child.stop();
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline);
+    assert_eq!(repeats, 0);
+    let started = Instant::now();
+    while heard.lock().unwrap().len() < expected.len() && started.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let heard: Vec<(String, u64, Option<u64>)> = heard
+        .lock()
+        .unwrap()
+        .iter()
+        .map(|(_, payload)| {
+            let m: serde_json::Value = serde_json::from_slice(payload).unwrap();
+            (m["event"].as_str().unwrap().to_string(), m["frame"].as_u64().unwrap(), m["frames"].as_u64())
+        })
+        .collect();
+    assert_eq!(heard, expected, "each alarm's start and end once, its length counted across the restart");
+}
+
 #[test]
 fn the_broker_restarted_mid_run_loses_nothing() {
     let f = fixture();
