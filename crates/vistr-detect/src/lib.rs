@@ -60,7 +60,7 @@ pub use camera::{CameraSettings, CameraTemplate};
 pub use checkpoint::{STREAM_KIND, STREAM_VERSION};
 pub use cycle::CycleModel;
 pub use detector::{Detector, DetectorParts, ModelInfo, PhaseSource};
-pub use error::{AttackProblem, DetectError, FitDataError, Inconsistency, Result, SettingsError};
+pub use error::{DetectError, FitDataError, Inconsistency, Result, SettingsError};
 pub use estimator::{Estimator, EstimatorFit, EstimatorSettings, ResidualSource, StateEstimator, TrainingRun};
 pub use fingerprint::ModelFingerprint;
 pub use fit::{FitProgress, FitStage};

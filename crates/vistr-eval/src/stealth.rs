@@ -44,16 +44,20 @@
 //! the executed angles `a_t`, needs the robot's forward kinematics, which
 //! this crate does not have: pass a [`Kinematics`].
 
+mod error;
+
+pub use error::{AttackProblem, Result, StealthError};
+
 use faer::Mat;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vistr_data::{Angles, Mask};
 
 use vistr_detect::Detector;
+use vistr_detect::FitDataError;
 use vistr_detect::Residuals;
 use vistr_detect::StateEstimator;
 use vistr_detect::accumulate::Accumulator;
-use vistr_detect::{AttackProblem, DetectError, FitDataError, Result};
 use vistr_detect::{FrameInput, FrameReport};
 
 /// The robot's forward kinematics: the tool's position (metres) at joint
@@ -152,7 +156,7 @@ impl Recording {
         let id = id.into();
         let j = detector.joints();
         let frames = times.len();
-        let invalid = |problem: AttackProblem| DetectError::Attack { run: id.clone(), problem };
+        let invalid = |problem: AttackProblem| StealthError::Attack { run: id.clone(), problem };
         let fits = |a: &Angles| a.joints() == j && a.frames() == frames;
         if !fits(&reported) || truth.as_ref().is_some_and(|t| !fits(t)) {
             let values = |a: &Angles| a.as_slice().len();
@@ -379,7 +383,7 @@ impl Recording {
         if delta_deg.joints() != j || delta_deg.frames() != stretch.len() || stretch.end > self.len() {
             let problem =
                 AttackProblem::FalseDataLength { frames: delta_deg.frames(), joints: j, stretch: stretch.len() };
-            return Err(DetectError::Attack { run: self.id.clone(), problem });
+            return Err(StealthError::Attack { run: self.id.clone(), problem });
         }
         let mut stream = self.detector.stream();
         let mut evidence = Evidence::new(self);
@@ -398,7 +402,7 @@ impl Recording {
             let attacked = baseline_of(&self.push(&mut stream, t, &self.attacked(t, &delta)), false);
             if attacked.scored != b.scored {
                 let problem = AttackProblem::TestedDiffers { frame: t };
-                return Err(DetectError::Attack { run: self.id.clone(), problem });
+                return Err(StealthError::Attack { run: self.id.clone(), problem });
             }
             let g = evidence.step(t, attacked.scored.then_some(&attacked.innovation[..]));
             if attacked.scored {
@@ -660,7 +664,7 @@ impl Shape {
             }
             _ => {
                 let problem = AttackProblem::Shape { shape: format!("{self:?}"), joints: j };
-                return Err(DetectError::Attack { run: String::new(), problem });
+                return Err(StealthError::Attack { run: String::new(), problem });
             }
         };
         let mut out = vec![0.0; n * j];
@@ -994,7 +998,7 @@ impl<'a> Replay<'a> {
                     let attacked = baseline_of(&report, false);
                     if attacked.scored != base.scored {
                         let problem = AttackProblem::TestedDiffers { frame: t };
-                        return Err(DetectError::Attack { run: recording.id.clone(), problem });
+                        return Err(StealthError::Attack { run: recording.id.clone(), problem });
                     }
                     if base.scored {
                         for c in 0..j {
@@ -1139,12 +1143,12 @@ pub fn search(
 ) -> Result<Silent> {
     if stretch.is_empty() || stretch.end > recording.len() {
         let problem = AttackProblem::StretchOutside { start: stretch.start, end: stretch.end, frames: recording.len() };
-        return Err(DetectError::Attack { run: recording.id.clone(), problem });
+        return Err(StealthError::Attack { run: recording.id.clone(), problem });
     }
     if stretch.end > recording.exact {
         let departure = recording.departure.clone().unwrap_or_default();
         let problem = AttackProblem::StretchPastExact { start: stretch.start, end: stretch.end, departure };
-        return Err(DetectError::Attack { run: recording.id.clone(), problem });
+        return Err(StealthError::Attack { run: recording.id.clone(), problem });
     }
     let j = recording.joints;
     let unit = shape.unit(recording, stretch)?;
@@ -1231,7 +1235,7 @@ pub fn search_all(
     let jobs: Vec<(&Stretch, &Shape)> = stretches.iter().flat_map(|s| shapes.iter().map(move |h| (s, h))).collect();
     jobs.par_iter()
         .map(|(stretch, shape)| {
-            let recording = recordings.get(stretch.recording).ok_or_else(|| DetectError::Attack {
+            let recording = recordings.get(stretch.recording).ok_or_else(|| StealthError::Attack {
                 run: String::new(),
                 problem: AttackProblem::NoSuchRecording { index: stretch.recording, recordings: recordings.len() },
             })?;

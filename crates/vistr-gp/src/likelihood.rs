@@ -178,7 +178,7 @@ pub fn profiled_log_likelihood_with(
     let t = data.frames();
     let j = data.joints;
     let n = data.replications;
-    let par = faer::get_global_parallelism();
+    let par = if t >= PARALLEL_FRAMES { faer::get_global_parallelism() } else { Par::Seq };
     let kernel = Kernel::new(family, params.length_scale, 1.0);
 
     // K' and ∂K'/∂log ℓ are symmetric Toeplitz on a regular grid. Kernel
@@ -266,6 +266,12 @@ pub fn profiled_log_likelihood_with(
 
 /// Correlations below this are dropped from `K'` (signal variance one).
 const NEGLIGIBLE_CORRELATION: f64 = 1e-30;
+
+/// From this many frames the likelihood's `T x T` products run on faer's threads. Below,
+/// waking the threads costs about what they save, and it makes the time swing from run to
+/// run: on 2 cores, 0.64-1.26 ms at T = 300 against a steady 0.77 ms on one thread, and
+/// 2.4-3.8 ms against 2.9 ms at T = 634; at T = 1500, 15-18 ms against 19-20 ms.
+const PARALLEL_FRAMES: usize = 1000;
 
 /// A covariance estimate must be positive definite as it stands.
 pub(crate) const NO_JITTER: JitterPolicy = JitterPolicy { initial_relative: 1e-12, growth: 10.0, max_attempts: 0 };

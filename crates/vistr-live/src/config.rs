@@ -18,6 +18,13 @@
 //! model = "models/weld-1.vmodel"
 //! feed = "mqtt://127.0.0.1:1883"   # topics vistr/weld-1/...; mqtt://HOST:PORT/PREFIX for another prefix
 //! checkpoint = "state/weld-1.ckpt" # its journal is the folder state/weld-1.ckpt.journal
+//!
+//! [mqtt]                           # optional: how the watch and its broker trust each other
+//! ca_file = "certs/plant-ca.pem"   # mqtts:// feeds: the CA of the broker's certificate (default: the system's)
+//! client_cert = "certs/vistr.pem"  # optional, with client_key: for brokers that require a client certificate
+//! client_key = "certs/vistr.key"
+//! username = "vistr"
+//! password_file = "secrets/mqtt"   # its first line is the password
 //! ```
 //!
 //! Relative paths are relative to the file's folder. Unknown keys are refused, so a
@@ -35,27 +42,32 @@ use crate::pairing::PairingSettings;
 pub enum FeedSpec {
     /// `dir:RUN_DIR`: a run folder a tracker writes, frame by frame.
     Dir(PathBuf),
-    /// `mqtt://HOST:PORT[/PREFIX]`: the cell's topics on a broker ([`crate::protocol`]).
+    /// `mqtt://HOST:PORT[/PREFIX]` (or `mqtts://`, over TLS): the cell's topics on a broker
+    /// ([`crate::protocol`]).
     Mqtt(BrokerSpec),
 }
 
 /// A broker and the prefix of vistr's topics on it.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct BrokerSpec {
-    /// Its host name or address.
+    /// Its host name or address (the name its TLS certificate must carry, over TLS).
     pub host: String,
-    /// Its port (1883 when not given).
+    /// Its port (1883 when not given; 8883 over TLS).
     pub port: u16,
     /// The topics' first levels (`vistr` when not given).
     pub prefix: String,
+    /// Whether the connection is over TLS (`mqtts://`).
+    pub tls: bool,
 }
 
 impl BrokerSpec {
-    /// Parses what follows `mqtt://`: `HOST[:PORT][/PREFIX]`.
+    /// Parses what follows `mqtt://` (`tls` false) or `mqtts://` (`tls` true):
+    /// `HOST[:PORT][/PREFIX]`.
     ///
     /// # Errors
     /// An empty host, a port that is not a number, or a prefix with wildcards.
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str, tls: bool) -> Result<Self, String> {
+        let scheme = if tls { "mqtts" } else { "mqtt" };
         let (address, prefix) = match text.split_once('/') {
             Some((address, prefix)) => (address, prefix.trim_end_matches('/')),
             None => (text, crate::protocol::DEFAULT_PREFIX),
@@ -63,40 +75,109 @@ impl BrokerSpec {
         let (host, port) = match address.rsplit_once(':') {
             Some((host, port)) => (
                 host,
-                port.parse::<u16>().map_err(|_| format!("mqtt://{text}: the port `{port}` is not a port number"))?,
+                port.parse::<u16>()
+                    .map_err(|_| format!("{scheme}://{text}: the port `{port}` is not a port number"))?,
             ),
-            None => (address, 1883),
+            None => (address, if tls { 8883 } else { 1883 }),
         };
         if host.is_empty() {
-            return Err(format!("mqtt://{text}: no host, as in mqtt://127.0.0.1:1883"));
+            return Err(format!("{scheme}://{text}: no host, as in {scheme}://127.0.0.1"));
         }
         if prefix.is_empty() || prefix.contains(['+', '#']) {
-            return Err(format!("mqtt://{text}: the topic prefix `{prefix}` must be non-empty, without + or #"));
+            return Err(format!("{scheme}://{text}: the topic prefix `{prefix}` must be non-empty, without + or #"));
         }
-        Ok(Self { host: host.to_string(), port, prefix: prefix.to_string() })
+        Ok(Self { host: host.to_string(), port, prefix: prefix.to_string(), tls })
     }
 }
 
 impl std::fmt::Display for BrokerSpec {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "mqtt://{}:{}/{}", self.host, self.port, self.prefix)
+        let scheme = if self.tls { "mqtts" } else { "mqtt" };
+        write!(f, "{scheme}://{}:{}/{}", self.host, self.port, self.prefix)
+    }
+}
+
+/// How a watch and its MQTT broker trust each other: TLS settings for `mqtts://` feeds, and
+/// a user name and password (docs/live.md, "Security").
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct MqttSecurity {
+    /// The CA certificates (PEM) the broker's certificate must chain to; `None` for the
+    /// system's trusted roots.
+    pub ca_file: Option<PathBuf>,
+    /// The watch's own certificate chain (PEM), for a broker that requires one; with
+    /// `client_key`.
+    pub client_cert: Option<PathBuf>,
+    /// The private key (PEM) of `client_cert`.
+    pub client_key: Option<PathBuf>,
+    /// The user name given to the broker.
+    pub username: Option<String>,
+    /// A file whose first line is the password (never on the command line, where other
+    /// users of the machine see it).
+    pub password_file: Option<PathBuf>,
+}
+
+impl MqttSecurity {
+    /// Checks that the settings go together and with the broker: a certificate with its
+    /// key, a password with a user name, and TLS settings only for a TLS broker.
+    ///
+    /// # Errors
+    /// The setting at fault, and why.
+    pub fn check(&self, broker: Option<&BrokerSpec>) -> Result<(), (&'static str, String)> {
+        if self.client_cert.is_some() != self.client_key.is_some() {
+            let missing = if self.client_cert.is_some() { "client_key" } else { "client_cert" };
+            return Err((missing, "a client certificate goes with its key: give both or neither".into()));
+        }
+        if self.password_file.is_some() && self.username.is_none() {
+            return Err(("username", "a password needs the user name it belongs to".into()));
+        }
+        let tls_setting = [("ca_file", &self.ca_file), ("client_cert", &self.client_cert)]
+            .into_iter()
+            .find_map(|(name, value)| value.as_ref().map(|_| name));
+        if let Some(name) = tls_setting {
+            match broker {
+                Some(broker) if !broker.tls => {
+                    return Err((name, format!("a TLS setting, and the broker {broker} is not TLS: use mqtts://")));
+                }
+                None => return Err((name, "a TLS setting, and no cell has an mqtts:// feed".into())),
+                Some(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The password: the first line of `password_file`, if there is one.
+    ///
+    /// # Errors
+    /// The file not being readable, or empty.
+    pub fn password(&self) -> Result<Option<String>, String> {
+        let Some(path) = &self.password_file else { return Ok(None) };
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot be read: {e}", path.display()))?;
+        match text.lines().next() {
+            Some(line) if !line.is_empty() => Ok(Some(line.to_string())),
+            _ => Err(format!("{}: its first line, the password, is empty", path.display())),
+        }
     }
 }
 
 impl FeedSpec {
     /// Parses `dir:PATH` (a relative path is taken relative to `base`) or
-    /// `mqtt://HOST[:PORT][/PREFIX]`.
+    /// `mqtt://HOST[:PORT][/PREFIX]` or `mqtts://...`.
     ///
     /// # Errors
     /// A feed of another kind, an empty path, or a bad broker address.
     pub fn parse(text: &str, base: &Path) -> Result<Self, String> {
         if let Some(broker) = text.strip_prefix("mqtt://") {
-            return BrokerSpec::parse(broker).map(Self::Mqtt);
+            return BrokerSpec::parse(broker, false).map(Self::Mqtt);
+        }
+        if let Some(broker) = text.strip_prefix("mqtts://") {
+            return BrokerSpec::parse(broker, true).map(Self::Mqtt);
         }
         match text.split_once(':') {
             Some(("dir", path)) if !path.is_empty() => Ok(Self::Dir(base.join(path))),
             Some(("dir", _)) => Err("`dir:` needs a folder, as in dir:/srv/tracker/run-0042".into()),
-            _ => Err(format!("`{text}` is not a feed this version reads; feeds are dir:RUN_DIR and mqtt://HOST:PORT")),
+            _ => Err(format!(
+                "`{text}` is not a feed this version reads; feeds are dir:RUN_DIR, mqtt://HOST:PORT and mqtts://HOST:PORT"
+            )),
         }
     }
 }
@@ -141,6 +222,8 @@ pub struct WatchConfig {
     pub client_id: String,
     /// The cells.
     pub cells: Vec<CellConfig>,
+    /// How the watch and its MQTT broker trust each other.
+    pub mqtt: MqttSecurity,
 }
 
 /// A config file that cannot be used.
@@ -174,6 +257,16 @@ pub enum ConfigError {
         /// Why.
         reason: String,
     },
+    /// A setting of the `[mqtt]` table cannot be used.
+    #[error("{path}: [mqtt] {field}: {reason}")]
+    Mqtt {
+        /// The file.
+        path: PathBuf,
+        /// The setting.
+        field: &'static str,
+        /// Why.
+        reason: String,
+    },
     /// There is no cell.
     #[error("{path}: no [[cell]]: give at least one cell to watch")]
     NoCell {
@@ -190,6 +283,23 @@ struct FileConfig {
     client_id: Option<String>,
     #[serde(rename = "cell")]
     cells: Vec<FileCell>,
+    #[serde(default)]
+    mqtt: Option<FileMqtt>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileMqtt {
+    #[serde(default)]
+    ca_file: Option<PathBuf>,
+    #[serde(default)]
+    client_cert: Option<PathBuf>,
+    #[serde(default)]
+    client_key: Option<PathBuf>,
+    #[serde(default)]
+    username: Option<String>,
+    #[serde(default)]
+    password_file: Option<PathBuf>,
 }
 
 #[derive(Deserialize)]
@@ -267,10 +377,21 @@ impl WatchConfig {
                 max_skew_s,
             });
         }
+        let mqtt = file.mqtt.map_or_else(MqttSecurity::default, |m| {
+            let at = |p: Option<PathBuf>| p.map(|p| base.join(p));
+            MqttSecurity {
+                ca_file: at(m.ca_file),
+                client_cert: at(m.client_cert),
+                client_key: at(m.client_key),
+                username: m.username,
+                password_file: at(m.password_file),
+            }
+        });
         let config = Self {
             out: if file.out == Path::new("-") { file.out } else { base.join(file.out) },
             client_id: file.client_id.unwrap_or_else(|| DEFAULT_CLIENT_ID.to_string()),
             cells,
+            mqtt,
         };
         config.check().map_err(|(cell, field, reason)| ConfigError::Field {
             path: path.to_path_buf(),
@@ -278,7 +399,21 @@ impl WatchConfig {
             field,
             reason,
         })?;
+        config.mqtt.check(config.broker()).map_err(|(field, reason)| ConfigError::Mqtt {
+            path: path.to_path_buf(),
+            field,
+            reason,
+        })?;
         Ok(config)
+    }
+
+    /// The broker of the MQTT cells, if any (the first's: [`Self::check`] refuses others).
+    #[must_use]
+    pub fn broker(&self) -> Option<&BrokerSpec> {
+        self.cells.iter().find_map(|c| match &c.feed {
+            FeedSpec::Mqtt(spec) => Some(spec),
+            FeedSpec::Dir(_) => None,
+        })
     }
 
     /// Checks what concerns several cells: ids and checkpoint files are each one cell's,
@@ -359,15 +494,71 @@ max_skew_s = 0.01
     fn broker_feeds_name_host_port_and_prefix() {
         let parse = |t: &str| FeedSpec::parse(t, Path::new("/base"));
         let spec = |host: &str, port, prefix: &str| {
-            Ok(FeedSpec::Mqtt(BrokerSpec { host: host.into(), port, prefix: prefix.into() }))
+            Ok(FeedSpec::Mqtt(BrokerSpec { host: host.into(), port, prefix: prefix.into(), tls: false }))
         };
+        let tls = |host: &str, port, prefix: &str| {
+            Ok(FeedSpec::Mqtt(BrokerSpec { host: host.into(), port, prefix: prefix.into(), tls: true }))
+        };
+        assert_eq!(parse("mqtts://broker"), tls("broker", 8883, "vistr"));
+        assert_eq!(parse("mqtts://broker:8884/plant").unwrap().to_string(), "mqtts://broker:8884/plant");
+        assert_eq!(parse("mqtts://10.0.0.2:1883"), tls("10.0.0.2", 1883, "vistr"));
         assert_eq!(parse("mqtt://127.0.0.1:1884"), spec("127.0.0.1", 1884, "vistr"));
         assert_eq!(parse("mqtt://broker"), spec("broker", 1883, "vistr"));
         assert_eq!(parse("mqtt://broker:1883/plant/vistr/"), spec("broker", 1883, "plant/vistr"));
         assert_eq!(parse("mqtt://broker:1883/plant/vistr").unwrap().to_string(), "mqtt://broker:1883/plant/vistr");
-        for bad in ["mqtt://", "mqtt://:1883", "mqtt://h:x", "mqtt://h:1883/a/+"] {
+        for bad in ["mqtt://", "mqtt://:1883", "mqtt://h:x", "mqtt://h:1883/a/+", "mqtts://", "mqtts://h:x"] {
             assert!(parse(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn the_mqtt_table_gives_paths_relative_to_the_file_and_is_checked_against_the_broker() {
+        let dir = tempfile::tempdir().unwrap();
+        let tls_cells = TWO_CELLS.replace("dir:runs/a", "mqtts://broker").replace("dir:/srv/b", "mqtts://broker");
+        let table =
+            "\n[mqtt]\nca_file = \"certs/ca.pem\"\nusername = \"vistr\"\npassword_file = \"/run/secrets/mqtt\"\n";
+        let config = WatchConfig::load(&write(dir.path(), "tls.toml", &(tls_cells.clone() + table))).unwrap();
+        assert_eq!(
+            config.mqtt,
+            MqttSecurity {
+                ca_file: Some(dir.path().join("certs/ca.pem")),
+                client_cert: None,
+                client_key: None,
+                username: Some("vistr".into()),
+                password_file: Some(PathBuf::from("/run/secrets/mqtt")),
+            }
+        );
+        assert_eq!(
+            WatchConfig::load(&write(dir.path(), "none.toml", &tls_cells)).unwrap().mqtt,
+            MqttSecurity::default()
+        );
+        let refused = |name: &str, text: &str| WatchConfig::load(&write(dir.path(), name, text)).unwrap_err();
+        let plain = refused("plain.toml", &(TWO_CELLS.replace("dir:runs/a", "mqtt://broker") + table));
+        assert!(matches!(&plain, ConfigError::Mqtt { field: "ca_file", .. }), "{plain}");
+        assert!(plain.to_string().contains("plain.toml") && plain.to_string().contains("mqtts://"), "{plain}");
+        let no_broker = refused("nobroker.toml", &(TWO_CELLS.to_string() + table));
+        assert!(matches!(&no_broker, ConfigError::Mqtt { field: "ca_file", .. }), "{no_broker}");
+        let half = refused("half.toml", &(tls_cells.clone() + "\n[mqtt]\nclient_cert = \"me.pem\"\n"));
+        assert!(matches!(&half, ConfigError::Mqtt { field: "client_key", .. }), "{half}");
+        let nameless = refused("nameless.toml", &(tls_cells.clone() + "\n[mqtt]\npassword_file = \"p\"\n"));
+        assert!(matches!(&nameless, ConfigError::Mqtt { field: "username", .. }), "{nameless}");
+        let typo = refused("typo2.toml", &(tls_cells + "\n[mqtt]\npassword = \"in the clear\"\n"));
+        assert!(matches!(&typo, ConfigError::Syntax { .. }) && typo.to_string().contains("password"), "{typo}");
+    }
+
+    #[test]
+    fn a_password_is_the_first_line_of_its_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let with = |text: &str| MqttSecurity {
+            username: Some("u".into()),
+            password_file: Some(write(dir.path(), "p", text)),
+            ..MqttSecurity::default()
+        };
+        assert_eq!(with("s3cret word\nignored\n").password(), Ok(Some("s3cret word".into())));
+        assert!(with("\n").password().unwrap_err().contains("empty"));
+        let absent = MqttSecurity { password_file: Some(dir.path().join("absent")), ..MqttSecurity::default() };
+        assert!(absent.password().unwrap_err().contains("absent"));
+        assert_eq!(MqttSecurity::default().password(), Ok(None));
     }
 
     #[test]

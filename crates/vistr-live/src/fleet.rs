@@ -17,7 +17,9 @@
 //! partitions are revoked or the worker stops, each cell with new messages has its state
 //! (stream checkpoint, arrivals, counts, and the offset of its next message) produced to
 //! the state topic; once those are acknowledged, the partition's offset is committed (a
-//! commit refused during a rebalance only makes the next owner read more again). A
+//! commit refused during a rebalance only makes the next owner read more again). The
+//! periodic round does not wait for the acknowledgements: it commits once they have come,
+//! while the cells go on (a revocation and the stop do wait). A
 //! worker given a partition reads the state topic for its cells and resumes them; a cell
 //! skips the messages before its own saved offset. A worker that dies without revoking
 //! loses nothing: its successor resumes from the last checkpoint and the committed offset,
@@ -31,7 +33,7 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use rdkafka::ClientContext;
@@ -39,7 +41,9 @@ use rdkafka::config::ClientConfig;
 use rdkafka::consumer::{BaseConsumer, CommitMode, Consumer, ConsumerContext, Rebalance};
 use rdkafka::error::KafkaError;
 use rdkafka::message::{Headers, Message};
-use rdkafka::producer::{BaseRecord, DefaultProducerContext, Producer, ThreadedProducer};
+use rdkafka::producer::{
+    BaseRecord, DefaultProducerContext, DeliveryResult, Producer, ProducerContext, ThreadedProducer,
+};
 use rdkafka::topic_partition_list::{Offset, TopicPartitionList};
 use serde::{Deserialize, Serialize};
 use vistr_data::{AngleUnit, model_file};
@@ -238,7 +242,9 @@ struct Core {
     /// The outputs' producer.
     producer: ThreadedProducer<DefaultProducerContext>,
     /// The states' own producer: a checkpoint waits for its states, not for the outputs.
-    state_producer: ThreadedProducer<DefaultProducerContext>,
+    state_producer: ThreadedProducer<StateDeliveries>,
+    /// The periodic round whose states are not all acknowledged yet.
+    pending: Option<PendingRound>,
     /// Per partition, the offset last committed.
     committed: BTreeMap<i32, i64>,
     models: HashMap<String, Option<Arc<Detector>>>,
@@ -257,6 +263,33 @@ struct Core {
 
 struct FleetContext {
     core: Mutex<Core>,
+}
+
+/// The state producer's delivery reports: the cells whose states did not reach the brokers.
+#[derive(Default)]
+struct StateDeliveries {
+    failed: Mutex<Vec<String>>,
+}
+
+impl ClientContext for StateDeliveries {}
+
+impl ProducerContext for StateDeliveries {
+    type DeliveryOpaque = ();
+
+    fn delivery(&self, result: &DeliveryResult<'_>, (): ()) {
+        if let Err((_, message)) = result {
+            let cell = message.key().map(|k| String::from_utf8_lossy(k).into_owned()).unwrap_or_default();
+            self.failed.lock().unwrap_or_else(PoisonError::into_inner).push(cell);
+        }
+    }
+}
+
+/// A checkpoint round whose states are produced, and not yet all acknowledged.
+struct PendingRound {
+    /// The cells whose states it carries.
+    cells: Vec<String>,
+    /// The offsets to commit once they are acknowledged: (partition, offset).
+    offsets: Vec<(i32, i64)>,
 }
 
 impl ClientContext for FleetContext {}
@@ -302,21 +335,24 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
         move |source| FleetError::Kafka { brokers, what, source: Box::new(source) }
     };
     let topics = FleetTopics::new(&settings.prefix);
-    let producer = || -> Result<ThreadedProducer<DefaultProducerContext>, FleetError> {
-        ClientConfig::new()
+    let config = || {
+        let mut config = ClientConfig::new();
+        config
             .set("bootstrap.servers", &settings.brokers)
             .set("linger.ms", "1")
             .set("message.max.bytes", "67108864")
-            .set("enable.idempotence", "true")
-            .create()
-            .map_err(kafka("creating a producer"))
+            .set("enable.idempotence", "true");
+        config
     };
     let now = Instant::now();
     let core = Core {
         settings: settings.clone(),
         topics: topics.clone(),
-        producer: producer()?,
-        state_producer: producer()?,
+        producer: config().create().map_err(kafka("creating a producer"))?,
+        state_producer: config()
+            .create_with_context(StateDeliveries::default())
+            .map_err(kafka("creating the state producer"))?,
+        pending: None,
         models: HashMap::new(),
         cells: HashMap::new(),
         saved: HashMap::new(),
@@ -366,7 +402,8 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
             Some(Err(e)) => (core.log)(&format!("Kafka: {e}")),
             None => {}
         }
-        if core.last_checkpoint.elapsed() >= core.settings.checkpoint_every {
+        core.settle(&consumer)?;
+        if core.last_checkpoint.elapsed() >= core.settings.checkpoint_every && core.pending.is_none() {
             let partitions: Vec<i32> = core.assigned.iter().copied().collect();
             core.checkpoint(&consumer, &partitions, CommitMode::Async)?;
         }
@@ -396,9 +433,9 @@ impl Core {
 
     /// Produces `payload` on `topic` keyed by `cell`, waiting up to a second for room in a
     /// full queue; `false` (and said) when it could not.
-    fn send(
+    fn send<C: ProducerContext<DeliveryOpaque = ()>>(
         &self,
-        producer: &ThreadedProducer<DefaultProducerContext>,
+        producer: &ThreadedProducer<C>,
         topic: &str,
         cell: &str,
         payload: &[u8],
@@ -582,10 +619,13 @@ impl Core {
     }
 
     /// Checkpoints the cells of `partitions` that took messages since their last
-    /// checkpoint, waits for the state topic to have them, then commits those partitions.
-    /// The periodic rounds commit asynchronously (the states are written already; the
-    /// commit only saves re-reading), a revocation and the stop synchronously (so that the
-    /// next owner re-reports nothing).
+    /// checkpoint, then commits those partitions once the state topic has the states.
+    ///
+    /// The periodic rounds (`CommitMode::Async`) do not wait: the round is left pending and
+    /// [`Self::settle`] commits it asynchronously once every state is acknowledged (the
+    /// commit only saves re-reading). A revocation and the stop (`CommitMode::Sync`) settle
+    /// the round in flight, then wait for their own states and commit synchronously, so that
+    /// the next owner re-reports nothing.
     fn checkpoint(
         &mut self,
         consumer: &BaseConsumer<FleetContext>,
@@ -593,6 +633,13 @@ impl Core {
         mode: CommitMode,
     ) -> Result<(), FleetError> {
         self.last_checkpoint = Instant::now();
+        let waits = matches!(mode, CommitMode::Sync);
+        if waits {
+            if let Err(e) = self.state_producer.flush(KAFKA_WAIT) {
+                (self.log)(&format!("the last round's cell states not acknowledged ({e})"));
+            }
+            self.settle(consumer)?;
+        }
         let mut records = Vec::new();
         for (id, cell) in self.cells.iter().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
             let stream = cell
@@ -612,33 +659,76 @@ impl Core {
                 model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
             records.push((id.clone(), bytes));
         }
-        let sent = records.iter().all(|(id, bytes)| self.send(&self.state_producer, &self.topics.state, id, bytes));
-        // Brokers away: the states are kept (the cells stay dirty) and written at the next
-        // round; the offsets are not committed past them meanwhile.
-        let written = if sent {
-            self.state_producer.flush(KAFKA_WAIT).map_err(|e| e.to_string())
-        } else {
-            Err("a state could not be produced".to_string())
-        };
-        if let Err(why) = written {
-            let every = self.settings.checkpoint_every;
-            (self.log)(&format!("cell states not written ({why}): kept, and tried again in {every:?}"));
+        let every = self.settings.checkpoint_every;
+        if !records.iter().all(|(id, bytes)| self.send(&self.state_producer, &self.topics.state, id, bytes)) {
+            // Brokers away: the states are kept (the cells stay dirty) and written at the
+            // next round; the offsets are not committed past them meanwhile.
+            (self.log)(&format!("cell states not produced: kept, and tried again in {every:?}"));
             return Ok(());
         }
-        for (id, _) in &records {
+        let cells: Vec<String> = records.into_iter().map(|(id, _)| id).collect();
+        for id in &cells {
             if let Some(cell) = self.cells.get_mut(id) {
                 cell.dirty = false;
             }
         }
-        self.counts.checkpoints += records.len() as u64;
+        let offsets = partitions.iter().filter_map(|p| self.taken.get(p).map(|&offset| (*p, offset))).collect();
+        self.pending = Some(PendingRound { cells, offsets });
+        if waits {
+            if let Err(e) = self.state_producer.flush(KAFKA_WAIT) {
+                (self.log)(&format!("cell states not acknowledged ({e}): they will be written again"));
+            }
+            self.settle_as(consumer, CommitMode::Sync)?;
+        }
+        Ok(())
+    }
+
+    /// Settles the round in flight once every state it produced is acknowledged (or has
+    /// failed): commits its offsets asynchronously, or, if a state failed, marks its cell
+    /// for the next round and commits nothing.
+    fn settle(&mut self, consumer: &BaseConsumer<FleetContext>) -> Result<(), FleetError> {
+        self.settle_as(consumer, CommitMode::Async)
+    }
+
+    fn settle_as(&mut self, consumer: &BaseConsumer<FleetContext>, mode: CommitMode) -> Result<(), FleetError> {
+        if self.pending.is_none() || self.state_producer.in_flight_count() > 0 {
+            return Ok(());
+        }
+        let round = self.pending.take().expect("a round in flight");
+        let failed =
+            std::mem::take(&mut *self.state_producer.context().failed.lock().unwrap_or_else(PoisonError::into_inner));
+        if !failed.is_empty() {
+            for id in &failed {
+                if let Some(cell) = self.cells.get_mut(id) {
+                    cell.dirty = true;
+                }
+            }
+            let every = self.settings.checkpoint_every;
+            (self.log)(&format!(
+                "{} of {} cell states not written (the first: {}): kept, and tried again in {every:?}",
+                failed.len(),
+                round.cells.len(),
+                failed[0]
+            ));
+            return Ok(());
+        }
+        self.counts.checkpoints += round.cells.len() as u64;
+        self.commit(consumer, &round.offsets, mode)
+    }
+
+    /// Commits `offsets` (partition, offset) that are not committed yet.
+    fn commit(
+        &mut self,
+        consumer: &BaseConsumer<FleetContext>,
+        offsets: &[(i32, i64)],
+        mode: CommitMode,
+    ) -> Result<(), FleetError> {
         let mut list = TopicPartitionList::new();
-        for p in partitions {
-            if let Some(&offset) = self.taken.get(p)
-                && self.committed.get(p) != Some(&offset)
-            {
-                list.add_partition_offset(&self.topics.input, *p, Offset::Offset(offset))
+        for &(p, offset) in offsets {
+            if self.assigned.contains(&p) && self.committed.get(&p) != Some(&offset) {
+                list.add_partition_offset(&self.topics.input, p, Offset::Offset(offset))
                     .map_err(|e| self.kafka_error("listing offsets", e))?;
-                self.committed.insert(*p, offset);
+                self.committed.insert(p, offset);
             }
         }
         // The committed offset only says where the next owner starts reading: each cell's

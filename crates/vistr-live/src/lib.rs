@@ -8,6 +8,7 @@
 //! | a cell's feed from a broker: its journal replayed, then the link's messages | [`broker_feed`] |
 //! | every message received, kept until a checkpoint covers it | [`journal`] |
 //! | the link to an MQTT broker (feature `mqtt`) | `mqtt` |
+//! | its user name and password, and TLS for `mqtts://` (feature `mqtt`) | `mqtt_tls` |
 //! | reports, alarms, status and refusals, as JSON for the plant | [`outputs`] |
 //! | one cell: stream, feed, report rows, checkpoints | [`cell`] |
 //! | what `vistr watch` runs: cells, models, feeds, checkpoints | [`config`] |
@@ -29,6 +30,8 @@ pub mod follow;
 pub mod journal;
 #[cfg(feature = "mqtt")]
 pub mod mqtt;
+#[cfg(feature = "mqtt")]
+pub mod mqtt_tls;
 pub mod outputs;
 pub mod pairing;
 pub mod protocol;
@@ -36,7 +39,7 @@ pub mod report;
 pub mod watch;
 
 pub use cell::{CELL_KIND, CELL_VERSION, Cell, CellCounts, CellError};
-pub use config::{BrokerSpec, CellConfig, ConfigError, FeedSpec, WatchConfig};
+pub use config::{BrokerSpec, CellConfig, ConfigError, FeedSpec, MqttSecurity, WatchConfig};
 pub use follow::{DirCell, DirFeed, END_FILE, Event, FollowError, FollowSettings, MaskProblem, Position, RefusedLine};
 pub use pairing::{Paired, Pairer, PairingError, PairingSettings, ReadingOutcome, ReadingRefusal};
 pub use report::{ReportColumns, ReportWriter, RowOrigin};

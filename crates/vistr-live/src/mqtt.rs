@@ -22,12 +22,14 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use rumqttc::{
-    Client, Connection, ConnectionError, Event, MqttOptions, Packet, QoS, RecvTimeoutError, SubscribeFilter,
+    Client, ConnectReturnCode, Connection, ConnectionError, Event, MqttOptions, Packet, QoS, RecvTimeoutError,
+    SubscribeFilter,
 };
 
 use crate::broker_feed::{BrokerLink, Inbound};
-use crate::config::BrokerSpec;
+use crate::config::{BrokerSpec, MqttSecurity};
 use crate::journal::{JournalPos, JournalWriter};
+use crate::mqtt_tls::Credentials;
 use crate::outputs::{Publish, RefusedMessage, to_json};
 use crate::protocol::{WATCH_LEVEL, parse_input_topic, topic};
 
@@ -41,6 +43,14 @@ const REQUEST_QUEUE: usize = 100_000;
 /// Why the link cannot start.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
+    /// Its TLS or password settings cannot be used.
+    #[error("{broker}: {reason}")]
+    Security {
+        /// The broker.
+        broker: String,
+        /// Why (naming the file at fault).
+        reason: String,
+    },
     /// The broker did not accept a connection.
     #[error("{broker}: cannot connect: {reason}")]
     Unreachable {
@@ -112,8 +122,9 @@ impl Publish for Publisher {
     }
 }
 
-fn options(client_id: &str, broker: &BrokerSpec, persistent: bool) -> MqttOptions {
+fn options(client_id: &str, broker: &BrokerSpec, credentials: &Credentials, persistent: bool) -> MqttOptions {
     let mut options = MqttOptions::new(client_id, broker.host.clone(), broker.port);
+    credentials.apply(&mut options);
     options
         .set_keep_alive(Duration::from_secs(5))
         .set_clean_session(!persistent)
@@ -124,8 +135,8 @@ fn options(client_id: &str, broker: &BrokerSpec, persistent: bool) -> MqttOption
     options
 }
 
-fn connect(client_id: &str, broker: &BrokerSpec, persistent: bool) -> (Client, Connection) {
-    let (client, mut connection) = Client::new(options(client_id, broker, persistent), REQUEST_QUEUE);
+fn connect(client_id: &str, broker: &BrokerSpec, credentials: &Credentials, persistent: bool) -> (Client, Connection) {
+    let (client, mut connection) = Client::new(options(client_id, broker, credentials, persistent), REQUEST_QUEUE);
     let mut network = connection.eventloop.network_options();
     network.set_tcp_nodelay(true);
     network.set_connection_timeout(CONNECT_WAIT.as_secs());
@@ -145,25 +156,43 @@ fn await_connack(connection: &mut Connection, broker: &BrokerSpec, mut on: impl 
         match connection.recv_timeout(left) {
             Ok(Ok(Event::Incoming(Packet::ConnAck(_)))) => return Ok(()),
             Ok(Ok(event)) => on(event),
-            Ok(Err(e)) => return Err(unreachable(e.to_string())),
+            Ok(Err(e)) => return Err(unreachable(format!("{e}{}", hint(&e)))),
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => return Err(unreachable("the client closed".into())),
         }
     }
 }
 
+/// What to check when the broker refuses the watch.
+fn hint(error: &ConnectionError) -> &'static str {
+    match error {
+        ConnectionError::ConnectionRefused(
+            ConnectReturnCode::NotAuthorized | ConnectReturnCode::BadUserNamePassword,
+        ) => " (the broker refused the user name or password: username, password_file)",
+        ConnectionError::Tls(_) => {
+            " (is the broker's certificate signed by the CA given (ca_file, --mqtt-ca), and for this host name?)"
+        }
+        _ => "",
+    }
+}
+
 impl Link {
-    /// Connects to `broker` (refusing one that does not answer), opens each cell's journal
-    /// and starts routing. `log` hears of the link's troubles.
+    /// Connects to `broker` (refusing one that does not answer or refuses the watch) with
+    /// `security`'s credentials and TLS settings, opens each cell's journal and starts
+    /// routing. `log` hears of the link's troubles.
     ///
     /// # Errors
-    /// An unreachable broker, or a journal that cannot be opened.
+    /// Unusable security settings, an unreachable or refusing broker, or a journal that
+    /// cannot be opened.
     pub fn start(
         broker: &BrokerSpec,
+        security: &MqttSecurity,
         client_id: &str,
         cells: &[LinkCell],
         log: LinkLog,
     ) -> Result<(Self, HashMap<String, BrokerLink>), LinkError> {
+        let credentials = Credentials::new(broker, security)
+            .map_err(|reason| LinkError::Security { broker: broker.to_string(), reason })?;
         let mut routes = HashMap::new();
         let mut links = HashMap::new();
         for cell in cells {
@@ -181,11 +210,11 @@ impl Link {
             let last = JournalPos { segment: journal.segment(), offset: 0 };
             routes.insert(cell.id.clone(), Route { journal, last, sender, queued });
         }
-        let (out_client, mut out_connection) = connect(&format!("{client_id}-out"), broker, false);
+        let (out_client, mut out_connection) = connect(&format!("{client_id}-out"), broker, &credentials, false);
         await_connack(&mut out_connection, broker, |_| {})?;
         let publisher =
             Arc::new(Publisher { client: out_client, prefix: broker.prefix.clone(), dropped: AtomicU64::new(0) });
-        let (in_client, mut in_connection) = connect(client_id, broker, true);
+        let (in_client, mut in_connection) = connect(client_id, broker, &credentials, true);
         let mut router = Router {
             client: in_client,
             prefix: broker.prefix.clone(),

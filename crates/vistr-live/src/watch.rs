@@ -160,7 +160,7 @@ fn connect(
             .iter()
             .map(|c| crate::mqtt::LinkCell { id: c.id.clone(), journal: crate::cell::journal_dir(&c.checkpoint) })
             .collect();
-        let (link, links) = crate::mqtt::Link::start(broker, &config.client_id, &cells, Arc::clone(log))?;
+        let (link, links) = crate::mqtt::Link::start(broker, &config.mqtt, &config.client_id, &cells, Arc::clone(log))?;
         let publisher = link.publisher();
         let attachments = links
             .into_iter()

@@ -48,7 +48,7 @@ enum Command {
 #[derive(Args)]
 struct WatchArgs {
     /// Many cells from a config file (TOML, or JSON when it ends in .json; docs/live.md).
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew", "client_id"])]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["model", "feed", "checkpoint", "out", "cell", "angle_unit", "max_skew", "client_id", "mqtt_ca", "mqtt_cert", "mqtt_key", "mqtt_username", "mqtt_password_file"])]
     config: Option<PathBuf>,
     /// One cell's model file (`vistr fit --out`).
     #[arg(long, value_name = "MODEL", required_unless_present_any = ["config", "models"])]
@@ -63,7 +63,8 @@ struct WatchArgs {
     #[arg(long, value_name = "SECONDS", default_value_t = 10.0, requires = "models")]
     session_timeout: f64,
     /// Its feed: `dir:RUN_DIR`, a run folder a tracker writes frame by frame, or
-    /// `mqtt://HOST:PORT[/PREFIX]`, the cell's topics on a broker (docs/live.md); or, with
+    /// `mqtt://HOST:PORT[/PREFIX]`, the cell's topics on a broker (`mqtts://` over TLS,
+    /// port 8883 by default; docs/live.md); or, with
     /// --models, `kafka://HOST:PORT[,HOST:PORT...][/PREFIX]`, a fleet worker (docs/fleet.md).
     #[arg(long, value_name = "FEED", required_unless_present = "config")]
     feed: Option<String>,
@@ -85,6 +86,23 @@ struct WatchArgs {
     /// The MQTT client id of the watch's persistent session (one watch per id).
     #[arg(long, value_name = "ID", default_value = vistr_live::config::DEFAULT_CLIENT_ID)]
     client_id: String,
+    /// mqtts:// feeds: the CA certificates (PEM) of the broker's certificate [default: the
+    /// system's trusted roots].
+    #[arg(long, value_name = "FILE.pem")]
+    mqtt_ca: Option<PathBuf>,
+    /// mqtts:// feeds: the watch's own certificate chain (PEM), for a broker that requires one.
+    #[arg(long, value_name = "FILE.pem", requires = "mqtt_key")]
+    mqtt_cert: Option<PathBuf>,
+    /// The private key (PEM) of --mqtt-cert.
+    #[arg(long, value_name = "FILE.pem", requires = "mqtt_cert")]
+    mqtt_key: Option<PathBuf>,
+    /// The user name given to the MQTT broker.
+    #[arg(long, value_name = "NAME")]
+    mqtt_username: Option<String>,
+    /// A file whose first line is the MQTT password (not given on the command line, where
+    /// the machine's other users would see it).
+    #[arg(long, value_name = "FILE", requires = "mqtt_username")]
+    mqtt_password_file: Option<PathBuf>,
     /// How long (dir: feeds) a mask that does not decode is retried once the next frame is
     /// complete, and a frame waits for its encoder row once the next mask decodes.
     #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]

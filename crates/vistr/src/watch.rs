@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use vistr_live::config::{check_skew, parse_angle_unit};
-use vistr_live::{CellConfig, FeedSpec, FollowSettings, WatchConfig};
+use vistr_live::{CellConfig, FeedSpec, FollowSettings, MqttSecurity, WatchConfig};
 
 use crate::WatchArgs;
 
@@ -65,7 +65,24 @@ fn one_cell(args: &WatchArgs) -> Result<WatchConfig> {
         max_skew_s,
     };
     vistr_live::protocol::check_cell_id(&cell.id).map_err(anyhow::Error::msg).context("--cell")?;
-    Ok(WatchConfig { out: out.clone(), client_id: args.client_id.clone(), cells: vec![cell] })
+    let mqtt = MqttSecurity {
+        ca_file: args.mqtt_ca.clone(),
+        client_cert: args.mqtt_cert.clone(),
+        client_key: args.mqtt_key.clone(),
+        username: args.mqtt_username.clone(),
+        password_file: args.mqtt_password_file.clone(),
+    };
+    let config = WatchConfig { out: out.clone(), client_id: args.client_id.clone(), cells: vec![cell], mqtt };
+    config.mqtt.check(config.broker()).map_err(|(field, reason)| {
+        let flag = match field {
+            "ca_file" => "--mqtt-ca",
+            "client_cert" => "--mqtt-cert",
+            "client_key" => "--mqtt-key",
+            _ => "--mqtt-username",
+        };
+        anyhow::anyhow!("{flag}: {reason}")
+    })?;
+    Ok(config)
 }
 
 /// A stop flag set by SIGINT and SIGTERM.

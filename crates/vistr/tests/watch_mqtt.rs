@@ -18,33 +18,90 @@ use common::{RUN, Running, fixture, frame_of, term, vistr};
 use rumqttc::{Client, Connection, Event, MqttOptions, Packet, QoS};
 use vistr_live::protocol::{encode_mask, encode_reading};
 
-/// A mosquitto of the test's own, persistent, on a free loopback port.
+/// A mosquitto of the test's own, persistent, on a free loopback port; with `secured`, a
+/// second listener that takes TLS connections with a password only.
 struct Broker {
     folder: tempfile::TempDir,
     port: u16,
+    secured: Option<Secured>,
     child: Option<Child>,
+}
+
+/// A broker's TLS listener: its port, its CA's certificate, and the one user it knows.
+struct Secured {
+    port: u16,
+    ca: PathBuf,
+    password_file: PathBuf,
+}
+
+/// The user of the secured listener, and the password in its password file.
+const USER: (&str, &str) = ("vistr", "s3cret password");
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
 /// The broker's binary: on PATH, or where Debian puts it.
 fn mosquitto() -> PathBuf {
-    for candidate in ["/usr/sbin/mosquitto", "/usr/bin/mosquitto", "/usr/local/sbin/mosquitto"] {
-        if Path::new(candidate).exists() {
-            return PathBuf::from(candidate);
+    mosquitto_tool("mosquitto")
+}
+
+/// A binary of Debian's mosquitto package (`mosquitto`, `mosquitto_passwd`): where Debian
+/// puts it, or on PATH.
+fn mosquitto_tool(name: &str) -> PathBuf {
+    for folder in ["/usr/sbin", "/usr/bin", "/usr/local/sbin", "/usr/local/bin"] {
+        let candidate = Path::new(folder).join(name);
+        if candidate.exists() {
+            return candidate;
         }
     }
-    let found = Command::new("sh").args(["-c", "command -v mosquitto"]).output().expect("sh runs");
+    let found = Command::new("sh").args(["-c", &format!("command -v {name}")]).output().expect("sh runs");
     let path = String::from_utf8(found.stdout).unwrap().trim().to_string();
-    assert!(
-        !path.is_empty(),
-        "mosquitto is not installed: `cargo xtask test` installs it (apt-get install -y mosquitto)"
-    );
+    assert!(!path.is_empty(), "{name} is not installed: `cargo xtask test` installs it (apt-get install -y mosquitto)");
     PathBuf::from(path)
 }
 
 impl Broker {
     fn start() -> Self {
-        let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        let mut broker = Self { folder: tempfile::tempdir().unwrap(), port, child: None };
+        let mut broker = Self { folder: tempfile::tempdir().unwrap(), port: free_port(), secured: None, child: None };
+        broker.restart();
+        broker
+    }
+
+    /// A broker with a TLS listener too: a CA and a server certificate for 127.0.0.1 made by
+    /// rcgen, and a password file made by mosquitto's own `mosquitto_passwd`.
+    fn start_secured() -> Self {
+        use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+        let folder = tempfile::tempdir().unwrap();
+        let write = |name: &str, text: String| {
+            let path = folder.path().join(name);
+            std::fs::write(&path, text).unwrap();
+            path
+        };
+        let ca_key = KeyPair::generate().unwrap();
+        let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
+        ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+        let ca_cert = ca_params.clone().self_signed(&ca_key).unwrap();
+        let server_key = KeyPair::generate().unwrap();
+        let issuer = Issuer::new(ca_params, ca_key);
+        let server = CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".to_string()])
+            .unwrap()
+            .signed_by(&server_key, &issuer)
+            .unwrap();
+        let ca = write("ca.pem", ca_cert.pem());
+        write("server.pem", server.pem());
+        write("server.key", server_key.serialize_pem());
+        let password_file = write("password", format!("{}\n", USER.1));
+        let made = Command::new(mosquitto_tool("mosquitto_passwd"))
+            .arg("-c")
+            .arg("-b")
+            .arg(folder.path().join("passwd"))
+            .args([USER.0, USER.1])
+            .status()
+            .expect("mosquitto_passwd runs");
+        assert!(made.success());
+        let secured = Secured { port: free_port(), ca, password_file };
+        let mut broker = Self { folder, port: free_port(), secured: Some(secured), child: None };
         broker.restart();
         broker
     }
@@ -52,12 +109,20 @@ impl Broker {
     /// (Re)starts it on its port, from its persistence file.
     fn restart(&mut self) {
         let conf = self.folder.path().join("mosquitto.conf");
-        let text = format!(
-            "listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\npersistence_location {dir}/\n\
-             max_queued_messages 0\nmax_inflight_messages 0\nset_tcp_nodelay true\nuser root\n",
+        let dir = self.folder.path().display();
+        let mut text = format!(
+            "per_listener_settings true\npersistence true\npersistence_location {dir}/\n\
+             max_queued_messages 0\nmax_inflight_messages 0\nset_tcp_nodelay true\nuser root\n\
+             listener {port} 127.0.0.1\nallow_anonymous true\n",
             port = self.port,
-            dir = self.folder.path().display()
         );
+        if let Some(secured) = &self.secured {
+            text += &format!(
+                "listener {port} 127.0.0.1\nallow_anonymous false\npassword_file {dir}/passwd\n\
+                 cafile {dir}/ca.pem\ncertfile {dir}/server.pem\nkeyfile {dir}/server.key\n",
+                port = secured.port,
+            );
+        }
         std::fs::write(&conf, text).unwrap();
         let child = Command::new(mosquitto())
             .arg("-c")
@@ -68,9 +133,11 @@ impl Broker {
             .expect("mosquitto starts");
         self.child = Some(child);
         let started = Instant::now();
-        while std::net::TcpStream::connect(("127.0.0.1", self.port)).is_err() {
-            assert!(started.elapsed() < Duration::from_secs(10), "mosquitto did not listen on {}", self.port);
-            std::thread::sleep(Duration::from_millis(20));
+        for port in std::iter::once(self.port).chain(self.secured.as_ref().map(|s| s.port)) {
+            while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+                assert!(started.elapsed() < Duration::from_secs(10), "mosquitto did not listen on {port}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
         }
     }
 
@@ -526,6 +593,79 @@ fn the_python_example_publisher_replays_a_run_that_vistr_reports_as_offline() {
     wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
     child.stop();
     assert_eq!(rows_by_frame(&setup.out(), RUN), (f.offline.clone(), 0));
+}
+
+/// `vistr watch` of RUN on `feed` (the broker's TLS listener by default) as the secured
+/// listener's user, with `extra` arguments.
+fn secured_watch(broker: &Broker, out: &Path, checkpoint: &Path, feed: Option<&str>, extra: &[&str]) -> Command {
+    let secured = broker.secured.as_ref().expect("a secured broker");
+    let mut command = Command::new(env!("CARGO_BIN_EXE_vistr"));
+    command
+        .args(["watch", "--model", fixture().model.to_str().unwrap(), "--cell", RUN, "--client-id", "watch-tls"])
+        .arg("--feed")
+        .arg(feed.map_or_else(|| format!("mqtts://127.0.0.1:{}", secured.port), String::from))
+        .arg("--out")
+        .arg(out)
+        .arg("--checkpoint")
+        .arg(checkpoint)
+        .args(["--mqtt-username", USER.0])
+        .args(extra);
+    command
+}
+
+#[test]
+fn over_tls_with_a_password_a_run_gives_the_rows_of_vistr_detect() {
+    let f = fixture();
+    let setup = Setup { folder: tempfile::tempdir().unwrap(), broker: Broker::start_secured() };
+    let secured = setup.broker.secured.as_ref().unwrap();
+    let (ca, password) = (secured.ca.to_str().unwrap(), secured.password_file.to_str().unwrap());
+    let child = subscribed(&mut secured_watch(
+        &setup.broker,
+        &setup.out(),
+        &setup.checkpoint(),
+        None,
+        &["--mqtt-ca", ca, "--mqtt-password-file", password],
+    ));
+    // The camera and the controller publish on the plain listener: one broker, both ways in.
+    let mut publisher = Publisher::new(&setup.broker, "camera");
+    publisher.send_all(&run_messages(RUN));
+    wait_for_frames(&child, &setup.out(), RUN, f.offline.len());
+    child.stop();
+    let (rows, repeats) = rows_by_frame(&setup.out(), RUN);
+    assert_eq!(rows, f.offline);
+    assert_eq!(repeats, 0);
+}
+
+#[test]
+fn over_tls_a_wrong_password_an_unknown_ca_or_a_missing_file_is_refused_at_start() {
+    let broker = Broker::start_secured();
+    let secured = broker.secured.as_ref().unwrap();
+    let folder = tempfile::tempdir().unwrap();
+    let (out, ckpt) = (folder.path().join("o.csv"), folder.path().join("c.ckpt"));
+    let wrong = folder.path().join("wrong");
+    std::fs::write(&wrong, "not the password\n").unwrap();
+    let (ca, password) = (secured.ca.to_str().unwrap(), secured.password_file.to_str().unwrap());
+    let refused_on = |feed: Option<&str>, extra: &[&str]| {
+        let output = secured_watch(&broker, &out, &ckpt, feed, extra).output().expect("vistr runs");
+        (output.status.code(), String::from_utf8(output.stderr).unwrap())
+    };
+    let refused = |extra: &[&str]| refused_on(None, extra);
+    let (code, stderr) = refused(&["--mqtt-ca", ca, "--mqtt-password-file", wrong.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("cannot connect") && stderr.contains("NotAuthorized"), "{stderr}");
+    // The system's roots do not know the test's CA.
+    let (code, stderr) = refused(&["--mqtt-password-file", password]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("cannot connect") && stderr.contains("UnknownIssuer"), "{stderr}");
+    let absent = folder.path().join("absent.pem");
+    let (code, stderr) = refused(&["--mqtt-ca", absent.to_str().unwrap(), "--mqtt-password-file", password]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("absent.pem"), "{stderr}");
+    // TLS settings for a plain broker are a mistake, not ignored.
+    let plain = format!("mqtt://127.0.0.1:{}", broker.port);
+    let (code, stderr) = refused_on(Some(&plain), &["--mqtt-ca", ca]);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("--mqtt-ca") && stderr.contains("mqtts://"), "{stderr}");
 }
 
 #[test]

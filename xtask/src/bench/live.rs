@@ -89,7 +89,7 @@ use rumqttc::{Client, Connection, Event, MqttOptions, Packet, Publish, QoS, Recv
 use vistr_data::{AngleUnit, CacheLocation, Dataset, OpenOptions, RunKind, Split};
 use vistr_detect::{DetectorSettings, ModelInfo, TrainingRun};
 use vistr_live::protocol::{encode_mask, encode_reading};
-use vistr_live::{BrokerSpec, CellConfig, CellOutcome, FeedSpec, FollowSettings, WatchConfig, WatchLog};
+use vistr_live::{BrokerSpec, CellConfig, CellOutcome, FeedSpec, FollowSettings, MqttSecurity, WatchConfig, WatchLog};
 
 use super::Figure;
 
@@ -485,7 +485,7 @@ impl Session {
         let folder = work.join(format!("cells-{cells}"));
         std::fs::create_dir_all(&folder).with_context(|| folder.display().to_string())?;
         let broker = Broker::start(mosquitto, &folder)?;
-        let spec = BrokerSpec { host: "127.0.0.1".into(), port: broker.port, prefix: "vistr".into() };
+        let spec = BrokerSpec { host: "127.0.0.1".into(), port: broker.port, prefix: "vistr".into(), tls: false };
         let ids: Vec<String> = (0..cells).map(|c| format!("cell-{c:03}")).collect();
         let config = WatchConfig {
             out: folder.join("reports.csv"),
@@ -501,6 +501,7 @@ impl Session {
                     max_skew_s: None,
                 })
                 .collect(),
+            mqtt: MqttSecurity::default(),
         };
         let listener = Listener::start(broker.port)?;
         let watch = Watch::start(config)?;
