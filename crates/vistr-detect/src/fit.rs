@@ -36,7 +36,7 @@ use crate::image_channel::ImageFitData;
 use crate::phase::PhaseTemplate;
 use crate::predictor::{ResidualPredictor, standardized};
 use crate::residuals::{ResidualFit, Residuals};
-use crate::settings::{CheckedDetectorSettings, DetectorSettings, ResidualSettings};
+use crate::settings::{CheckedDetectorSettings, DetectorSettings, ResidualSettings, ThresholdSettings};
 use crate::summary::{FitSummary, estimate_errors_deg};
 use crate::threshold::{Threshold, ThresholdRule};
 
@@ -180,10 +180,10 @@ impl CheckedDetectorSettings {
             Calibration { unified: &unified.replications, residuals: &residuals, folds: folds.as_deref() };
         let statistics = self.calibration_statistics(&calibration, extra_frames, progress)?;
         let alpha = self.channel_alpha();
-        let threshold = match self.threshold {
-            ThresholdRule::Bootstrap => {
+        let threshold = match &self.threshold {
+            ThresholdSettings::Bootstrap { bootstrap: refits, generator } => {
                 // The generator is fitted on the cycles the residual model was fitted on.
-                let generator = self.generator.fit(cycles)?;
+                let generator = generator.fit(cycles)?;
                 let deployed = model.predictor()?;
                 let refit = |simulated: &[Mat<f64>]| -> Result<Box<dyn CycleScorer>> {
                     // The MVGP keeps its kernel (and so its predictive weights);
@@ -206,14 +206,14 @@ impl CheckedDetectorSettings {
                 let (value, summary) = bootstrap::threshold(
                     &generator,
                     cycles.len(),
-                    &self.bootstrap,
+                    refits,
                     bootstrap::Target { accumulation: self.accumulation, alpha, floor },
                     &refit,
                     &draws,
                 )?;
                 Threshold::bootstrapped(alpha, j, &statistics, value, summary)?
             }
-            rule => Threshold::choose(rule, alpha, j, &statistics)?,
+            other => Threshold::choose(other.rule(), alpha, j, &statistics)?,
         };
         let image = match (self.residuals.image(), &phased, &folds) {
             (Some(settings), Some(aligned), Some(folds)) => {
@@ -228,8 +228,10 @@ impl CheckedDetectorSettings {
                     fold_phase_counts: &fold_phase_counts,
                 };
                 // The image channel keeps the leave-one-run-out quantile (docs/detector.md).
-                let rule =
-                    if self.threshold == ThresholdRule::Bootstrap { ThresholdRule::Calibrated } else { self.threshold };
+                let rule = match self.threshold.rule() {
+                    ThresholdRule::Bootstrap => ThresholdRule::Calibrated,
+                    rule => rule,
+                };
                 Some(settings.fit(&data, rule, alpha)?)
             }
             (Some(_), _, _) => unreachable!("the image channel comes with the phase-indexed model's phases"),

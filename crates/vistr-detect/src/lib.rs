@@ -69,7 +69,7 @@ pub use generator::{CycleGenerator, GeneratorSettings};
 pub use image_channel::{ImageChannel, ImageChannelSettings};
 pub use phase::{PhaseTemplate, PhaseTracker};
 pub use residuals::{ResidualFit, Residuals};
-pub use settings::{CheckedDetectorSettings, DetectorSettings, RECOMMENDED_TERMS, ResidualSettings};
+pub use settings::{CheckedDetectorSettings, DetectorSettings, RECOMMENDED_TERMS, ResidualSettings, ThresholdSettings};
 pub use store::{MODEL_KIND, MODEL_VERSION};
 pub use stream::DetectorStream;
 pub use summary::FitSummary;

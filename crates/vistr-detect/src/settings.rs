@@ -1,5 +1,6 @@
-//! How to fit a detector: the settings, the residual model's choice as one
-//! enum, and the check that refuses bad settings before any data is read.
+//! How to fit a detector: the settings, the residual model's and the threshold
+//! rule's choices as enums with the settings only each uses, and the check that
+//! refuses bad settings before any data is read.
 //!
 //! The shape is settings → [`DetectorSettings::check`] →
 //! [`CheckedDetectorSettings`] → `fit` (in [`crate::fit`]) → [`crate::Detector`].
@@ -33,12 +34,8 @@ pub struct DetectorSettings {
     /// The tested statistic: each frame's `g_t` (the paper's), or evidence
     /// accumulated over frames.
     pub accumulation: Accumulation,
-    /// The threshold rule.
-    pub threshold: ThresholdRule,
-    /// The bootstrap behind [`ThresholdRule::Bootstrap`].
-    pub bootstrap: BootstrapSettings,
-    /// The model of nominal residual cycles the bootstrap draws from.
-    pub generator: GeneratorSettings,
+    /// The threshold rule, with the bootstrap's settings when it is the bootstrap.
+    pub threshold: ThresholdSettings,
     /// The target false-alarm rate per frame (the paper's 0.005).
     pub alpha: f64,
     /// How runs of different lengths are brought onto one grid.
@@ -50,6 +47,52 @@ pub struct DetectorSettings {
     pub cleanup: MaskCleanup,
     /// The camera's health checks and re-registration (`None`: none).
     pub camera: Option<CameraSettings>,
+}
+
+/// How the threshold is chosen, with the settings only the bootstrap uses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ThresholdSettings {
+    /// The `χ²_J` quantile at `1 − α` (the paper's).
+    Chi2,
+    /// The empirical `1 − α` quantile of leave-one-run-out nominal statistics.
+    Calibrated,
+    /// The parametric bootstrap of the fit: at most `α` on new data with the bootstrap's
+    /// confidence ([`crate::bootstrap`]).
+    Bootstrap {
+        /// How many refits, at what confidence.
+        bootstrap: BootstrapSettings,
+        /// The model of nominal residual cycles it draws from.
+        generator: GeneratorSettings,
+    },
+}
+
+impl ThresholdSettings {
+    /// The bootstrap with its default settings: vistr's default rule.
+    #[must_use]
+    pub fn bootstrap() -> Self {
+        Self::Bootstrap { bootstrap: BootstrapSettings::default(), generator: GeneratorSettings::default() }
+    }
+
+    /// The rule, as the model file records it.
+    #[must_use]
+    pub fn rule(&self) -> ThresholdRule {
+        match self {
+            Self::Chi2 => ThresholdRule::Chi2,
+            Self::Calibrated => ThresholdRule::Calibrated,
+            Self::Bootstrap { .. } => ThresholdRule::Bootstrap,
+        }
+    }
+}
+
+impl From<ThresholdRule> for ThresholdSettings {
+    /// The rule with its default settings.
+    fn from(rule: ThresholdRule) -> Self {
+        match rule {
+            ThresholdRule::Chi2 => Self::Chi2,
+            ThresholdRule::Calibrated => Self::Calibrated,
+            ThresholdRule::Bootstrap => Self::bootstrap(),
+        }
+    }
 }
 
 /// The residual model to fit, with the settings only it uses.
@@ -149,9 +192,7 @@ impl DetectorSettings {
             residual_source: None,
             residuals: ResidualSettings::mvgp(),
             accumulation: Accumulation::PerFrame,
-            threshold: ThresholdRule::Bootstrap,
-            bootstrap: BootstrapSettings::default(),
-            generator: GeneratorSettings::default(),
+            threshold: ThresholdSettings::bootstrap(),
             alpha: 0.005,
             unify: UnifySettings::default(),
             plausible_pixels: (0.5, 1.5),
@@ -190,9 +231,9 @@ impl DetectorSettings {
                 }
             }
         }
-        if self.threshold == ThresholdRule::Bootstrap {
-            self.bootstrap.check()?;
-            self.generator.check()?;
+        if let ThresholdSettings::Bootstrap { bootstrap, generator } = &self.threshold {
+            bootstrap.check()?;
+            generator.check()?;
         }
         if let Some(camera) = &self.camera {
             camera.check()?;
@@ -269,8 +310,11 @@ mod tests {
     #[test]
     fn the_bootstrap_settings_are_checked_only_for_the_bootstrap_rule() {
         let bootstrap = BootstrapSettings { draws: 5, ..BootstrapSettings::default() };
-        let settings = DetectorSettings { bootstrap, ..DetectorSettings::default() };
+        let threshold = ThresholdSettings::Bootstrap { bootstrap, generator: GeneratorSettings::default() };
+        let settings = DetectorSettings { threshold, ..DetectorSettings::default() };
         assert!(matches!(settings.check(), Err(SettingsError::OutOfRange { name: "bootstrap.draws", value: 5.0, .. })));
-        assert!(DetectorSettings { threshold: ThresholdRule::Calibrated, ..settings }.check().is_ok());
+        assert!(DetectorSettings { threshold: ThresholdSettings::Calibrated, ..settings }.check().is_ok());
+        assert_eq!(ThresholdSettings::from(ThresholdRule::Bootstrap), ThresholdSettings::bootstrap());
+        assert_eq!(ThresholdSettings::bootstrap().rule(), ThresholdRule::Bootstrap);
     }
 }

@@ -33,7 +33,7 @@ fn fitted(settings: DetectorSettings) -> Detector {
             TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(JOINTS, reported) }
         })
         .collect();
-    let settings = DetectorSettings { alpha: 0.02, threshold: ThresholdRule::Calibrated, ..settings };
+    let settings = DetectorSettings { alpha: 0.02, threshold: ThresholdRule::Calibrated.into(), ..settings };
     settings.fit(common::synthetic_cell(48, 64), &runs, &|_, _, _| {}).expect("the detector fits")
 }
 

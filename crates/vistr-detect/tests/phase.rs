@@ -28,7 +28,7 @@ fn detector(residuals: ResidualSettings, accumulation: Accumulation) -> Detector
         residuals,
         accumulation,
         alpha: 0.02,
-        threshold: ThresholdRule::Calibrated,
+        threshold: ThresholdRule::Calibrated.into(),
         ..DetectorSettings::default()
     };
     settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")

@@ -35,7 +35,8 @@ fn detector_with(threshold: ThresholdRule, residuals: ResidualSettings) -> Detec
             TrainingRun { id: format!("nominal-{k}"), masks, reported: Angles::from_rows(JOINTS, reported) }
         })
         .collect();
-    let settings = DetectorSettings { alpha: 0.02, threshold, residuals, ..DetectorSettings::paper() };
+    let settings =
+        DetectorSettings { alpha: 0.02, threshold: threshold.into(), residuals, ..DetectorSettings::paper() };
     settings.fit(info(), &runs, &|_, _, _| {}).expect("the detector fits")
 }
 

@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use vistr_data::MaskCleanup;
 use vistr_detect::{
     Accumulation, BootstrapSettings, DetectorSettings, EstimatorSettings, ImageChannelSettings, RECOMMENDED_TERMS,
-    ResidualSettings, ResidualSource, ThresholdRule,
+    ResidualSettings, ResidualSource, ThresholdSettings,
 };
 
 /// The keywords every fit takes, as `vistr fit` names its flags.
@@ -200,9 +200,20 @@ pub fn fit_request(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResu
         }
     };
     let threshold = match threshold.as_str() {
-        "bootstrap" => ThresholdRule::Bootstrap,
-        "calibrated" => ThresholdRule::Calibrated,
-        "chi2" => ThresholdRule::Chi2,
+        "bootstrap" => {
+            let (bootstrap, generator) = match base.threshold {
+                ThresholdSettings::Bootstrap { bootstrap, generator } => (bootstrap, generator),
+                _ => Default::default(),
+            };
+            let bootstrap = BootstrapSettings {
+                confidence: confidence.unwrap_or(bootstrap.confidence),
+                draws: draws.unwrap_or(bootstrap.draws),
+                ..bootstrap
+            };
+            ThresholdSettings::Bootstrap { bootstrap, generator }
+        }
+        "calibrated" => ThresholdSettings::Calibrated,
+        "chi2" => ThresholdSettings::Chi2,
         other => {
             return Err(PyValueError::new_err(format!(
                 "threshold = {other:?}: expected \"bootstrap\", \"calibrated\" or \"chi2\""
@@ -217,11 +228,6 @@ pub fn fit_request(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResu
         },
         residuals,
         threshold,
-        bootstrap: BootstrapSettings {
-            confidence: confidence.unwrap_or(base.bootstrap.confidence),
-            draws: draws.unwrap_or(base.bootstrap.draws),
-            ..base.bootstrap
-        },
         alpha,
         accumulation: match (mewma, cusum, glr, per_frame) {
             (Some(lambda), _, _, _) => Accumulation::Mewma { lambda },

@@ -73,7 +73,7 @@ pub fn run(
         info.width,
         info.joint_count(),
         settings.residuals.name(),
-        settings.threshold.name(),
+        settings.threshold.rule().name(),
         settings.alpha,
         if settings.residuals.image().is_some() {
             " (alpha/2 each for the joint-space test and the image channel)"

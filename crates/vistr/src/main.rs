@@ -369,14 +369,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 residual_source,
                 residuals,
                 threshold: match args.threshold {
-                    ThresholdArg::Bootstrap => vistr_detect::ThresholdRule::Bootstrap,
-                    ThresholdArg::Calibrated => vistr_detect::ThresholdRule::Calibrated,
-                    ThresholdArg::Chi2 => vistr_detect::ThresholdRule::Chi2,
-                },
-                bootstrap: vistr_detect::BootstrapSettings {
-                    confidence: args.confidence,
-                    draws: args.draws,
-                    ..base.bootstrap
+                    ThresholdArg::Bootstrap => {
+                        let (refits, generator) = match base.threshold {
+                            vistr_detect::ThresholdSettings::Bootstrap { bootstrap, generator } => {
+                                (bootstrap, generator)
+                            }
+                            _ => Default::default(),
+                        };
+                        let bootstrap = vistr_detect::BootstrapSettings {
+                            confidence: args.confidence,
+                            draws: args.draws,
+                            ..refits
+                        };
+                        vistr_detect::ThresholdSettings::Bootstrap { bootstrap, generator }
+                    }
+                    ThresholdArg::Calibrated => vistr_detect::ThresholdSettings::Calibrated,
+                    ThresholdArg::Chi2 => vistr_detect::ThresholdSettings::Chi2,
                 },
                 alpha: args.alpha,
                 accumulation: match (args.mewma, args.cusum, args.glr, args.per_frame) {

@@ -293,7 +293,7 @@ pub fn run(options: &EvalOptions) -> Result<()> {
         let settings = DetectorSettings {
             residuals: spec.residuals.settings(),
             accumulation: spec.accumulation,
-            threshold: options.threshold,
+            threshold: options.threshold.into(),
             cleanup: e.cleanup,
             ..DetectorSettings::paper()
         };
