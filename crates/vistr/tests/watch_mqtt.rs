@@ -68,29 +68,21 @@ impl Broker {
         broker
     }
 
-    /// A broker with a TLS listener too: a CA and a server certificate for 127.0.0.1 made by
-    /// rcgen, and a password file made by mosquitto's own `mosquitto_passwd`.
+    /// A broker with a TLS listener too: the test CA's certificate for 127.0.0.1 (written
+    /// by `fixtures/tls/make_certs.sh` with openssl), and a password file made by
+    /// mosquitto's own `mosquitto_passwd`.
     fn start_secured() -> Self {
-        use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
         let folder = tempfile::tempdir().unwrap();
         let write = |name: &str, text: String| {
             let path = folder.path().join(name);
             std::fs::write(&path, text).unwrap();
             path
         };
-        let ca_key = KeyPair::generate().unwrap();
-        let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
-        ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-        let ca_cert = ca_params.clone().self_signed(&ca_key).unwrap();
-        let server_key = KeyPair::generate().unwrap();
-        let issuer = Issuer::new(ca_params, ca_key);
-        let server = CertificateParams::new(vec!["127.0.0.1".to_string(), "localhost".to_string()])
-            .unwrap()
-            .signed_by(&server_key, &issuer)
-            .unwrap();
-        let ca = write("ca.pem", ca_cert.pem());
-        write("server.pem", server.pem());
-        write("server.key", server_key.serialize_pem());
+        let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/tls");
+        for name in ["ca.pem", "server.pem", "server.key"] {
+            std::fs::copy(fixtures.join(name), folder.path().join(name)).unwrap();
+        }
+        let ca = folder.path().join("ca.pem");
         let password_file = write("password", format!("{}\n", USER.1));
         let made = Command::new(mosquitto_tool("mosquitto_passwd"))
             .arg("-c")
