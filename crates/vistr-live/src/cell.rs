@@ -77,12 +77,13 @@ impl From<CellStateV2> for CellState {
 }
 
 impl CellState {
-    /// Reads a checkpoint file of this version or the one before.
+    /// Reads a checkpoint file of this version or the one before (the file read once).
     fn load(path: &Path) -> vistr_data::Result<Self> {
-        match model_file::peek(path)? {
-            (kind, 2) if kind == CELL_KIND => model_file::load::<CellStateV2>(path, CELL_KIND, 2).map(Self::from),
-            _ => model_file::load(path, CELL_KIND, CELL_VERSION),
-        }
+        let bytes =
+            std::fs::read(path).map_err(|source| vistr_data::DataError::Io { path: path.to_path_buf(), source })?;
+        model_file::from_bytes(path, &bytes, CELL_KIND, CELL_VERSION).or_else(|error| {
+            model_file::from_bytes::<CellStateV2>(path, &bytes, CELL_KIND, 2).map(Self::from).map_err(|_| error)
+        })
     }
 }
 
@@ -554,7 +555,7 @@ impl Cell {
             stream,
             position,
             counts: self.counts,
-            episodes: self.announcer.as_ref().map(|a| a.episodes.clone()).unwrap_or_default(),
+            episodes: self.announcer.as_ref().map(|a| a.episodes).unwrap_or_default(),
         };
         if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(folder).map_err(|e| error(format!("cannot create {}: {e}", folder.display())))?;
@@ -629,14 +630,14 @@ mod tests {
             stream: vec![1, 2, 3],
             position: FeedPosition::Dir(Position::at_frame(90)),
             counts: counts(),
-            episodes: episodes.clone(),
+            episodes,
         };
         model_file::save(&path, CELL_KIND, CELL_VERSION, &state).unwrap();
         assert_eq!(CellState::load(&path).unwrap().episodes, episodes);
         // In alarm: a frame past the threshold.
         let report = alarm_report();
         assert!(episodes.frame("press-3", &[], &report, 3.0).is_some_and(|m| m.event == "start"));
-        let state = CellState { episodes: episodes.clone(), ..state };
+        let state = CellState { episodes, ..state };
         model_file::save(&path, CELL_KIND, CELL_VERSION, &state).unwrap();
         let mut resumed = CellState::load(&path).unwrap().episodes;
         assert!(resumed.in_alarm());

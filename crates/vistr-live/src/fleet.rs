@@ -402,7 +402,7 @@ pub fn run_worker(settings: &FleetSettings, stop: &AtomicBool, log: WatchLog) ->
             Some(Err(e)) => (core.log)(&format!("Kafka: {e}")),
             None => {}
         }
-        core.settle(&consumer)?;
+        core.settle(&consumer, CommitMode::Async)?;
         if core.last_checkpoint.elapsed() >= core.settings.checkpoint_every && core.pending.is_none() {
             let partitions: Vec<i32> = core.assigned.iter().copied().collect();
             core.checkpoint(&consumer, &partitions, CommitMode::Async)?;
@@ -638,7 +638,7 @@ impl Core {
             if let Err(e) = self.state_producer.flush(KAFKA_WAIT) {
                 (self.log)(&format!("the last round's cell states not acknowledged ({e})"));
             }
-            self.settle(consumer)?;
+            self.settle(consumer, CommitMode::Async)?;
         }
         let mut records = Vec::new();
         for (id, cell) in self.cells.iter().filter(|(_, c)| c.dirty && partitions.contains(&c.partition)) {
@@ -653,7 +653,7 @@ impl Core {
                 stream,
                 arrivals: cell.arrivals.clone(),
                 counts: cell.counts,
-                episodes: cell.episodes.clone(),
+                episodes: cell.episodes,
             };
             let bytes =
                 model_file::to_bytes(FLEET_CELL_KIND, FLEET_CELL_VERSION, &saved).expect("a cell's state serialises");
@@ -678,19 +678,15 @@ impl Core {
             if let Err(e) = self.state_producer.flush(KAFKA_WAIT) {
                 (self.log)(&format!("cell states not acknowledged ({e}): they will be written again"));
             }
-            self.settle_as(consumer, CommitMode::Sync)?;
+            self.settle(consumer, CommitMode::Sync)?;
         }
         Ok(())
     }
 
     /// Settles the round in flight once every state it produced is acknowledged (or has
-    /// failed): commits its offsets asynchronously, or, if a state failed, marks its cell
-    /// for the next round and commits nothing.
-    fn settle(&mut self, consumer: &BaseConsumer<FleetContext>) -> Result<(), FleetError> {
-        self.settle_as(consumer, CommitMode::Async)
-    }
-
-    fn settle_as(&mut self, consumer: &BaseConsumer<FleetContext>, mode: CommitMode) -> Result<(), FleetError> {
+    /// failed): commits its offsets in `mode`, or, if a state failed, marks its cell for the
+    /// next round and commits nothing.
+    fn settle(&mut self, consumer: &BaseConsumer<FleetContext>, mode: CommitMode) -> Result<(), FleetError> {
         if self.pending.is_none() || self.state_producer.in_flight_count() > 0 {
             return Ok(());
         }

@@ -14,7 +14,6 @@ use crate::config::{BrokerSpec, MqttSecurity};
 
 /// What `security` makes of a connection to `broker`, built once for every connection of
 /// a link.
-#[derive(Clone)]
 pub struct Credentials {
     login: Option<(String, String)>,
     tls: Option<Arc<ClientConfig>>,

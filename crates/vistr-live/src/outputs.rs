@@ -73,7 +73,7 @@ pub struct AlarmMessage {
 
 /// Follows a cell's alarm episodes, frame by frame; kept in the cell's checkpoint, so that
 /// an alarm in progress at a restart is not announced twice.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AlarmEpisodes {
     /// Frames of the current alarm, 0 when none.
     length: u64,

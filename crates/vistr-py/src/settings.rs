@@ -7,8 +7,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use vistr_data::MaskCleanup;
 use vistr_detect::{
-    Accumulation, BootstrapSettings, DetectorSettings, EstimatorSettings, ImageChannelSettings, RECOMMENDED_TERMS,
-    ResidualSettings, ResidualSource, ThresholdSettings,
+    Accumulation, BootstrapSettings, DetectorSettings, EstimatorSettings, GeneratorSettings, ImageChannelSettings,
+    RECOMMENDED_TERMS, ResidualSettings, ResidualSource, ThresholdSettings,
 };
 
 /// The keywords every fit takes, as `vistr fit` names its flags.
@@ -201,16 +201,13 @@ pub fn fit_request(py: Python<'_>, kwargs: Option<&Bound<'_, PyDict>>) -> PyResu
     };
     let threshold = match threshold.as_str() {
         "bootstrap" => {
-            let (bootstrap, generator) = match base.threshold {
-                ThresholdSettings::Bootstrap { bootstrap, generator } => (bootstrap, generator),
-                _ => Default::default(),
-            };
+            let defaults = BootstrapSettings::default();
             let bootstrap = BootstrapSettings {
-                confidence: confidence.unwrap_or(bootstrap.confidence),
-                draws: draws.unwrap_or(bootstrap.draws),
-                ..bootstrap
+                confidence: confidence.unwrap_or(defaults.confidence),
+                draws: draws.unwrap_or(defaults.draws),
+                ..defaults
             };
-            ThresholdSettings::Bootstrap { bootstrap, generator }
+            ThresholdSettings::Bootstrap { bootstrap, generator: GeneratorSettings::default() }
         }
         "calibrated" => ThresholdSettings::Calibrated,
         "chi2" => ThresholdSettings::Chi2,

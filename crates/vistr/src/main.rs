@@ -369,20 +369,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 residual_source,
                 residuals,
                 threshold: match args.threshold {
-                    ThresholdArg::Bootstrap => {
-                        let (refits, generator) = match base.threshold {
-                            vistr_detect::ThresholdSettings::Bootstrap { bootstrap, generator } => {
-                                (bootstrap, generator)
-                            }
-                            _ => Default::default(),
-                        };
-                        let bootstrap = vistr_detect::BootstrapSettings {
+                    ThresholdArg::Bootstrap => vistr_detect::ThresholdSettings::Bootstrap {
+                        bootstrap: vistr_detect::BootstrapSettings {
                             confidence: args.confidence,
                             draws: args.draws,
-                            ..refits
-                        };
-                        vistr_detect::ThresholdSettings::Bootstrap { bootstrap, generator }
-                    }
+                            ..Default::default()
+                        },
+                        generator: vistr_detect::GeneratorSettings::default(),
+                    },
                     ThresholdArg::Calibrated => vistr_detect::ThresholdSettings::Calibrated,
                     ThresholdArg::Chi2 => vistr_detect::ThresholdSettings::Chi2,
                 },
